@@ -1,0 +1,298 @@
+"""Bounds the SFSMC design needs, estimated by sampling the robot's joint space.
+
+* Inertia bounds (eqs 25-28): gamma1 = min and gamma2 = max over q of the eigenvalues of
+  M^-1(q) (the reading of eq 26 in NOTES items 1 and 9), i.e. 1/max lambda_max(M) and
+  1/min lambda_min(M); then M0 = 2/(gamma1 + gamma2) I (eq 25) and
+  sigma = (gamma2 - gamma1)/(gamma2 + gamma1) (eq 28).
+* Uncertainty bounds (eq 29, NOTES item 9): from rho = -E(tau - C qd - g + d) - dC qd - dg + d,
+  ``a0 = sigma (G_M + d_M) + G_m + d_M`` and ``a1 = sigma C_M + C_m`` with G_M = max ||g||,
+  G_m = max ||g - g0||, C_M = max ||C(q, u)||, C_m = max ||C(q, u) - C0(q, u)|| over q and
+  unit u (eqs 2, 4), true model against nominal.
+
+Sampling: scrambled Sobol points (scipy.stats.qmc) within the joint limits (a continuous
+joint over one turn, a revolute range wider than a turn cut to one turn). A joint attached
+directly to the fixed base cannot change M(q) (the whole arm turns rigidly about it), so it is
+held at 0 for the inertia search, which shrinks the sampled space by one dimension. The extreme
+samples are then refined locally (scipy.optimize, within the limits) and the report says how far
+that moved them. Every estimate is a sampled maximum, so it can only under-estimate the true
+supremum; the refinement and :func:`sfsmc.bounds` tests against denser searches measure by how
+much.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy import optimize
+from scipy.stats import qmc
+
+from .exceptions import BoundsError
+from .robot import Robot
+
+DEFAULT_SAMPLES = 4096
+
+#: lambda_min(M) / lambda_max(M) below this is a singular inertia matrix (a massless chain).
+SINGULAR_RATIO = 1e-10
+
+
+@dataclass(frozen=True)
+class InertiaBounds:
+    """Extremes of the inertia matrix's eigenvalues and the constants built from them.
+
+    Attributes:
+        lambda_min, lambda_max: min over q of lambda_min(M(q)), max of lambda_max(M(q)) [kg m^2].
+        q_lambda_min, q_lambda_max: Joint positions where they were found.
+        gamma1, gamma2: 1/lambda_max and 1/lambda_min, the bounds of eq 26 [1/(kg m^2)].
+        m0: Scalar of M0 = m0 I, eq 25 [kg m^2].
+        sigma: Bound on ||E|| of eq 28.
+        sampled_lambda_min, sampled_lambda_max: The extremes before local refinement.
+        samples, seed: How the joint space was sampled.
+    """
+
+    lambda_min: float
+    lambda_max: float
+    q_lambda_min: tuple[float, ...]
+    q_lambda_max: tuple[float, ...]
+    sampled_lambda_min: float
+    sampled_lambda_max: float
+    samples: int
+    seed: int
+
+    @property
+    def gamma1(self) -> float:
+        return 1.0 / self.lambda_max
+
+    @property
+    def gamma2(self) -> float:
+        return 1.0 / self.lambda_min
+
+    @property
+    def m0(self) -> float:
+        return 2.0 / (self.gamma1 + self.gamma2)
+
+    @property
+    def sigma(self) -> float:
+        return (self.gamma2 - self.gamma1) / (self.gamma2 + self.gamma1)
+
+    @property
+    def amplification(self) -> float:
+        """The factor 1/(1 - sigma) on the switching gain of eq 44."""
+        return 1.0 / (1.0 - self.sigma)
+
+    @property
+    def refinement(self) -> tuple[float, float]:
+        """Relative change of (lambda_min, lambda_max) made by the local refinement."""
+        return (
+            (self.sampled_lambda_min - self.lambda_min) / self.sampled_lambda_min,
+            (self.lambda_max - self.sampled_lambda_max) / self.sampled_lambda_max,
+        )
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out.update(
+            gamma1=self.gamma1,
+            gamma2=self.gamma2,
+            m0=self.m0,
+            sigma=self.sigma,
+            amplification=self.amplification,
+            refinement=list(self.refinement),
+        )
+        return out
+
+
+@dataclass(frozen=True)
+class UncertaintyBounds:
+    """Sampled bounds of eqs 2 and 4 and the a0, a1 of eq 29 they give (NOTES item 9).
+
+    Units: G_M, G_m, d_M, a0 [N m]; C_M, C_m [N m s / rad]; a1 [N m s^2 / rad^2].
+    """
+
+    G_M: float
+    G_m: float
+    C_M: float
+    C_m: float
+    d_M: float
+    sigma: float
+    samples: int
+    seed: int
+
+    @property
+    def a0(self) -> float:
+        return self.sigma * (self.G_M + self.d_M) + self.G_m + self.d_M
+
+    @property
+    def a1(self) -> float:
+        return self.sigma * self.C_M + self.C_m
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out.update(a0=self.a0, a1=self.a1)
+        return out
+
+
+def sampling_box(robot: Robot, include_base_joints: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners of the sampled joint space [rad or m], length nv.
+
+    Revolute ranges wider than one turn are cut to one turn (M, C and g are 2 pi periodic);
+    base joints are pinned to 0 (clipped into limits) unless ``include_base_joints``.
+    """
+    lower, upper = robot.lower.copy(), robot.upper.copy()
+    for i, joint in enumerate(robot.joints):
+        if joint.kind != "prismatic" and upper[i] - lower[i] > 2 * math.pi:
+            upper[i] = lower[i] + 2 * math.pi
+        if joint.attached_to_base and not include_base_joints:
+            lower[i] = upper[i] = float(np.clip(0.0, robot.lower[i], robot.upper[i]))
+    return lower, upper
+
+
+def _sobol(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int) -> np.ndarray:
+    """``samples`` scrambled Sobol points in the box (fixed coordinates held)."""
+    free = upper > lower
+    points = np.repeat(lower[None, :], samples, axis=0)
+    if free.any():
+        sampler = qmc.Sobol(d=int(free.sum()), scramble=True, seed=seed)
+        m = max(1, math.ceil(math.log2(samples)))
+        unit = sampler.random_base2(m)[:samples]
+        points[:, free] = qmc.scale(unit, lower[free], upper[free])
+    return points
+
+
+def _eigenvalues(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    """Eigenvalues of M(q) for each row of ``qs``, ascending, shape (len(qs), nv)."""
+    model, data = robot.model, robot.data
+    configs = robot.configuration(qs)
+    stack = np.empty((len(qs), robot.nv, robot.nv))
+    for k in range(len(qs)):
+        stack[k] = pin.crba(model, data, configs[k])
+    return np.linalg.eigvalsh(stack, UPLO="U")  # CRBA fills the upper triangle
+
+
+def estimate_inertia_bounds(
+    robot: Robot,
+    samples: int = DEFAULT_SAMPLES,
+    seed: int = 0,
+    refine: bool = True,
+    starts: int = 4,
+) -> InertiaBounds:
+    """Sample lambda_min(M(q)) and lambda_max(M(q)) over the joint space and refine the extremes.
+
+    Args:
+        robot: The robot; its true model is used (the paper's M of eq 26).
+        samples: Number of quasi-random joint positions.
+        seed: Seed of the scrambled Sobol sequence.
+        refine: Polish the ``starts`` most extreme samples with L-BFGS-B within the limits.
+
+    Raises:
+        BoundsError: M(q) is singular somewhere (a chain that moves no mass or inertia).
+    """
+    if samples < 1:
+        raise BoundsError(f"samples = {samples} must be >= 1")
+    lower, upper = sampling_box(robot, include_base_joints=False)
+    qs = _sobol(lower, upper, samples, seed)
+    eig = _eigenvalues(robot, qs)
+    _check_not_singular(robot, qs, eig)
+    i_min, i_max = int(np.argmin(eig[:, 0])), int(np.argmax(eig[:, -1]))
+    sampled_min, sampled_max = float(eig[i_min, 0]), float(eig[i_max, -1])
+    best_min, q_min = sampled_min, qs[i_min]
+    best_max, q_max = sampled_max, qs[i_max]
+    if refine:
+        free = upper > lower
+        box = list(zip(lower[free], upper[free], strict=True))
+        for index in np.argsort(eig[:, 0])[:starts]:
+            value, q = _polish(robot, qs[index], free, box, sign=1.0, which=0)
+            if value < best_min:
+                best_min, q_min = value, q
+        for index in np.argsort(-eig[:, -1])[:starts]:
+            value, q = _polish(robot, qs[index], free, box, sign=-1.0, which=-1)
+            if -value > best_max:
+                best_max, q_max = -value, q
+        if best_min <= SINGULAR_RATIO * best_max:
+            _check_not_singular(robot, q_min[None, :], _eigenvalues(robot, q_min[None, :]))
+    return InertiaBounds(
+        lambda_min=best_min,
+        lambda_max=best_max,
+        q_lambda_min=tuple(float(x) for x in q_min),
+        q_lambda_max=tuple(float(x) for x in q_max),
+        sampled_lambda_min=sampled_min,
+        sampled_lambda_max=sampled_max,
+        samples=samples,
+        seed=seed,
+    )
+
+
+def _polish(
+    robot: Robot, q0: np.ndarray, free: np.ndarray, box: list, sign: float, which: int
+) -> tuple[float, np.ndarray]:
+    """Minimise ``sign * lambda_which(M(q))`` over the free coordinates, from ``q0``."""
+    if not free.any():
+        return sign * float(_eigenvalues(robot, q0[None, :])[0, which]), q0
+
+    def objective(x: np.ndarray) -> float:
+        q = q0.copy()
+        q[free] = x
+        return sign * float(_eigenvalues(robot, q[None, :])[0, which])
+
+    result = optimize.minimize(objective, q0[free], method="L-BFGS-B", bounds=box)
+    q = q0.copy()
+    q[free] = result.x
+    return float(result.fun), q
+
+
+def _check_not_singular(robot: Robot, qs: np.ndarray, eig: np.ndarray) -> None:
+    ratio = eig[:, 0] / np.maximum(eig[:, -1], np.finfo(float).tiny)
+    bad = np.flatnonzero(~(ratio > SINGULAR_RATIO))
+    if bad.size == 0:
+        return
+    q = qs[bad[0]]
+    values, vectors = np.linalg.eigh(robot.mass_matrix(q))
+    joint = robot.joint_names[int(np.argmax(np.abs(vectors[:, 0])))]
+    raise BoundsError(
+        f"{robot.name}: the inertia matrix is singular (lambda_min = {values[0]:.3g} kg m^2 at "
+        f"q = {np.round(q, 3).tolist()}): joint '{joint}' moves no mass or inertia; give its "
+        "links mass, or lock it"
+    )
+
+
+def estimate_uncertainty_bounds(
+    robot: Robot,
+    sigma: float,
+    disturbance_bound: float,
+    samples: int = DEFAULT_SAMPLES,
+    seed: int = 0,
+) -> UncertaintyBounds:
+    """Sample G_M, G_m, C_M, C_m (eqs 2, 4) over q and unit velocities u; a0, a1 of eq 29.
+
+    Each sample draws a joint position (scrambled Sobol, all joints) and one random unit
+    velocity direction; C is linear in its velocity argument, so ||C(q, u)|| is the C_M of eq
+    2 at that (q, direction).
+    """
+    lower, upper = sampling_box(robot, include_base_joints=True)
+    qs = _sobol(lower, upper, samples, seed + 1)
+    directions = np.random.default_rng(seed).standard_normal((samples, robot.nv))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    configs = robot.configuration(qs)
+    true_m, true_d = robot.model, robot.data
+    nom_m, nom_d = robot.nominal_model, robot.nominal_data
+    g = np.empty((samples, robot.nv))
+    dg = np.empty((samples, robot.nv))
+    c = np.empty((samples, robot.nv, robot.nv))
+    dc = np.empty((samples, robot.nv, robot.nv))
+    for k in range(samples):
+        config, u = configs[k], directions[k]
+        g[k] = pin.computeGeneralizedGravity(true_m, true_d, config)
+        dg[k] = g[k] - pin.computeGeneralizedGravity(nom_m, nom_d, config)
+        c[k] = pin.computeCoriolisMatrix(true_m, true_d, config, u)
+        dc[k] = c[k] - pin.computeCoriolisMatrix(nom_m, nom_d, config, u)
+    return UncertaintyBounds(
+        G_M=float(np.linalg.norm(g, axis=1).max()),
+        G_m=float(np.linalg.norm(dg, axis=1).max()),
+        C_M=float(np.linalg.norm(c, ord=2, axis=(1, 2)).max()),
+        C_m=float(np.linalg.norm(dc, ord=2, axis=(1, 2)).max()),
+        d_M=float(disturbance_bound),
+        sigma=float(sigma),
+        samples=samples,
+        seed=seed,
+    )

@@ -1,0 +1,43 @@
+"""Exceptions raised by sfsmc.
+
+Every error the toolkit raises on bad input derives from :class:`SfsmcError`, and each leaf also
+subclasses the matching built-in, so ``except ValueError`` keeps working for callers who do not
+know about sfsmc. The CLI prints ``str(error)`` on one line and exits non-zero.
+"""
+
+from __future__ import annotations
+
+
+class SfsmcError(Exception):
+    """Root of every error sfsmc raises on purpose."""
+
+
+class RobotNotFoundError(SfsmcError, LookupError):
+    """A robot name that is neither a file, a folder under ``robots/`` nor a known robot."""
+
+    def __str__(self) -> str:  # LookupError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class ModelFileError(SfsmcError, ValueError):
+    """A URDF or SRDF that cannot be read, or that describes a robot sfsmc cannot control."""
+
+
+class MissingFileError(SfsmcError, FileNotFoundError):
+    """A file the user named does not exist."""
+
+
+class GainError(SfsmcError, ValueError):
+    """A controller gain that breaks one of the paper's rules."""
+
+
+class ScenarioError(SfsmcError, ValueError):
+    """A scenario or gains file with an unknown key, a wrong length or a bad value."""
+
+
+class BoundsError(SfsmcError, ValueError):
+    """Inertia bounds that cannot be estimated (singular inertia matrix, sigma >= 1, ...)."""
+
+
+class SimulationError(SfsmcError, RuntimeError):
+    """A closed-loop run that diverged or produced non-finite values."""
