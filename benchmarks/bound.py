@@ -11,8 +11,8 @@ import sys
 
 import numpy as np
 import pinocchio as pin
-
 from _common import best_of, table
+
 from sfsmc import bounds
 from sfsmc.robot import load_robot
 
@@ -66,20 +66,41 @@ def main(cases: list[tuple[str, int]]) -> None:
         )
         calls = crba_calls(robot, samples)
         floor = crba_floor(robot, calls)
-        rows.append([
-            name, robot.nv, samples, f"{inertia * 1e3:.0f}", calls, f"{floor * 1e3:.0f}",
-            f"{inertia / floor:.1f}x", f"{uncertainty * 1e3:.0f}",
-            f"{(inertia + uncertainty) * 1e3:.0f}",
-        ])
+        rows.append(
+            [
+                name,
+                robot.nv,
+                samples,
+                f"{inertia * 1e3:.0f}",
+                calls,
+                f"{floor * 1e3:.0f}",
+                f"{inertia / floor:.1f}x",
+                f"{uncertainty * 1e3:.0f}",
+                f"{(inertia + uncertainty) * 1e3:.0f}",
+            ]
+        )
     print(f"sfsmc bound: wall time [ms], best of 3 (pinocchio {pin.__version__})")
-    print(table(
-        ["robot", "nv", "samples", "inertia ms", "CRBA calls", "CRBA floor ms", "vs floor",
-         "uncertainty ms", "total ms"],
-        rows,
-    ))
+    print(
+        table(
+            [
+                "robot",
+                "nv",
+                "samples",
+                "inertia ms",
+                "CRBA calls",
+                "CRBA floor ms",
+                "vs floor",
+                "uncertainty ms",
+                "total ms",
+            ],
+            rows,
+        )
+    )
 
 
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
-    main([("paper_2dof", 4096), ("ur5", 4096), ("panda", 4096)]
-         + ([] if quick else [("panda", 20000)]))
+    main(
+        [("paper_2dof", 4096), ("ur5", 4096), ("panda", 4096)]
+        + ([] if quick else [("panda", 20000)])
+    )

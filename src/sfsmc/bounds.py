@@ -296,3 +296,67 @@ def estimate_uncertainty_bounds(
         samples=samples,
         seed=seed,
     )
+
+
+@dataclass(frozen=True)
+class ModelErrorBounds:
+    """Bounds for the inertia-shaped SFSMC (NOTES item 14), sampled over q.
+
+    Attributes:
+        sigma: max ||E(q)|| with E = I - M_hat(q) M^-1(q) (2-norm): the model error alone.
+        lambda_max_nominal: max lambda_max(M_hat(q)) [kg m^2]; l = 2 / lambda_max_nominal is
+            the V-to-||S||^2 factor of the reaching bound with V = S^T M_hat S / 2.
+        joint_inertia_min_nominal: min over q of 1 / (M_hat^-1(q))_ii [kg m^2]: the smallest
+            inertia joint i presents to its own torque while the other joints move freely.
+    """
+
+    sigma: float
+    lambda_max_nominal: float
+    joint_inertia_min_nominal: tuple[float, ...]
+    q_sigma: tuple[float, ...]
+    samples: int
+    seed: int
+
+    @property
+    def l(self) -> float:
+        return 2.0 / self.lambda_max_nominal
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["l"] = self.l
+        return out
+
+
+def estimate_model_error_bounds(
+    robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0
+) -> ModelErrorBounds:
+    """Sample sigma = max ||I - M_hat M^-1|| and max lambda_max(M_hat) over the joint space.
+
+    The true plant is the robot's true model; a range of true plants (certify's draws) is
+    covered by calling this once per draw. Base joints are pinned as for the inertia bounds.
+    """
+    lower, upper = sampling_box(robot, include_base_joints=False)
+    qs = _sobol(lower, upper, samples, seed)
+    configs = robot.configuration(qs)
+    n = robot.nv
+    true_stack, nominal_stack = np.empty((samples, n, n)), np.empty((samples, n, n))
+    for k in range(samples):
+        true_stack[k] = pin.crba(robot.model, robot.data, configs[k])
+        nominal_stack[k] = pin.crba(robot.nominal_model, robot.nominal_data, configs[k])
+    for stack in (true_stack, nominal_stack):  # CRBA fills the upper triangle
+        lower_part = np.tril_indices(n, -1)
+        stack[:, lower_part[0], lower_part[1]] = stack[:, lower_part[1], lower_part[0]]
+    error = np.eye(n) - nominal_stack @ np.linalg.inv(true_stack)
+    nominal_inverse_diagonal = np.diagonal(np.linalg.inv(nominal_stack), axis1=1, axis2=2)
+    norms = np.linalg.norm(error, ord=2, axis=(1, 2))
+    worst = int(np.argmax(norms))
+    return ModelErrorBounds(
+        sigma=float(norms[worst]),
+        lambda_max_nominal=float(np.linalg.eigvalsh(nominal_stack)[:, -1].max()),
+        joint_inertia_min_nominal=tuple(
+            float(x) for x in (1.0 / nominal_inverse_diagonal).min(axis=0)
+        ),
+        q_sigma=tuple(float(x) for x in qs[worst]),
+        samples=samples,
+        seed=seed,
+    )

@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 EXIT_BAD_INPUT = 2
 
@@ -64,6 +62,29 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_robot_options(bound)
     bound.set_defaults(run=_run_bound)
 
+    track = verbs.add_parser(
+        "track",
+        help="simulate SFSMC tracking a trajectory; metrics, plots, files",
+        description="Simulate the closed loop of SFSMC on the true plant and write "
+        "trajectory.npz, summary.json and PNG figures to a new run directory.",
+    )
+    track.add_argument(
+        "target", help="a scenario (TOML path or bundled name like paper_table2) or a ROBOT"
+    )
+    track.add_argument("--out", help="run directory to create (default runs/<name>-<time>)")
+    track.add_argument("--duration", type=float, help="simulated time [s] (default 10)")
+    track.add_argument(
+        "--form",
+        choices=["auto", "paper", "inertia_shaped"],
+        help="SFSMC form (default: the scenario's, else auto)",
+    )
+    track.add_argument("--rho-w", type=float, help="slope rho_w of the tanh switching (eq 67)")
+    track.add_argument("--samples", type=int, help="joint-space samples for the bounds")
+    track.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
+    track.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    track.add_argument("--no-progress", action="store_true", help="no progress bar")
+    track.set_defaults(run=_run_track)
+
     robots = verbs.add_parser("robots", help="list the robots known by name")
     robots.add_argument("--json", action="store_true", help="print one JSON object")
     robots.set_defaults(run=_run_robots)
@@ -82,6 +103,7 @@ def _run_bound(args: argparse.Namespace) -> int:
     from .report import bound
     from .robot import load_robot
     from .scenario import load_gains, load_scenario
+    from .serialize import jsonable
 
     _positive("samples", args.samples)
     if args.robot is None and args.scenario is None:
@@ -108,10 +130,120 @@ def _run_bound(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     if args.json:
-        print(json.dumps(_jsonable(report.to_dict()), indent=2))
+        print(json.dumps(jsonable(report.to_dict()), indent=2))
     else:
         print(report)
     return 0
+
+
+def _run_track(args: argparse.Namespace) -> int:
+    from .scenario import find_scenario, load_scenario
+    from .serialize import jsonable
+    from .track import (
+        default_run_directory,
+        plan_for_robot,
+        plan_from_scenario,
+        run_plan,
+        summary,
+        write_run,
+    )
+
+    _positive("samples", args.samples)
+    scenario_path = find_scenario(args.target)
+    if scenario_path is not None:
+        plan = plan_from_scenario(load_scenario(scenario_path))
+    else:
+        plan = plan_for_robot(args.target)
+    _apply_overrides(plan, args)
+    out = Path(args.out) if args.out else default_run_directory(plan.name)
+    if out.exists():  # checked before minutes of simulation, and again when writing
+        from .exceptions import ScenarioError
+
+        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+    outcomes = run_plan(plan, progress=None if args.no_progress else _progress_bar)
+    write_run(plan, outcomes, out)
+    if args.json:
+        print(json.dumps(jsonable({**summary(plan, outcomes), "out": str(out)}), indent=2))
+    else:
+        print(_track_table(plan, outcomes))
+        print(f"wrote {out}/")
+    return 0
+
+
+def _apply_overrides(plan, args: argparse.Namespace) -> None:
+    from dataclasses import replace
+
+    from .simulate import check_settings
+
+    if args.duration is not None:
+        plan.simulation["duration"] = args.duration
+    check_settings(plan.simulation["dt"], plan.simulation["substeps"], plan.simulation["duration"])
+    if args.form is not None:
+        plan.controller["form"] = args.form
+    if args.seed is not None:
+        plan.seed = args.seed
+    if args.samples is not None:
+        plan.samples = args.samples
+    if args.rho_w is not None:
+        plan.cases = [replace(c, gains=replace(c.gains, rho_w=args.rho_w)) for c in plan.cases]
+    plan.resolved["overrides"] = {
+        k: v
+        for k, v in vars(args).items()
+        if k in ("duration", "form", "seed", "samples", "rho_w") and v is not None
+    }
+
+
+def _progress_bar(label: str, total: int):
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=total,
+        desc=label,
+        unit="sample",
+        file=sys.stderr,
+        leave=False,
+        disable=None,
+        mininterval=0.5,
+    )
+    done = [0]
+
+    def update(count: int) -> None:
+        bar.update(count - done[0])
+        done[0] = count
+        if count >= total - total % 100:
+            bar.close()
+
+    return update
+
+
+def _track_table(plan, outcomes) -> str:
+    first = outcomes[0].design
+    lines = [
+        f"{plan.name}: {plan.robot.name}, nv = {plan.robot.nv}, "
+        f"{plan.simulation['duration']:g} s at dt = {plan.simulation['dt'] * 1e3:g} ms, "
+        f"{plan.simulation['substeps']} RK4 substeps",
+        f"form: {first.form} ({first.reason})",
+    ]
+    for o in outcomes:
+        d, s = o.design, o.design.settling
+        lines += [
+            "",
+            f"[{o.case.label}]  sigma = {d.sigma:.4g} (1/(1 - sigma) = {1 / (1 - d.sigma):.3g}), "
+            f"a0 = {d.a0:.4g}, a1 = {d.a1:.4g} ({d.a0_source})",
+            f"  T_max = {s.T_max:.3f} s (paper eqs 46-48), {s.T_max_rigorous:.3f} s (rigorous), "
+            f"{s.T_max_tight:.3f} s (tight); T_s = {s.T_s:.3f} s",
+        ]
+        paper = plan.paper.get(o.case.label, plan.paper) if plan.paper else {}
+        for label, value in o.metrics.rows():
+            key = "iae" if label.startswith("IAE") else "eci" if label.startswith("ECI (") else None
+            published = paper.get(key) if key and isinstance(paper, dict) else None
+            extra = f"   (paper: {published:g})" if isinstance(published, int | float) else ""
+            lines.append(f"  {label:52s} {value}{extra}")
+    lines.append(
+        "T_max bounds the time to reach |e_i| <= delta under ideal sliding "
+        "(NOTES item 6); inside the ball convergence is asymptotic."
+    )
+    return "\n".join(lines)
 
 
 def _run_robots(args: argparse.Namespace) -> int:
@@ -126,21 +258,6 @@ def _run_robots(args: argparse.Namespace) -> int:
             origin = "example-robot-data" if entry else "robots/"
             print(f"{name:28s} {origin:20s} {entry.description if entry else ''}")
     return 0
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values; non-finite floats become null (JSON has no inf or NaN)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if hasattr(value, "item") and not isinstance(value, str):  # numpy scalar
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:

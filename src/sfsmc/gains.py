@@ -32,13 +32,18 @@ class SFSMCGains:
         r: Power of f inside the ball; alpha + 1 unless set, 1 < r < 2 (Remark 2).
         beta: Power of the surface's Sig^beta term (eq 36), beta > 1.
         c1, c2: Diagonal surface gains C1, C2 (eq 36), positive.
-        k1, k2: Diagonal reaching-law gains K1, K2 (eq 41), positive.
+        k1, k2: Diagonal reaching-law gains K1, K2 (eq 41) [N m], positive. None (``"auto"`` in
+            TOML): Table 1's 5.0, capped per joint by :func:`sfsmc.controllers.design` where a
+            light joint sampled at dt could not follow it (``auto_reaching_gains``).
         nu1, nu2: Reaching-law powers (eq 41), nu1 > 1 and 0 < nu2 < 1.
-        a0, a1: Bound of the lumped uncertainty (eq 29) [N m], [N m s^2]; None: estimated
-            from the models by :func:`sfsmc.bounds.estimate_uncertainty_bounds` (NOTES item 9).
+        a0, a1: Bound of the lumped uncertainty (eq 29) [N m], [N m s^2]; None (``"estimate"``
+            in TOML): estimated from the models by
+            :func:`sfsmc.bounds.estimate_uncertainty_bounds` (NOTES item 9).
         switching: ``unit`` for b(S) = S/||S|| (eq 43), ``tanh`` for psi(rho_w, S) (eq 66-67).
-        rho_w: Slope of psi (eq 67); the paper does not give it for the manipulator, our
-            default 100 is FFSMC's rho (Table 3, NOTES item 12).
+        rho_w: Slope of psi (eq 67), one number or one per joint; the paper does not give it
+            for the manipulator, our default 100 is FFSMC's rho (Table 3, NOTES item 12).
+            None (``"auto"`` in TOML): chosen per joint by :func:`sfsmc.controllers.design` so
+            that the sampled loop stays stable (see ``auto_switching_slope``).
     """
 
     delta: float = 0.3
@@ -47,17 +52,17 @@ class SFSMCGains:
     beta: float = 1.9
     c1: Diagonal = 3.0
     c2: Diagonal = 3.0
-    k1: Diagonal = 5.0
-    k2: Diagonal = 5.0
+    k1: Diagonal | None = 5.0
+    k2: Diagonal | None = 5.0
     nu1: float = 2.5
     nu2: float = 0.5
     a0: float | None = 12.0
     a1: float | None = 2.2
     switching: str = "tanh"
-    rho_w: float = 100.0
+    rho_w: Diagonal | None = 100.0
 
     def __post_init__(self) -> None:
-        for name in ("delta", "beta", "nu1", "nu2", "rho_w"):
+        for name in ("delta", "beta", "nu1", "nu2"):
             _check_number(name, getattr(self, name))
         delta = self.delta
         if not 0 < delta < math.exp(-1):
@@ -77,7 +82,8 @@ class SFSMCGains:
         if not 0 < self.nu2 < 1:
             raise GainError(f"nu2 = {self.nu2} breaks 0 < nu2 < 1 (eq 41)")
         for name in ("c1", "c2", "k1", "k2"):
-            object.__setattr__(self, name, _check_diagonal(name, getattr(self, name)))
+            if getattr(self, name) is not None or name in ("c1", "c2"):
+                object.__setattr__(self, name, _check_diagonal(name, getattr(self, name)))
         for name in ("a0", "a1"):
             value = getattr(self, name)
             if value is not None and _check_number(name, value) < 0:
@@ -86,12 +92,14 @@ class SFSMCGains:
             raise GainError(
                 f"switching = {self.switching!r} is not one of {', '.join(SWITCHING_KINDS)}"
             )
-        if not self.rho_w > 0:
-            raise GainError(f"rho_w = {self.rho_w} breaks rho_w > 0 (eq 67)")
+        if self.rho_w is not None:
+            object.__setattr__(self, "rho_w", _check_diagonal("rho_w", self.rho_w))
 
     def vector(self, name: str, n: int) -> np.ndarray:
         """Diagonal gain ``name`` (c1, c2, k1, k2) as a length-``n`` vector."""
         value = getattr(self, name)
+        if value is None:
+            raise GainError(f"{name} is 'auto': it is set when the controller is designed")
         if isinstance(value, tuple):
             if len(value) != n:
                 raise GainError(f"{name} has {len(value)} entries but the robot has {n} joints")
@@ -101,12 +109,15 @@ class SFSMCGains:
     def smallest(self, name: str) -> float:
         """Smallest entry of a diagonal gain: lambda_min of eqs 47-48."""
         value = getattr(self, name)
+        if value is None:
+            raise GainError(f"{name} is 'auto': it is set when the controller is designed")
         return float(min(value)) if isinstance(value, tuple) else float(value)
 
     def check_joints(self, n: int) -> None:
         """Refuse per-joint gains whose length is not ``n``."""
-        for name in ("c1", "c2", "k1", "k2"):
-            self.vector(name, n)
+        for name in ("c1", "c2", "k1", "k2", "rho_w"):
+            if getattr(self, name) is not None:
+                self.vector(name, n)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -123,6 +134,12 @@ class SFSMCGains:
                 f"{where}: unknown key '{unknown[0]}' (accepted: {', '.join(accepted)})"
             )
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()}
+        for key in ("a0", "a1"):  # TOML has no null: "estimate" asks for eq 29's estimate
+            if values.get(key) == "estimate":
+                values[key] = None
+        for key in ("rho_w", "k1", "k2"):  # "auto": chosen for the sampling period by design()
+            if values.get(key) == "auto":
+                values[key] = None
         return cls(**values)
 
 
@@ -140,9 +157,9 @@ def _check_diagonal(name: str, value: Any) -> Diagonal:
         if not entries:
             raise GainError(f"{name} is empty")
         if min(entries) <= 0:
-            raise GainError(f"{name} = {list(entries)} breaks {name} > 0 (positive definite)")
+            raise GainError(f"{name} = {list(entries)} breaks {name} > 0 (positive)")
         return entries
     number = _check_number(name, value)
     if number <= 0:
-        raise GainError(f"{name} = {number} breaks {name} > 0 (positive definite)")
+        raise GainError(f"{name} = {number} breaks {name} > 0 (positive)")
     return number

@@ -27,6 +27,7 @@ Layout (every key optional but ``robot``)::
     [metrics]       start = 2.0, tolerance = 1e-3
     [bounds]        samples = 4096
     [paper]         published numbers to print beside ours (iae, eci, ...)
+    [[variants]]    label = "case 2", initial_state = {q = [...]}, gains = {beta = 1.5}
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ _TOP_LEVEL = {
     "metrics": dict,
     "bounds": dict,
     "paper": dict,
+    "variants": list,
 }
 
 _BOUNDS_KEYS = ("samples", "seed", "refine")
@@ -87,6 +89,7 @@ class Scenario:
     metrics: dict[str, Any] = field(default_factory=dict)
     bounds: dict[str, Any] = field(default_factory=dict)
     paper: dict[str, Any] = field(default_factory=dict)
+    variants: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def base_dir(self) -> Path:
@@ -206,7 +209,15 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         metrics=spec.get("metrics", {}),
         bounds=bounds,
         paper=spec.get("paper", {}),
+        variants=_variants(spec.get("variants", []), where),
     )
+
+
+def _variants(variants: list[Any], where: str) -> list[dict[str, Any]]:
+    for i, variant in enumerate(variants):
+        if not isinstance(variant, dict):
+            raise ScenarioError(f"{where}: variants[{i}] must be a table ([[variants]])")
+    return variants
 
 
 def load_gains(path: str | Path) -> SFSMCGains:

@@ -1,0 +1,137 @@
+"""Performance indices of a closed-loop run (eqs 87-88 and the usual control-engineering ones).
+
+The paper calls eq 87 "IAE" although it is an RMS error (NOTES item 10); sfsmc keeps the
+paper's name in tables (``iae``) and says what it is here. Both eq 87 and eq 88 are taken over
+the samples with t >= ``start`` (the paper: 2 s). ECI has a floor no tracking controller can
+beat: the RMS of the exact inverse-dynamics torque of the true plant along the reference minus
+the disturbance it must cancel (NOTES item 10); it is reported beside ECI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+from .simulate import SimulationResult
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Indices of one run. Times [s], errors [rad], torques [N m].
+
+    Attributes:
+        iae: Eq 87, sqrt(mean_k ||e_k||^2) for t_k >= start (the paper's "IAE", an RMS error).
+        eci: Eq 88, sqrt(mean_k ||tau_k||^2) for t_k >= start.
+        eci_floor: The same RMS of tau_ID(t) - d(t), tau_ID the true plant's inverse dynamics
+            along the reference: the ECI of perfect tracking.
+        max_abs_error: max_k |e_i| per joint over the whole run.
+        max_abs_error_after_start: the same for t >= start.
+        settling_time_delta: First time after which every |e_i| <= delta for the rest of the
+            run (the ball T_max bounds); inf if never.
+        settling_time_tolerance: The same for |e_i| <= tolerance.
+        reaching_time: First time after which ||S|| <= s_tolerance for the rest of the run.
+        max_abs_torque: max_k |tau_i| per joint.
+        chattering: mean_k |tau_k - tau_{k-1}| per joint [N m per sample].
+        saturated_fraction: Fraction of samples where an effort limit clipped the command.
+    """
+
+    start: float
+    delta: float
+    tolerance: float
+    s_tolerance: float
+    iae: float
+    eci: float
+    eci_floor: float
+    max_abs_error: tuple[float, ...]
+    max_abs_error_after_start: tuple[float, ...]
+    settling_time_delta: float
+    settling_time_tolerance: float
+    reaching_time: float
+    max_abs_torque: tuple[float, ...]
+    chattering: tuple[float, ...]
+    saturated_fraction: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def rows(self) -> list[tuple[str, str]]:
+        """(label, value) pairs for a printed table."""
+
+        def vec(values: tuple[float, ...], fmt: str) -> str:
+            return "[" + ", ".join(format(x, fmt) for x in values) + "]"
+
+        def time(value: float) -> str:
+            return "never" if math.isinf(value) else f"{value:.3f} s"
+
+        return [
+            (f"IAE (eq 87, RMS of ||e||, t >= {self.start:g} s)", f"{self.iae:.4e} rad"),
+            (f"ECI (eq 88, RMS of ||tau||, t >= {self.start:g} s)", f"{self.eci:.4f} N m"),
+            ("ECI floor (inverse dynamics along q_d, minus d)", f"{self.eci_floor:.4f} N m"),
+            (f"settling time to |e_i| <= delta = {self.delta:g}", time(self.settling_time_delta)),
+            (f"settling time to |e_i| <= {self.tolerance:g}", time(self.settling_time_tolerance)),
+            (f"reaching time of ||S|| <= {self.s_tolerance:g}", time(self.reaching_time)),
+            ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g") + " rad"),
+            (f"max |e_i| (t >= {self.start:g} s)", vec(self.max_abs_error_after_start, ".3g")),
+            ("max |tau_i|", vec(self.max_abs_torque, ".4g") + " N m"),
+            ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
+            ("saturated samples", f"{self.saturated_fraction:.1%}"),
+        ]
+
+
+def settling_time(t: np.ndarray, inside: np.ndarray) -> float:
+    """First time after which ``inside`` holds for every remaining sample; inf if never."""
+    if not inside[-1]:
+        return math.inf
+    outside = np.flatnonzero(~inside)
+    return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
+
+
+def inverse_dynamics_torque(robot: Robot, result: SimulationResult) -> np.ndarray:
+    """tau_ID(t_k) = M q_dd_d + C q_d_d + g along the reference, true plant [N m]."""
+    configs = robot.configuration(result.q_d)
+    return np.array(
+        [
+            pin.rnea(robot.model, robot.data, configs[k], result.v_d[k], result.a_d[k])
+            for k in range(len(result.t))
+        ]
+    )
+
+
+def compute_metrics(
+    result: SimulationResult,
+    robot: Robot,
+    *,
+    start: float = 2.0,
+    delta: float = 0.3,
+    tolerance: float = 1e-3,
+    s_tolerance: float = 1e-2,
+) -> Metrics:
+    """All indices of ``result``; ``delta`` is the gains' ball radius (eq 30)."""
+    after = result.t >= start - 1e-12
+    if not after.any():
+        after = np.ones_like(result.t, dtype=bool)
+    e_norm2 = np.sum(result.e**2, axis=1)
+    floor_torque = inverse_dynamics_torque(robot, result) - result.disturbance
+    s_norm = np.linalg.norm(np.nan_to_num(result.S, nan=np.inf), axis=1)
+    abs_e = np.abs(result.e)
+    return Metrics(
+        start=start,
+        delta=delta,
+        tolerance=tolerance,
+        s_tolerance=s_tolerance,
+        iae=float(np.sqrt(e_norm2[after].mean())),
+        eci=float(np.sqrt(np.sum(result.tau[after] ** 2, axis=1).mean())),
+        eci_floor=float(np.sqrt(np.sum(floor_torque[after] ** 2, axis=1).mean())),
+        max_abs_error=tuple(abs_e.max(axis=0).tolist()),
+        max_abs_error_after_start=tuple(abs_e[after].max(axis=0).tolist()),
+        settling_time_delta=settling_time(result.t, np.all(abs_e <= delta, axis=1)),
+        settling_time_tolerance=settling_time(result.t, np.all(abs_e <= tolerance, axis=1)),
+        reaching_time=settling_time(result.t, s_norm <= s_tolerance),
+        max_abs_torque=tuple(np.abs(result.tau).max(axis=0).tolist()),
+        chattering=tuple(np.abs(np.diff(result.tau, axis=0)).mean(axis=0).tolist()),
+        saturated_fraction=float(result.saturated.mean()),
+    )
