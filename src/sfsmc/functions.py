@@ -28,6 +28,7 @@ __all__ = [
     "D_diag",
     "SwitchingConstants",
     "f",
+    "f_and_h",
     "h",
     "psi",
     "sig",
@@ -244,6 +245,20 @@ def h(x: ArrayLike, c: SwitchingConstants) -> FloatArray:
     )
     h_out = c.alpha * a_out ** (c.alpha - 1.0)
     return np.where(inner, h_in, h_out)[()]
+
+
+def f_and_h(x: np.ndarray, c: SwitchingConstants) -> tuple[np.ndarray, np.ndarray]:
+    """``(f(x), h(x))`` in one pass (eqs 30, 32): the controller needs both every step."""
+    x, inner, a_in, a_out = _split(x, c.delta)
+    pow_in = a_in ** (c.r - 1.0)
+    exp_in = c.delta**a_in
+    pow_out = a_out ** (c.alpha - 1.0)
+    f_in = (c.K_a * pow_in + c.K_b * exp_in) * np.copysign(a_in, x)
+    h_in = c.K_a * c.r * pow_in + c.K_b * (a_in * math.log(c.delta) + 1.0) * exp_in
+    return (
+        np.where(inner, f_in, pow_out * a_out * np.sign(x)),
+        np.where(inner, h_in, c.alpha * pow_out),
+    )
 
 
 def psi(rho_w: ArrayLike, s: ArrayLike) -> FloatArray:

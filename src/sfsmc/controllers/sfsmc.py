@@ -36,7 +36,7 @@ from ..bounds import (
     estimate_uncertainty_bounds,
 )
 from ..exceptions import BoundsError, GainError
-from ..functions import D_diag, f, h, psi, sig, switching_constants, unit_direction
+from ..functions import D_diag, f, f_and_h, sig, switching_constants, unit_direction
 from ..gains import SFSMCGains
 from ..robot import Robot
 from ..settling import SettlingBounds, settling_bounds
@@ -154,25 +154,23 @@ class SFSMC(Controller):
         """S = e_dot + C1 F(e) + C2 Sig^beta(e) (eq 36)."""
         return e_dot + self._c1 * f(e, self._constants) + self._c2 * sig(e, self.gains.beta)
 
-    def _surface_rate(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
-        """(C1 B(e) + beta C2 D^(beta-1)(e)) e_dot, the e-part of S_dot (eq 37, NOTES 3)."""
-        beta = self.gains.beta
-        gain = self._c1 * h(e, self._constants) + self._beta_factor * self._c2 * D_diag(e, beta - 1)
-        return gain * e_dot
-
     def __call__(
         self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample
     ) -> np.ndarray:
         q_d, v_d, a_d = reference
         e, e_dot = q - q_d, v - v_d
-        S = self.sliding_variable(e, e_dot)
+        beta = self.gains.beta
+        f_e, h_e = f_and_h(e, self._constants)
+        S = e_dot + self._c1 * f_e + self._c2 * sig(e, beta)  # eq 36
+        # (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot: the e-part of S_dot (eq 37, NOTES item 3)
+        rate = (self._c1 * h_e + self._beta_factor * self._c2 * D_diag(e, beta - 1)) * e_dot
         config = self.robot.configuration(q)
         if self.form == "paper":
             # eta of eq 39: C0 q_dot + g0 by one RNEA call with zero acceleration
             nominal = pin.rnea(self._model, self._data, config, v, self._zero)
-            eta = self.m0 * (self._surface_rate(e, e_dot) - a_d) - nominal
+            eta = self.m0 * (rate - a_d) - nominal
         else:
-            a_r = a_d - self._surface_rate(e, e_dot)
+            a_r = a_d - rate
             # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), v_r - v = -S
             rnea = pin.rnea(self._model, self._data, config, v, a_r)
             coriolis = pin.computeCoriolisMatrix(self._model, self._data, config, v)
@@ -182,7 +180,8 @@ class SFSMC(Controller):
         w = (g.a0 + g.a1 * float(v @ v) + self.sigma * np.linalg.norm(tau0 - eta)) / (
             1.0 - self.sigma
         )  # eq 44
-        direction = unit_direction(S) if g.switching == "unit" else psi(self._rho_w, S)
+        # b(S) of eq 43, or psi of eq 67 as tanh (NOTES 7; rho_w checked positive already)
+        direction = unit_direction(S) if g.switching == "unit" else np.tanh(0.5 * self._rho_w * S)
         tau1 = -direction * w  # eq 42 (unit) or eq 66 (tanh)
         self._S = S
         return -eta + tau0 + tau1  # eq 40
