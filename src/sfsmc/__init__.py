@@ -14,11 +14,13 @@ from .bounds import (
 )
 from .exceptions import SfsmcError
 from .gains import SFSMCGains
+from .metrics import Metrics, compute_metrics
 from .report import BoundReport, bound
 from .robot import Robot, load_robot
 from .robots import resolve_robot
 from .scenario import Scenario, load_scenario
 from .settling import SettlingBounds, settling_bounds
+from .simulate import SimulationResult, simulate
 from .uncertainty import Uncertainty
 
 __version__ = "0.1.0"
@@ -26,18 +28,22 @@ __version__ = "0.1.0"
 __all__ = [
     "BoundReport",
     "InertiaBounds",
+    "Metrics",
     "Robot",
     "SFSMCGains",
     "Scenario",
     "SettlingBounds",
     "SfsmcError",
+    "SimulationResult",
     "Uncertainty",
     "UncertaintyBounds",
     "bound",
+    "compute_metrics",
     "estimate_inertia_bounds",
     "estimate_uncertainty_bounds",
     "load_robot",
     "load_scenario",
     "resolve_robot",
     "settling_bounds",
+    "simulate",
 ]
