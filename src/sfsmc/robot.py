@@ -76,8 +76,10 @@ class Robot:
         joints: Sequence[JointInfo],
         locked: Sequence[str],
         uncertainty: Uncertainty,
+        urdf_xml: str = "",
     ) -> None:
         self.source = source
+        self.urdf_xml = urdf_xml  # the checked URDF text the true model was built from
         self.name = source.name
         self.model = model
         self.data = model.createData()
@@ -85,6 +87,7 @@ class Robot:
         self.nominal_data = nominal_model.createData()
         self.joints = tuple(joints)
         self.locked_joints = tuple(n.removesuffix("__locked") for n in locked)
+        self._locked_internal = tuple(locked)
         self.uncertainty = uncertainty
         self.nv = model.nv
         self.nq = model.nq
@@ -185,6 +188,25 @@ class Robot:
         model, data = self._pick(nominal)
         return pin.aba(model, data, self.configuration(q), np.asarray(v), np.asarray(tau)).copy()
 
+    def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
+        """The true kinematic model with its URDF visual geometry, joints locked as here.
+
+        Mesh ``package://`` paths resolve against :attr:`RobotSource.package_dirs`. The
+        returned model has the same joints, in the same order, as :attr:`model`.
+        """
+        full = pin.buildModelFromXML(self.urdf_xml)
+        dirs = [str(p) for p in self.source.package_dirs]
+        with _captured_stderr():
+            geometry = pin.buildGeomFromUrdfString(
+                full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
+            )
+        if not self._locked_internal:
+            return full, geometry
+        reference = _lock_reference(full)
+        ids = [full.getJointId(n) for n in self._locked_internal]
+        model, geometry = pin.buildReducedModel(full, geometry, ids, reference)
+        return model, geometry
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, joints={list(self.joint_names)})"
 
@@ -241,7 +263,7 @@ def load_robot(
 
     nominal_model = _nominal_model(checked, source, srdf_text, uncertainty, locked, model)
     nominal_model.gravity.linear = gravity_vector
-    return Robot(source, model, nominal_model, joints, locked, uncertainty)
+    return Robot(source, model, nominal_model, joints, locked, uncertainty, checked.xml)
 
 
 def _gravity(gravity: Sequence[float] | None, source: RobotSource) -> np.ndarray:
@@ -352,14 +374,20 @@ def _locked_model(full: pin.Model, locked: list[str]) -> pin.Model:
     """The model with ``locked`` joints welded at their neutral position clipped into limits."""
     if not locked:
         return full.copy()
-    reference = pin.neutral(full)
-    bounded = [j for j in full.joints[1:] if j.nq == j.nv]
-    for joint in bounded:
-        span = slice(joint.idx_q, joint.idx_q + joint.nq)
-        reference[span] = np.clip(
-            reference[span], full.lowerPositionLimit[span], full.upperPositionLimit[span]
-        )
+    reference = _lock_reference(full)
     return pin.buildReducedModel(full, [full.getJointId(n) for n in locked], reference)
+
+
+def _lock_reference(full: pin.Model) -> np.ndarray:
+    """Where locked joints are welded: the neutral configuration clipped into the limits."""
+    reference = pin.neutral(full)
+    for joint in full.joints[1:]:
+        if joint.nq == joint.nv:
+            span = slice(joint.idx_q, joint.idx_q + joint.nq)
+            reference[span] = np.clip(
+                reference[span], full.lowerPositionLimit[span], full.upperPositionLimit[span]
+            )
+    return reference
 
 
 def _reduce(
