@@ -85,6 +85,22 @@ def _build_parser() -> argparse.ArgumentParser:
     track.add_argument("--no-progress", action="store_true", help="no progress bar")
     track.set_defaults(run=_run_track)
 
+    compare = verbs.add_parser(
+        "compare",
+        help="several controllers on the same case, side by side (Tables 2, 4, 5; Figs 1, 2)",
+        description="Run every controller a scenario lists on the same plant, reference, "
+        "disturbance and initial state; print the paper's table layout with the published "
+        "numbers beside ours and write summary.json and overlay figures.",
+    )
+    compare.add_argument(
+        "scenario", help="a comparison scenario (TOML path or bundled name like sip_table4)"
+    )
+    compare.add_argument("--out", help="directory to create (default runs/<name>-<time>)")
+    compare.add_argument("--duration", type=float, help="simulated time [s]")
+    compare.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    compare.add_argument("--no-progress", action="store_true", help="no progress bar")
+    compare.set_defaults(run=_run_compare)
+
     robots = verbs.add_parser("robots", help="list the robots known by name")
     robots.add_argument("--json", action="store_true", help="print one JSON object")
     robots.set_defaults(run=_run_robots)
@@ -244,6 +260,38 @@ def _track_table(plan, outcomes) -> str:
         "(NOTES item 6); inside the ball convergence is asymptotic."
     )
     return "\n".join(lines)
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from .analyses import run_analysis
+    from .compare import compare_summary, compare_table, plan_compare, run_compare, write_compare
+    from .exceptions import ScenarioError
+    from .scenario import load_scenario
+    from .serialize import jsonable
+    from .simulate import check_settings
+    from .track import default_run_directory
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else default_run_directory(scenario.name)
+    if out.exists():
+        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+    if scenario.analysis:
+        table, payload = run_analysis(scenario, out)
+    else:
+        plan = plan_compare(scenario)
+        if args.duration is not None:
+            plan.simulation["duration"] = args.duration
+        sim = plan.simulation
+        check_settings(sim["dt"], sim["substeps"], sim["duration"])
+        outcomes = run_compare(plan, progress=None if args.no_progress else _progress_bar)
+        write_compare(plan, outcomes, out)
+        table, payload = compare_table(plan, outcomes), compare_summary(plan, outcomes)
+    if args.json:
+        print(json.dumps(jsonable({**payload, "out": str(out)}), indent=2))
+    else:
+        print(table)
+        print(f"wrote {out}/")
+    return 0
 
 
 def _run_robots(args: argparse.Namespace) -> int:

@@ -42,7 +42,7 @@ FloatArray = NDArray[np.float64] | np.float64
 _INV_E = math.exp(-1.0)
 
 
-def sig(x: ArrayLike, r: float) -> FloatArray:
+def sig(x: ArrayLike, r: ArrayLike) -> FloatArray:
     """Signed power ``sig^r(x) = |x|^r sign(x)`` (eq. 8), element-wise.
 
     Applied to a vector this is ``Sig^r`` (eq. 6). For any ``r >= 0`` the result is exactly 0 at
@@ -51,7 +51,7 @@ def sig(x: ArrayLike, r: float) -> FloatArray:
     Raises:
         GainError: if ``r < 0`` (``sig^r`` would be infinite at 0).
     """
-    if not r >= 0:
+    if not np.all(np.asarray(r) >= 0):  # r may be one power per element (Sig^Gamma, eq 75)
         raise GainError(f"r = {r} breaks r >= 0 (sig^r of eq. 8 is infinite at 0 otherwise)")
     x = np.asarray(x, dtype=float)
     # |0|^r = 0 for r > 0 and 1 for r = 0; either way sign(0) = 0 makes the product 0.

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
+from .plants import Plant
 from .robot import Robot
 from .simulate import SimulationResult
 
@@ -90,8 +91,11 @@ def settling_time(t: np.ndarray, inside: np.ndarray) -> float:
     return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
 
 
-def inverse_dynamics_torque(robot: Robot, result: SimulationResult) -> np.ndarray:
+def inverse_dynamics_torque(robot: Robot | Plant, result: SimulationResult) -> np.ndarray:
     """tau_ID(t_k) = M q_dd_d + C q_d_d + g along the reference, true plant [N m]."""
+    if not isinstance(robot, Robot):
+        rows = zip(result.q_d, result.v_d, result.a_d, strict=True)
+        return np.array([robot.inverse_dynamics(q, v, a) for q, v, a in rows])
     configs = robot.configuration(result.q_d)
     return np.array(
         [
@@ -103,7 +107,7 @@ def inverse_dynamics_torque(robot: Robot, result: SimulationResult) -> np.ndarra
 
 def compute_metrics(
     result: SimulationResult,
-    robot: Robot,
+    robot: Robot | Plant,
     *,
     start: float = 2.0,
     delta: float = 0.3,

@@ -28,6 +28,9 @@ Layout (every key optional but ``robot``)::
     [bounds]        samples = 4096
     [paper]         published numbers to print beside ours (iae, eci, ...)
     [[variants]]    label = "case 2", initial_state = {q = [...]}, gains = {beta = 1.5}
+    plant = "sip"   a closed-form plant instead of a robot (sfsmc compare)
+    [[controllers]] kind = "ftsmc", label = "FTSMC", gains = {...}   (sfsmc compare)
+    analysis = "sliding_phase" | "switching_functions"   Figures 2 and 1 (sfsmc compare)
 """
 
 from __future__ import annotations
@@ -61,6 +64,9 @@ _TOP_LEVEL = {
     "bounds": dict,
     "paper": dict,
     "variants": list,
+    "plant": str,
+    "controllers": list,
+    "analysis": str,
 }
 
 _BOUNDS_KEYS = ("samples", "seed", "refine")
@@ -90,6 +96,9 @@ class Scenario:
     bounds: dict[str, Any] = field(default_factory=dict)
     paper: dict[str, Any] = field(default_factory=dict)
     variants: list[dict[str, Any]] = field(default_factory=list)
+    plant: str = ""
+    controllers: list[dict[str, Any]] = field(default_factory=list)
+    analysis: str = ""
 
     @property
     def base_dir(self) -> Path:
@@ -170,11 +179,11 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         if expected is not int and not isinstance(value, expected):
             kind = {str: "a string", list: "a list", dict: "a table"}[expected]
             raise ScenarioError(f"{where}: {key} must be {kind}")
-    if "robot" not in spec:
+    if not {"robot", "plant", "analysis"} & set(spec):
         raise ScenarioError(f"{where}: the scenario has no 'robot' key")
     base = path.parent if path is not None else Path.cwd()
-    robot = spec["robot"]
-    if (base / robot).exists():  # a path relative to the scenario file
+    robot = spec.get("robot", "")
+    if robot and (base / robot).exists():  # a path relative to the scenario file
         robot = str((base / robot).resolve())
     bounds = spec.get("bounds", {})
     unknown = sorted(set(bounds) - set(_BOUNDS_KEYS))
@@ -209,15 +218,18 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         metrics=spec.get("metrics", {}),
         bounds=bounds,
         paper=spec.get("paper", {}),
-        variants=_variants(spec.get("variants", []), where),
+        variants=_tables(spec.get("variants", []), where, "variants"),
+        plant=spec.get("plant", ""),
+        controllers=_tables(spec.get("controllers", []), where, "controllers"),
+        analysis=spec.get("analysis", ""),
     )
 
 
-def _variants(variants: list[Any], where: str) -> list[dict[str, Any]]:
-    for i, variant in enumerate(variants):
-        if not isinstance(variant, dict):
-            raise ScenarioError(f"{where}: variants[{i}] must be a table ([[variants]])")
-    return variants
+def _tables(items: list[Any], where: str, key: str) -> list[dict[str, Any]]:
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ScenarioError(f"{where}: {key}[{i}] must be a table ([[{key}]])")
+    return items
 
 
 def load_gains(path: str | Path) -> SFSMCGains:

@@ -21,6 +21,7 @@ import pinocchio as pin
 from .controllers.controller import Controller
 from .disturbances import Disturbance
 from .exceptions import ScenarioError, SimulationError
+from .plants import Plant
 from .robot import Robot
 from .trajectories import Reference
 
@@ -137,7 +138,7 @@ def check_settings(dt: float, substeps: int, duration: float) -> int:
 
 
 def simulate(
-    robot: Robot,
+    robot: Robot | Plant,
     controller: Controller,
     reference: Reference,
     disturbance: Disturbance,
@@ -153,7 +154,7 @@ def simulate(
     """Run the closed loop for ``duration`` seconds.
 
     Args:
-        robot: Its true model is the plant.
+        robot: Its true model is the plant (or any :class:`sfsmc.plants.Plant`).
         controller: Called once per sample as ``controller(t, q, v, (q_d, v_d, a_d))``.
         reference: The desired trajectory.
         disturbance: The external torque d(t) of eq 1 [N m].
@@ -187,7 +188,6 @@ def simulate(
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding, ds = np.full((steps + 1, n), np.nan), np.empty((steps + 1, n))
-    model, data, configuration = robot.model, robot.data, robot.configuration
     h = dt / substeps
     # d(t) is a function of time alone: evaluate it once, vectorised, on every time an RK4
     # stage needs (each half substep), instead of 4 * substeps calls a sample.
@@ -195,8 +195,13 @@ def simulate(
     d_grid = np.asarray(disturbance(np.arange(steps * half_steps + 1) * (h / 2)), dtype=float)
     d_grid = d_grid.reshape(steps * half_steps + 1, n)
 
-    def acceleration(position: np.ndarray, velocity: np.ndarray, torque: np.ndarray):
-        return pin.aba(model, data, configuration(position), velocity, torque)
+    if isinstance(robot, Robot):  # the hot path: ABA straight on the true model
+        model, data, configuration = robot.model, robot.data, robot.configuration
+
+        def acceleration(position: np.ndarray, velocity: np.ndarray, torque: np.ndarray):
+            return pin.aba(model, data, configuration(position), velocity, torque)
+    else:
+        acceleration = robot.forward_dynamics
 
     controller.reset()
     for k in range(steps + 1):
@@ -270,7 +275,7 @@ def _state_vector(name: str, value: Any, n: int) -> np.ndarray:
     return vector
 
 
-def _check_divergence(robot: Robot, time: float, q: np.ndarray, v: np.ndarray) -> None:
+def _check_divergence(robot: Robot | Plant, time: float, q: np.ndarray, v: np.ndarray) -> None:
     finite = np.isfinite(q) & np.isfinite(v)
     fast = np.abs(np.where(finite, v, 0.0)) > DIVERGENCE_VELOCITY
     if finite.all() and not fast.any():

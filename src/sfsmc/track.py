@@ -199,6 +199,10 @@ def plan_for_robot(robot: str | Path | Robot, *, seed: int = 0, samples: int = 4
 def plan_from_scenario(scenario: Scenario, robot: Robot | None = None) -> TrackPlan:
     """Resolve and validate every section ``track`` reads from a scenario."""
     where = str(scenario.path or scenario.name)
+    if scenario.plant or scenario.analysis or scenario.controllers:
+        raise ScenarioError(
+            f"{where}: a comparison or analysis scenario; run it with `sfsmc compare`"
+        )
     loaded = robot or scenario.load_robot()
     n = loaded.nv
     controller = _settings(scenario.controller, CONTROLLER_KEYS, f"{where}: controller")

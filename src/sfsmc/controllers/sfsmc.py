@@ -20,7 +20,8 @@ Departures from the printed text, each a documented default:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,7 @@ from ..functions import D_diag, f, f_and_h, sig, switching_constants, unit_direc
 from ..gains import SFSMCGains
 from ..robot import Robot
 from ..settling import SettlingBounds, settling_bounds
-from .controller import Controller, ReferenceSample, register
+from .controller import Controller, DesignContext, ReferenceSample, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")
 
@@ -143,6 +144,31 @@ class SFSMC(Controller):
         self._model, self._data = robot.nominal_model, robot.nominal_data
         self._zero = np.zeros(n)
         self.reset()
+
+    GAINS: Mapping[str, Any] = {
+        **{f.name: f.default for f in fields(SFSMCGains)},
+        "form": "auto",
+        "paper_literal": False,
+    }
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any], context: DesignContext) -> SFSMC:
+        """SFSMC designed by :func:`design` for the context's plant; ``form`` and
+        ``paper_literal`` sit beside the Table 1 gains in the table."""
+        gains = check_gains(cls, spec)
+        form, literal = gains.pop("form"), gains.pop("paper_literal")
+        table = {k: v for k, v in spec.items() if k not in ("form", "paper_literal")}
+        controller, _ = design(
+            context.plant,
+            SFSMCGains.from_mapping(table, where="sfsmc gains"),
+            form=form,
+            disturbance_bound=context.disturbance_bound,
+            samples=context.samples,
+            seed=context.seed,
+            paper_literal=literal,
+            dt=context.dt,
+        )
+        return controller
 
     def reset(self) -> None:
         self._S = np.zeros(self.robot.nv)
