@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -28,6 +25,7 @@ from scipy import integrate
 
 from .exceptions import ScenarioError
 from .functions import f, h, sig, switching_constants
+from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
 
@@ -71,24 +69,13 @@ def run_analysis(scenario: Scenario, out: Path) -> tuple[str, dict[str, Any]]:
             f"{scenario.path}: unknown analysis '{scenario.analysis}' (accepted: "
             f"{', '.join(ANALYSES)})"
         )
-    if out.exists():
-        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with staged_directory(out) as staging:
         if scenario.analysis == "switching_functions":
             table, summary = _switching_functions(scenario, staging)
         else:
             table, summary = _sliding_phase(scenario, staging)
         (staging / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
         (staging / "table.txt").write_text(table + "\n")
-        umask = os.umask(0)
-        os.umask(umask)
-        staging.chmod(0o777 & ~umask)
-        os.replace(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return table, summary
 
 

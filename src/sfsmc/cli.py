@@ -153,10 +153,10 @@ def _run_bound(args: argparse.Namespace) -> int:
 
 
 def _run_track(args: argparse.Namespace) -> int:
+    from .rundir import default_run_directory, refuse_existing
     from .scenario import find_scenario, load_scenario
     from .serialize import jsonable
     from .track import (
-        default_run_directory,
         plan_for_robot,
         plan_from_scenario,
         run_plan,
@@ -172,10 +172,7 @@ def _run_track(args: argparse.Namespace) -> int:
         plan = plan_for_robot(args.target)
     _apply_overrides(plan, args)
     out = Path(args.out) if args.out else default_run_directory(plan.name)
-    if out.exists():  # checked before minutes of simulation, and again when writing
-        from .exceptions import ScenarioError
-
-        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+    refuse_existing(out)  # before minutes of simulation, and again when writing
     outcomes = run_plan(plan, progress=None if args.no_progress else _progress_bar)
     write_run(plan, outcomes, out)
     if args.json:
@@ -265,16 +262,14 @@ def _track_table(plan, outcomes) -> str:
 def _run_compare(args: argparse.Namespace) -> int:
     from .analyses import run_analysis
     from .compare import compare_summary, compare_table, plan_compare, run_compare, write_compare
-    from .exceptions import ScenarioError
+    from .rundir import default_run_directory, refuse_existing
     from .scenario import load_scenario
     from .serialize import jsonable
     from .simulate import check_settings
-    from .track import default_run_directory
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
-    if out.exists():
-        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+    refuse_existing(out)
     if scenario.analysis:
         table, payload = run_analysis(scenario, out)
     else:

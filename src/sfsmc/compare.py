@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +23,7 @@ from .exceptions import ScenarioError
 from .metrics import Metrics, compute_metrics
 from .plants import PLANTS
 from .report import resolve_disturbance
+from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
 from .simulate import SimulationResult, simulate
@@ -256,14 +254,7 @@ def write_compare(plan: ComparePlan, outcomes: list[CompareOutcome], out: Path) 
     """summary.json, table.txt and overlay figures (Figs. 4-6, 10-12), written atomically."""
     from .plots import plot_overlay
 
-    if out.exists():
-        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    staging.chmod(0o777 & ~umask)
-    try:
+    with staged_directory(out) as staging:
         results = {o.entry.label: o.result for o in outcomes}
         zoom = plan.metrics["start"]
         plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
@@ -274,8 +265,4 @@ def write_compare(plan: ComparePlan, outcomes: list[CompareOutcome], out: Path) 
         (staging / "table.txt").write_text(compare_table(plan, outcomes) + "\n")
         payload = jsonable(compare_summary(plan, outcomes))
         (staging / "summary.json").write_text(json.dumps(payload, indent=2))
-        os.replace(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return out

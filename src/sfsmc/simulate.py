@@ -25,6 +25,9 @@ from .plants import Plant
 from .robot import Robot
 from .trajectories import Reference
 
+#: The per-sample arrays of a :class:`SimulationResult`, in trajectory.npz order.
+ARRAY_FIELDS = ("t", "q", "v", "q_d", "v_d", "a_d", "tau", "tau_commanded", "e", "S", "disturbance")
+
 #: A joint velocity above this is divergence [rad/s or m/s].
 DIVERGENCE_VELOCITY = 1e4
 
@@ -66,20 +69,8 @@ class SimulationResult:
         return np.any(self.tau != self.tau_commanded, axis=1)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        names = (
-            "t",
-            "q",
-            "v",
-            "q_d",
-            "v_d",
-            "a_d",
-            "tau",
-            "tau_commanded",
-            "e",
-            "S",
-            "disturbance",
-        )
-        return {name: getattr(self, name) for name in names}
+        """The per-sample arrays by name (what trajectory.npz holds)."""
+        return {name: getattr(self, name) for name in ARRAY_FIELDS}
 
     def save(self, path: str | Path) -> Path:
         """Write ``trajectory.npz`` (all arrays plus joint names, dt, substeps) to ``path``."""
@@ -99,22 +90,7 @@ class SimulationResult:
         with np.load(path) as data:
             arrays = {k: data[k] for k in data.files}
         return cls(
-            **{
-                k: arrays[k]
-                for k in (
-                    "t",
-                    "q",
-                    "v",
-                    "q_d",
-                    "v_d",
-                    "a_d",
-                    "tau",
-                    "tau_commanded",
-                    "e",
-                    "S",
-                    "disturbance",
-                )
-            },
+            **{name: arrays[name] for name in ARRAY_FIELDS},
             joint_names=tuple(str(x) for x in arrays["joint_names"]),
             dt=float(arrays["dt"]),
             substeps=int(arrays["substeps"]),

@@ -16,10 +16,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import math
-import os
 import platform
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +31,7 @@ from .gains import SFSMCGains
 from .metrics import Metrics, compute_metrics
 from .report import resolve_disturbance
 from .robot import Robot, load_robot
+from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
 from .simulate import SimulationResult, simulate
@@ -377,31 +375,13 @@ def summary(plan: TrackPlan, outcomes: list[CaseResult]) -> dict[str, Any]:
     }
 
 
-def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
-    """``runs/<name>-<timestamp>``, with a numeric suffix if that exists already."""
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    candidate = root / f"{name}-{stamp}"
-    suffix = 1
-    while candidate.exists():
-        candidate = root / f"{name}-{stamp}-{suffix}"
-        suffix += 1
-    return candidate
-
-
 def write_run(plan: TrackPlan, outcomes: list[CaseResult], out: Path) -> Path:
     """Write the run directory ``out`` atomically; an existing ``out`` is never touched."""
     import json
 
     from .plots import plot_overlay, write_run_plots
 
-    if out.exists():
-        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run is an ordinary folder
-    try:
+    with staged_directory(out) as staging:
         several = len(outcomes) > 1
         for o in outcomes:
             folder = staging / o.case.label if several else staging
@@ -422,8 +402,4 @@ def write_run(plan: TrackPlan, outcomes: list[CaseResult], out: Path) -> Path:
             plot_overlay(results, staging / "torques.png", signal="tau")
         payload = jsonable(summary(plan, outcomes))
         (staging / "summary.json").write_text(json.dumps(payload, indent=2))
-        os.replace(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return out

@@ -17,12 +17,12 @@ import numpy as np
 
 from ..exceptions import GainError
 from ..functions import sig
-from .controller import Controller, ReferenceSample, positive, register
-from .sfsmc_siso import drift_and_gain
+from .controller import ReferenceSample, positive, register
+from .sfsmc_siso import SisoController, drift_and_gain
 
 
 @register("ffsmc")
-class FFSMC(Controller):
+class FFSMC(SisoController):
     """Fast fixed-time SMC of eqs 96-98."""
 
     GAINS: Mapping[str, Any] = {
@@ -45,13 +45,7 @@ class FFSMC(Controller):
         self.plant = plant
         self.k1, self.k2, self.a1, self.a2, self.a, self.c = k1, k2, a1, a2, a, c
         self.gamma1, self.gamma2, self.k, self.rho = gamma1, gamma2, k, rho
-        self._S = np.zeros(1)
-
-    def reset(self) -> None:
-        self._S = np.zeros(1)
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        return {"S": self._S}
+        self.reset()
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample):
         q_d, v_d, a_d = reference

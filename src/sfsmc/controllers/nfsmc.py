@@ -26,12 +26,12 @@ import numpy as np
 
 from ..exceptions import GainError
 from ..functions import sig
-from .controller import Controller, ReferenceSample, positive, register
-from .sfsmc_siso import drift_and_gain
+from .controller import ReferenceSample, positive, register
+from .sfsmc_siso import SisoController, drift_and_gain
 
 
 @register("nfsmc")
-class NFSMC(Controller):
+class NFSMC(SisoController):
     """Non-singular fixed-time SMC of eqs 99-102 (re-derived law, see the module docstring)."""
 
     GAINS: Mapping[str, Any] = {
@@ -65,13 +65,7 @@ class NFSMC(Controller):
         self.power = q1 / p1  # q1/p1 in (1, 2)
         self.excess = m1 / n1 - p1 / q1  # rho' > 1
         self.fast, self.slow = m2 / n2, p2 / q2
-        self._S = np.zeros(1)
-
-    def reset(self) -> None:
-        self._S = np.zeros(1)
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        return {"S": self._S}
+        self.reset()
 
     def _mu_term(self, e2: np.ndarray) -> np.ndarray:
         """mu(e2) |e2|^(1 - q1/p1) of eq 102, finite at e2 = 0."""

@@ -29,8 +29,20 @@ def drift_and_gain(plant, q: np.ndarray, v: np.ndarray) -> tuple[float, float]:
     return plant.f_b(float(q[0]), float(v[0]))
 
 
+class SisoController(Controller):
+    """Base of the single-input laws: the plant with a closed-form f, b, and the recorded S."""
+
+    plant: Any
+
+    def reset(self) -> None:
+        self._S = np.zeros(1)
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        return {"S": self._S}
+
+
 @register("sfsmc_siso")
-class SFSMCSiso(Controller):
+class SFSMCSiso(SisoController):
     """SFSMC for the SIP (eqs 94-95), Table 3's gains by default."""
 
     GAINS: Mapping[str, Any] = {
@@ -53,13 +65,7 @@ class SFSMCSiso(Controller):
         self.constants = switching_constants(delta, r=r)
         self.beta, self.c1, self.c2, self.a3, self.c3 = beta, c1, c2, a3, c3
         self.gamma1, self.gamma2, self.k, self.rho = gamma1, gamma2, k, rho
-        self._S = np.zeros(1)
-
-    def reset(self) -> None:
-        self._S = np.zeros(1)
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        return {"S": self._S}
+        self.reset()
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample):
         q_d, v_d, a_d = reference
