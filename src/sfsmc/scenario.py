@@ -108,6 +108,11 @@ class Scenario:
         """The scenario's robot, with its gravity, locks and uncertainty applied."""
         from .robot import load_robot
 
+        if not self.robot:
+            raise ScenarioError(
+                f"{self.path or self.name}: names no robot (a plant or analysis scenario is "
+                "for `sfsmc compare`)"
+            )
         return load_robot(
             self.robot,
             srdf=self.srdf,
