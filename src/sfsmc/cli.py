@@ -83,7 +83,24 @@ def _build_parser() -> argparse.ArgumentParser:
     track.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
     track.add_argument("--json", action="store_true", help="print summary.json on stdout")
     track.add_argument("--no-progress", action="store_true", help="no progress bar")
+    track.add_argument("--view", action="store_true", help="show the motion live in Meshcat")
+    track.add_argument("--html", metavar="FILE", help="also write the run as one offline HTML file")
     track.set_defaults(run=_run_track)
+
+    view = verbs.add_parser(
+        "view",
+        help="play a run in Meshcat in the browser, or write it as one offline HTML file",
+        description="Serve a run directory on 127.0.0.1 and play it (Ctrl-C stops), or with "
+        "--html write one self-contained HTML file that plays with no server and no network.",
+    )
+    view.add_argument("run_dir", help="a run directory written by sfsmc track or compare")
+    view.add_argument("--html", metavar="FILE", help="write this HTML file instead of serving")
+    view.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
+    view.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    view.add_argument("--case", help="which case of a run with variants (default the first)")
+    view.add_argument("--open", action="store_true", help="open the page in the default browser")
+    view.add_argument("--hold", type=float, help="serve for this many seconds (default: Ctrl-C)")
+    view.set_defaults(run=_run_view)
 
     compare = verbs.add_parser(
         "compare",
@@ -99,7 +116,14 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--duration", type=float, help="simulated time [s]")
     compare.add_argument("--json", action="store_true", help="print summary.json on stdout")
     compare.add_argument("--no-progress", action="store_true", help="no progress bar")
+    compare.add_argument(
+        "--html", metavar="FILE", help="also write the first controller's run as offline HTML"
+    )
     compare.set_defaults(run=_run_compare)
+
+    from .campaign import add_certify_parser
+
+    add_certify_parser(verbs)
 
     robots = verbs.add_parser("robots", help="list the robots known by name")
     robots.add_argument("--json", action="store_true", help="print one JSON object")
@@ -173,8 +197,28 @@ def _run_track(args: argparse.Namespace) -> int:
     _apply_overrides(plan, args)
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     refuse_existing(out)  # before minutes of simulation, and again when writing
-    outcomes = run_plan(plan, progress=None if args.no_progress else _progress_bar)
+    if args.html:
+        refuse_existing(Path(args.html))  # before minutes of simulation
+    viewer = None
+    if args.view:
+        from .viz import LiveViewer
+
+        viewer = LiveViewer(plan.robot)
+        print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
+    try:
+        outcomes = run_plan(
+            plan,
+            progress=None if args.no_progress else _progress_bar,
+            wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
+        )
+    finally:
+        if viewer is not None:
+            viewer.close()
     write_run(plan, outcomes, out)
+    if args.html:
+        from .viz import export_html
+
+        export_html(out, Path(args.html))
     if args.json:
         print(json.dumps(jsonable({**summary(plan, outcomes), "out": str(out)}), indent=2))
     else:
@@ -262,6 +306,7 @@ def _track_table(plan, outcomes) -> str:
 def _run_compare(args: argparse.Namespace) -> int:
     from .analyses import run_analysis
     from .compare import compare_summary, compare_table, plan_compare, run_compare, write_compare
+    from .exceptions import ScenarioError
     from .rundir import default_run_directory, refuse_existing
     from .scenario import load_scenario
     from .serialize import jsonable
@@ -270,6 +315,10 @@ def _run_compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
     refuse_existing(out)
+    if args.html:
+        if scenario.analysis or scenario.plant:
+            raise ScenarioError(f"--html: {scenario.name} has no robot motion to draw")
+        refuse_existing(Path(args.html))
     if scenario.analysis:
         table, payload = run_analysis(scenario, out)
     else:
@@ -281,11 +330,40 @@ def _run_compare(args: argparse.Namespace) -> int:
         outcomes = run_compare(plan, progress=None if args.no_progress else _progress_bar)
         write_compare(plan, outcomes, out)
         table, payload = compare_table(plan, outcomes), compare_summary(plan, outcomes)
+        if args.html:
+            from .viz import export_html
+
+            export_html(out, Path(args.html))
     if args.json:
         print(json.dumps(jsonable({**payload, "out": str(out)}), indent=2))
     else:
         print(table)
         print(f"wrote {out}/")
+    return 0
+
+
+def _run_view(args: argparse.Namespace) -> int:
+    from .viz import export_html, view_run
+
+    for name in ("speed", "fps"):
+        if not getattr(args, name) > 0:
+            from .exceptions import ScenarioError
+
+            raise ScenarioError(f"--{name} = {getattr(args, name)} must be > 0")
+    if args.html:
+        path = export_html(
+            Path(args.run_dir), Path(args.html), fps=args.fps, speed=args.speed, case=args.case
+        )
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+        return 0
+    view_run(
+        Path(args.run_dir),
+        speed=args.speed,
+        fps=args.fps,
+        open_browser=args.open,
+        hold=args.hold,
+        case=args.case,
+    )
     return 0
 
 

@@ -23,6 +23,7 @@ from .exceptions import ScenarioError
 from .metrics import Metrics, compute_metrics
 from .plants import PLANTS
 from .report import resolve_disturbance
+from .robot import Robot
 from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
@@ -60,6 +61,7 @@ class ComparePlan:
     samples: int
     paper: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    path: Path | None = None
 
 
 @dataclass
@@ -130,6 +132,7 @@ def plan_compare(scenario: Scenario) -> ComparePlan:
         samples=int(scenario.bounds.get("samples", 4096)),
         paper=scenario.paper,
         description=scenario.description,
+        path=scenario.path.resolve() if scenario.path else None,
     )
 
 
@@ -227,10 +230,16 @@ def compare_table(plan: ComparePlan, outcomes: list[CompareOutcome]) -> str:
 
 
 def compare_summary(plan: ComparePlan, outcomes: list[CompareOutcome]) -> dict[str, Any]:
+    robot = plan.plant if isinstance(plan.plant, Robot) else None
     return {
         "name": plan.name,
         "description": plan.description,
         "plant": getattr(plan.plant, "name", repr(plan.plant)),
+        "robot": robot.name if robot else None,
+        "scenario": {
+            "scenario": str(plan.path) if plan.path else None,
+            "urdf": str(robot.source.urdf) if robot else None,
+        },
         "joints": list(plan.plant.joint_names),
         "seed": plan.seed,
         "initial_state": {"q": plan.q0.tolist(), "v": plan.v0.tolist()},

@@ -41,3 +41,12 @@ class BoundsError(SfsmcError, ValueError):
 
 class SimulationError(SfsmcError, RuntimeError):
     """A closed-loop run that diverged or produced non-finite values."""
+
+
+class CampaignError(SfsmcError, RuntimeError):
+    """A campaign that cannot run: an unreachable scheduler, a chunk that keeps failing, a
+    mismatched ``--resume``."""
+
+
+class ViewerError(SfsmcError, RuntimeError):
+    """The viewer's server could not be started or did not answer in time."""

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .controllers.controller import Controller
 from .controllers.sfsmc import SFSMCDesign, design
 from .disturbances import Disturbance
 from .exceptions import ScenarioError
@@ -273,10 +274,12 @@ def _gain_fields(gains: SFSMCGains) -> dict[str, Any]:
 def run_plan(
     plan: TrackPlan,
     progress: Callable[[str, int], Callable[[int], None] | None] | None = None,
+    wrap: Callable[[Controller], Controller] | None = None,
 ) -> list[CaseResult]:
     """Design SFSMC and simulate every case of ``plan``.
 
-    ``progress(label, total_samples)`` may return a callback fed the samples done.
+    ``progress(label, total_samples)`` may return a callback fed the samples done; ``wrap``
+    may wrap each controller (the live viewer taps the joint positions this way).
     """
     sim, met = plan.simulation, plan.metrics
     outcomes = []
@@ -291,6 +294,8 @@ def run_plan(
             paper_literal=plan.controller["paper_literal"],
             dt=sim["dt"],
         )
+        if wrap is not None:
+            controller = wrap(controller)
         steps = round(sim["duration"] / sim["dt"])
         callback = progress(case.label, steps) if progress is not None else None
         result = simulate(
