@@ -1,0 +1,285 @@
+""":func:`certify`: design once, sample, run the chunks on an executor, store and report."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import ScenarioError
+from ..settling import SettlingBounds
+from .chunks import DEFAULT_CHUNK_SIZE, CampaignContext, Chunk, make_chunks, run_chunk
+from .executors import (
+    CONNECT_TIMEOUT,
+    MAX_RETRIES,
+    LocalPool,
+    _run_dask,
+    _run_futures,
+    connect_dask,
+    parse_executor,
+)
+from .report import CertifyReport, _summary, plot_histogram
+from .sampling import (
+    DEFAULT_MASS_RANGE,
+    DEFAULT_VELOCITY_RANGE,
+    _mass_range,
+    _velocity_range,
+    sample_initial_states,
+    sample_mass_factors,
+)
+from .storage import _assemble, _chunk_path, _prepare, _read_chunk, _write_chunk
+from .worst_case import write_worst_scenario
+
+#: Margin added to the largest of the paper's and the tight T_max for the default duration [s].
+DURATION_MARGIN = 0.5
+
+
+def default_duration(settling: SettlingBounds, dt: float) -> float:
+    """Shortest whole number of seconds that covers the paper's and the tight T_max + margin."""
+    covered = max(settling.T_max, settling.T_max_tight) + DURATION_MARGIN
+    return max(float(math.ceil(covered)), dt)
+
+
+def certify(
+    target: str | Path,
+    *,
+    initial_states: int,
+    uncertainty_draws: int = 1,
+    seed: int = 0,
+    executor: Any = "local",
+    workers: int | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    duration: float | None = None,
+    velocity_range: float | Sequence[float] = DEFAULT_VELOCITY_RANGE,
+    position_range: float | None = None,
+    mass_range: Sequence[float] = DEFAULT_MASS_RANGE,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    connect_timeout: float = CONNECT_TIMEOUT,
+    retries: int = MAX_RETRIES,
+    runner: Callable[[CampaignContext, Chunk], dict] = run_chunk,
+    progress: Callable[[int, int], None] | None = None,
+) -> CertifyReport:
+    """Simulate ``initial_states`` x ``uncertainty_draws`` closed loops and certify T_max.
+
+    Args:
+        target: A robot (name, folder or URDF) or a scenario (TOML path or bundled name); its
+            base case (:mod:`sfsmc.track`) gives reference, disturbance, gains, form, settings.
+            A scenario's first case is used.
+        initial_states: N, sampled as :func:`sample_initial_states`.
+        uncertainty_draws: K true plants (:func:`sample_mass_factors`); runs = N K.
+        seed: Seeds the samples and the draws (the design uses the plan's own seed).
+        executor: ``"local"`` (worker processes), ``"dask://HOST:PORT"``, a
+            ``dask.distributed.Client`` or any :class:`concurrent.futures.Executor`.
+        workers: Local worker processes (default: the usable cores); ignored otherwise.
+        out: Campaign directory (default ``runs/<name>-certify-<time>``).
+        resume: Complete the campaign already in ``out`` (same definition), running only the
+            chunks that have no file yet.
+        duration: Simulated time per run [s]; default :func:`default_duration`.
+        velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
+        position_range: None (default): initial positions anywhere within the joint limits;
+            a number r: within q_d(0) +- r [rad], clipped into the limits.
+        mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
+        chunk_size: Runs per chunk (the unit of work, retry and resume).
+        connect_timeout: Seconds to wait for a Dask scheduler.
+        retries: Times a chunk is rerun after its worker died (or, off the local pool, failed).
+        runner: The chunk function (default :func:`run_chunk`), importable by the workers.
+        progress: Called with (chunks done, chunks in total) as chunks finish.
+
+    Raises:
+        ScenarioError: A bad count, range, executor or target (one line).
+        CampaignError: An unreachable scheduler, a chunk that keeps failing, a mismatched resume.
+    """
+    for name, value in (
+        ("initial-states", initial_states),
+        ("uncertainty-draws", uncertainty_draws),
+        ("chunk-size", chunk_size),
+    ):
+        _check_count(name, value)
+    if workers is not None:
+        _check_count("workers", workers)
+    _check_count("retries", retries, minimum=0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ScenarioError(f"--seed = {seed!r} must be an integer")
+    _mass_range(mass_range)
+    kind, handle = parse_executor(executor)
+    if resume and out is None:
+        raise ScenarioError("--resume needs --out DIR: the campaign to complete")
+    client = connect_dask(handle, connect_timeout) if kind == "dask-url" else None
+    try:
+        return _certify(
+            target,
+            initial_states=initial_states,
+            uncertainty_draws=uncertainty_draws,
+            seed=seed,
+            kind=kind,
+            handle=client if client is not None else handle,
+            workers=workers,
+            out=out,
+            resume=resume,
+            duration=duration,
+            velocity_range=velocity_range,
+            position_range=position_range,
+            mass_range=tuple(float(x) for x in mass_range),
+            chunk_size=chunk_size,
+            retries=retries,
+            runner=runner,
+            progress=progress,
+            executor_label=executor if isinstance(executor, str) else type(executor).__name__,
+        )
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
+    from ..controllers.sfsmc import design
+    from ..rundir import default_run_directory
+    from ..scenario import find_scenario, load_scenario
+    from ..simulate import check_settings
+    from ..track import plan_for_robot, plan_from_scenario
+
+    scenario_path = find_scenario(str(target))
+    if scenario_path is not None:
+        scenario_path = scenario_path.resolve()
+        plan = plan_from_scenario(load_scenario(scenario_path))
+        worker_target = str(scenario_path)
+    else:
+        plan = plan_for_robot(target)
+        worker_target = str(Path(target).resolve()) if Path(target).exists() else str(target)
+    case, sim, met = plan.cases[0], plan.simulation, plan.metrics
+    controller, sfsmc_design = design(
+        plan.robot,
+        case.gains,
+        form=plan.controller["form"],
+        disturbance_bound=plan.disturbance.bound,
+        samples=plan.samples,
+        seed=plan.seed,
+        paper_literal=plan.controller["paper_literal"],
+        dt=sim["dt"],
+    )
+    settling = sfsmc_design.settling
+    duration = options["duration"]
+    rule = "given"
+    if duration is None:
+        duration = default_duration(settling, sim["dt"])
+        rule = (
+            f"default: max(T_max paper, tight) + {DURATION_MARGIN:g} s, rounded up to whole seconds"
+        )
+    check_settings(sim["dt"], sim["substeps"], duration)
+    context = CampaignContext(
+        target=worker_target,
+        scenario=scenario_path is not None,
+        case=case.label,
+        gains=json.dumps(sfsmc_design.gains.to_dict()),
+        form=sfsmc_design.form,
+        sigma=controller.sigma,
+        m0=controller.m0,
+        paper_literal=controller.paper_literal,
+        dt=sim["dt"],
+        substeps=sim["substeps"],
+        duration=float(duration),
+        effort_limits=sim["effort_limits"],
+        delta=case.gains.delta,
+        tolerance=met["tolerance"],
+        s_tolerance=met["s_tolerance"],
+    )
+    count, draws = options["initial_states"], options["uncertainty_draws"]
+    q0, v0 = sample_initial_states(
+        plan.robot,
+        count,
+        options["seed"],
+        options["velocity_range"],
+        options["position_range"],
+        center=np.asarray(plan.reference.evaluate(0.0)[0], dtype=float),
+    )
+    factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
+    chunks = make_chunks(q0, v0, factors, options["chunk_size"])
+    digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
+    definition = {
+        "target": worker_target,
+        "initial_states": count,
+        "uncertainty_draws": draws,
+        "seed": options["seed"],
+        "velocity_range": _velocity_range(options["velocity_range"], plan.robot.nv).tolist(),
+        "position_range": options["position_range"],
+        "mass_range": list(options["mass_range"]),
+        "chunk_size": options["chunk_size"],
+        "chunks": len(chunks),
+        "context": asdict(context),
+        "samples_sha256": digest,
+    }
+    out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
+    _prepare(out, definition, options["resume"])
+    finished = {c.index for c in chunks if _read_chunk(_chunk_path(out, c.index)) is not None}
+    todo = [c for c in chunks if c.index not in finished]
+    workers = options["workers"] or len(os.sched_getaffinity(0))
+    counter = [len(finished)]
+
+    def done(chunk: Chunk, result: dict) -> None:
+        _write_chunk(out, chunk.index, result)
+        counter[0] += 1
+        if options["progress"] is not None:
+            options["progress"](counter[0], len(chunks))
+
+    start = time.perf_counter()
+    if todo:
+        runner, retries = options["runner"], options["retries"]
+        if kind == "local":
+            pool = LocalPool(min(workers, len(todo)))
+            try:
+                pool.run(runner, context, todo, done, retries)
+            finally:
+                pool.close()
+        elif kind == "futures":
+            _run_futures(handle, runner, context, todo, done, retries)
+        else:
+            _run_dask(handle, runner, context, todo, done, retries)
+    wall = time.perf_counter() - start
+    runs = _assemble(out, chunks, q0, v0, factors)
+    np.savez_compressed(out / "runs.npz", **runs)
+    throughput = {
+        "executor": executor_label,
+        "workers": workers if kind == "local" else _cluster_workers(kind, handle),
+        "chunks": len(chunks),
+        "chunk_size": options["chunk_size"],
+        "chunks_this_session": len(todo),
+        "runs_this_session": int(sum(len(c.runs) for c in todo)),
+        "wall_time": wall,
+        "runs_per_second": (sum(len(c.runs) for c in todo) / wall) if todo else None,
+        "runs_per_second_per_worker": len(runs["runs"]) / float(runs["chunk_wall_time"].sum()),
+    }
+    summary = _summary(
+        plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput
+    )
+    summary["worst_scenario"], summary["worst_replay_exact"] = write_worst_scenario(
+        out, plan, context, scenario_path, runs, summary["worst_run"]
+    )
+    summary["histogram"] = str(plot_histogram(runs, settling, context, out / "histogram.png"))
+    from ..serialize import jsonable
+
+    summary = jsonable(summary)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return CertifyReport(out=out, summary=summary, runs=runs)
+
+
+def _cluster_workers(kind: str, handle: Any) -> int | None:
+    if kind in ("dask", "dask-url"):
+        try:
+            return len(handle.scheduler_info().get("workers", {}))
+        except Exception:
+            return None
+    return getattr(handle, "_max_workers", None)
+
+
+def _check_count(name: str, value: Any, minimum: int = 1) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(f"--{name} = {value!r} must be an integer >= {minimum}")

@@ -1,0 +1,163 @@
+"""Chunks: consecutive runs on one plant draw, the worker's context and the chunk runner.
+
+The local pool spawns its workers, which import :func:`run_chunk` (and unpickle
+:class:`CampaignContext` and :class:`Chunk`) from this module by its path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Runs per chunk: one batch, one file, the unit of retry and of resume.
+DEFAULT_CHUNK_SIZE = 100
+
+#: Per-run arrays of a chunk result (and of runs.npz), besides ``runs``.
+RUN_FIELDS = (
+    "settling_time_delta",
+    "settling_time_tolerance",
+    "reaching_time",
+    "max_abs_error",
+    "final_abs_error",
+    "max_abs_torque",
+    "saturated_fraction",
+    "over_effort",
+    "diverged",
+    "diverged_at",
+    "divergence",
+)
+
+
+@dataclass(frozen=True)
+class CampaignContext:
+    """What a worker needs to rebuild the closed loop: plain values only (picklable, hashable).
+
+    The design (gains with a0, a1, K1, K2, rho_w fixed, sigma, m0, form) is made once by the
+    caller and shipped, so workers never re-estimate bounds and all run the same controller.
+    """
+
+    target: str
+    scenario: bool
+    case: str
+    gains: str  # JSON of SFSMCGains.to_dict(), every gain set
+    form: str
+    sigma: float
+    m0: float | None
+    paper_literal: bool
+    dt: float
+    substeps: int
+    duration: float
+    effort_limits: bool
+    delta: float
+    tolerance: float
+    s_tolerance: float
+    backend: str = "auto"
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Consecutive runs on one plant draw: global run indices, their initial states, the draw."""
+
+    index: int
+    draw: int
+    mass_factor: float
+    runs: np.ndarray
+    q0: np.ndarray
+    v0: np.ndarray
+
+
+def make_chunks(
+    q0: np.ndarray, v0: np.ndarray, factors: np.ndarray, chunk_size: int
+) -> list[Chunk]:
+    """Run r = draw * N + i is initial state i on plant draw ``draw``; chunks never mix draws."""
+    count, chunks = len(q0), []
+    for draw, factor in enumerate(factors):
+        for start in range(0, count, chunk_size):
+            stop = min(start + chunk_size, count)
+            chunks.append(
+                Chunk(
+                    index=len(chunks),
+                    draw=draw,
+                    mass_factor=float(factor),
+                    runs=np.arange(start, stop) + draw * count,
+                    q0=q0[start:stop],
+                    v0=v0[start:stop],
+                )
+            )
+    return chunks
+
+
+_LOOPS: dict[CampaignContext, tuple[Any, ...]] = {}
+
+
+def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
+    """(robot, reference, disturbance, controller) of ``context``, built once per process."""
+    if context not in _LOOPS:
+        from ..controllers.sfsmc import SFSMC
+        from ..gains import SFSMCGains
+        from ..scenario import load_scenario
+        from ..track import plan_for_robot, plan_from_scenario
+
+        plan = (
+            plan_from_scenario(load_scenario(context.target))
+            if context.scenario
+            else plan_for_robot(context.target)
+        )
+        gains = SFSMCGains.from_mapping(json.loads(context.gains))
+        controller = SFSMC(
+            plan.robot,
+            gains,
+            sigma=context.sigma,
+            form=context.form,
+            m0=context.m0,
+            paper_literal=context.paper_literal,
+        )
+        _LOOPS.clear()  # one campaign at a time per process
+        _LOOPS[context] = (plan.robot, plan.reference, plan.disturbance, controller, {})
+    return _LOOPS[context]
+
+
+def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
+    """Simulate one chunk as one batch; the per-run indices of :class:`BatchResult`.
+
+    Pure in its arguments: the same chunk gives the same arrays on any worker.
+    """
+    from ..batch import scale_model_masses, simulate_batch
+
+    start = time.perf_counter()
+    robot, reference, disturbance, controller, plants = closed_loop(context)
+    if chunk.mass_factor not in plants:
+        plants[chunk.mass_factor] = (
+            robot.model
+            if chunk.mass_factor == 1.0
+            else scale_model_masses(robot.model, chunk.mass_factor)
+        )
+    result = simulate_batch(
+        robot,
+        controller,
+        reference,
+        disturbance,
+        chunk.q0,
+        chunk.v0,
+        plants=plants[chunk.mass_factor],
+        dt=context.dt,
+        substeps=context.substeps,
+        duration=context.duration,
+        effort_limits=context.effort_limits,
+        delta=context.delta,
+        tolerance=context.tolerance,
+        s_tolerance=context.s_tolerance,
+        backend=context.backend,
+    )
+    out = {"runs": chunk.runs}
+    for name in RUN_FIELDS:
+        out[name] = np.asarray(getattr(result, name))
+    out["wall_time"] = np.array(time.perf_counter() - start)
+    out["worker"] = np.array(f"{socket.gethostname()}:{os.getpid()}")
+    return out

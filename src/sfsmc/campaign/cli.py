@@ -1,0 +1,112 @@
+"""The ``sfsmc certify`` verb: its argument parser and the function that runs it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .certify import certify
+from .chunks import DEFAULT_CHUNK_SIZE
+from .sampling import DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
+
+
+def add_certify_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``sfsmc certify`` on the CLI's subparsers."""
+    parser = subparsers.add_parser(
+        "certify",
+        help="check the settling time against T_max over many initial states and plants",
+        description="Simulate SFSMC from many initial states (and plant draws) and report the "
+        "settling times against T_max (paper, rigorous, tight), with a histogram, the worst "
+        "case as a scenario for `sfsmc track`, divergence, saturation and throughput.",
+    )
+    parser.add_argument("target", help="a ROBOT or a SCENARIO (as for `sfsmc track`)")
+    parser.add_argument(
+        "--initial-states", type=int, required=True, metavar="N", help="initial states"
+    )
+    parser.add_argument(
+        "--uncertainty-draws", type=int, default=1, metavar="K", help="true plants (default 1)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--executor", default="local", help="local (default) or dask://HOST:PORT")
+    parser.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    parser.add_argument("--out", help="campaign directory (default runs/<name>-certify-<time>)")
+    parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    parser.add_argument("--resume", action="store_true", help="complete the campaign in --out")
+    parser.add_argument("--duration", type=float, help="simulated time [s] (default: covers T_max)")
+    parser.add_argument(
+        "--velocity-range",
+        type=float,
+        default=DEFAULT_VELOCITY_RANGE,
+        metavar="V",
+        help=f"initial velocities in [-V, V] rad/s (default {DEFAULT_VELOCITY_RANGE:g})",
+    )
+    parser.add_argument(
+        "--position-range",
+        type=float,
+        metavar="R",
+        help="initial positions within q_d(0) +- R rad (default: anywhere within the limits)",
+    )
+    parser.add_argument(
+        "--mass-range",
+        type=float,
+        nargs=2,
+        default=DEFAULT_MASS_RANGE,
+        metavar=("LOW", "HIGH"),
+        help="factor on the true link masses of draws 2..K (default 0.9 1.1)",
+    )
+    parser.add_argument(
+        "--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="runs per chunk (default 100)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run_certify)
+    return parser
+
+
+def run_certify(args: argparse.Namespace) -> int:
+    """``sfsmc certify``: run the campaign, print the report (or summary.json)."""
+    import sys
+
+    bar = None
+    progress = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        def progress(done: int, total: int) -> None:
+            nonlocal bar
+            if bar is None:
+                bar = tqdm(
+                    total=total,
+                    initial=done - 1,
+                    desc="chunks",
+                    file=sys.stderr,
+                    leave=False,
+                    disable=None,
+                )
+            bar.update(1)
+
+    try:
+        report = certify(
+            args.target,
+            initial_states=args.initial_states,
+            uncertainty_draws=args.uncertainty_draws,
+            seed=args.seed,
+            executor=args.executor,
+            workers=args.workers,
+            out=args.out,
+            resume=args.resume,
+            duration=args.duration,
+            velocity_range=args.velocity_range,
+            position_range=args.position_range,
+            mass_range=args.mass_range,
+            chunk_size=args.chunk_size,
+            progress=progress,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    if args.json:
+        print(json.dumps(report.summary, indent=2))
+    else:
+        print(report)
+        print(f"wrote {report.out}/")
+    return 0

@@ -1,0 +1,254 @@
+"""The outcome of a campaign: summary.json, the printed report and the settling histogram."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..settling import T_MAX_MEANING, SettlingBounds
+from .chunks import CampaignContext
+
+SETTLING_MEANING = (
+    "settling time = first time after which every |e_i| <= delta (resp. the tolerance) for the "
+    "rest of the run (NOTES item 6); runs that never settle within the duration, or diverge, "
+    "count as not within. " + T_MAX_MEANING
+)
+
+
+@dataclass
+class CertifyReport:
+    """The outcome of :func:`certify`: ``summary`` is summary.json; arrays are per run."""
+
+    out: Path
+    summary: dict[str, Any]
+    runs: dict[str, np.ndarray] = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.summary
+
+    def __str__(self) -> str:
+        return format_report(self.summary)
+
+
+def _distribution(values: np.ndarray) -> dict[str, Any]:
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return {"settled": 0, "never": int(values.size)}
+    return {
+        "settled": int(finite.size),
+        "never": int(values.size - finite.size),
+        "min": float(finite.min()),
+        "median": float(np.median(finite)),
+        "p95": float(np.percentile(finite, 95)),
+        "max": float(finite.max()),
+        "mean": float(finite.mean()),
+    }
+
+
+def worst_run(runs: dict[str, np.ndarray]) -> int:
+    """Index of the run that settles last to the delta-ball (ties: the largest final error)."""
+    final = np.nan_to_num(runs["final_abs_error"].max(axis=1), nan=np.inf)
+    return int(np.lexsort((final, runs["settling_time_delta"]))[-1])
+
+
+def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput):
+    from ..track import versions
+
+    settling = sfsmc_design.settling
+    settle = runs["settling_time_delta"]
+    bounds = {"paper": settling.T_max, "rigorous": settling.T_max_rigorous}
+    bounds["tight"] = settling.T_max_tight
+    worst = worst_run(runs)
+    diverged = np.flatnonzero(runs["diverged"])
+    over = np.flatnonzero(runs["over_effort"])
+    return {
+        "target": context.target,
+        "name": plan.name,
+        "robot": plan.robot.name,
+        "nv": plan.robot.nv,
+        "joints": list(plan.robot.joint_names),
+        "case": context.case,
+        "form": sfsmc_design.form,
+        "form_reason": sfsmc_design.reason,
+        "sigma": sfsmc_design.sigma,
+        "gains": sfsmc_design.gains.to_dict(),
+        "runs": len(settle),
+        "initial_states": int(len(settle) // len(factors)),
+        "uncertainty_draws": len(factors),
+        "seed": definition["seed"],
+        "sampling": {
+            "positions": "scrambled Sobol within the joint limits (a range wider than one "
+            "turn cut to one turn)"
+            + (
+                ""
+                if definition["position_range"] is None
+                else f", within q_d(0) +- {definition['position_range']:g} rad"
+            ),
+            "position_range": definition["position_range"],
+            "velocity_range": definition["velocity_range"],
+            "mass_range": definition["mass_range"],
+            "mass_factors": factors.tolist(),
+            "mass_factor_meaning": "draw 0 is the URDF; draws 1..K-1 scale every link's mass "
+            "and inertia of the true plant; the nominal model (the controller's) is fixed",
+        },
+        "duration": context.duration,
+        "duration_rule": rule,
+        "dt": context.dt,
+        "substeps": context.substeps,
+        "delta": context.delta,
+        "tolerance": context.tolerance,
+        "settling_time_meaning": SETTLING_MEANING,
+        "T_max": settling.T_max,
+        "T_max_rigorous": settling.T_max_rigorous,
+        "T_max_tight": settling.T_max_tight,
+        "settling_bounds": settling.to_dict(),
+        "fraction_within": {k: float(np.mean(settle <= v)) for k, v in bounds.items()},
+        "fraction_within_censored": {
+            k: bool(v > context.duration and np.any(~np.isfinite(settle)))
+            for k, v in bounds.items()
+        },
+        "settling_time_delta": _distribution(settle),
+        "settling_time_tolerance": _distribution(runs["settling_time_tolerance"]),
+        "reaching_time": _distribution(runs["reaching_time"]),
+        "worst_run": worst,
+        "worst_settling_time": float(settle[worst]),
+        "worst_settling_time_tolerance": float(runs["settling_time_tolerance"][worst]),
+        "worst_initial_state": {
+            "q": runs["q0"][worst].tolist(),
+            "v": runs["v0"][worst].tolist(),
+            "draw": int(runs["draw"][worst]),
+            "mass_factor": float(runs["mass_factor"][worst]),
+        },
+        "worst_final_abs_error": runs["final_abs_error"][worst].tolist(),
+        "diverged": int(diverged.size),
+        "diverged_runs": [
+            {
+                "run": int(r),
+                "t": float(runs["diverged_at"][r]),
+                "reason": str(runs["divergence"][r]),
+                "q0": runs["q0"][r].tolist(),
+                "v0": runs["v0"][r].tolist(),
+                "mass_factor": float(runs["mass_factor"][r]),
+            }
+            for r in diverged[:20]
+        ],
+        "saturated": int(over.size),
+        "saturated_runs": over[:100].tolist(),
+        "saturated_meaning": "runs whose command exceeded the URDF effort limit at some sample ("
+        + ("clipped: effort_limits = true" if context.effort_limits else "not clipped")
+        + ")",
+        "max_abs_torque": runs["max_abs_torque"].max(axis=0).tolist(),
+        "throughput": throughput,
+        "runs_per_second": throughput["runs_per_second"],
+        "out": str(out),
+        "versions": versions(),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def format_report(summary: dict[str, Any]) -> str:
+    """The printed summary of a campaign."""
+
+    def seconds(value: Any) -> str:
+        return "never" if value in ("inf", None) else f"{value:.3f} s"
+
+    s = summary
+    tp = s["throughput"]
+    lines = [
+        f"certify {s['name']}: {s['runs']} runs ({s['initial_states']} initial states x "
+        f"{s['uncertainty_draws']} plant draws), {s['duration']:g} s each at dt = "
+        f"{s['dt'] * 1e3:g} ms, form {s['form']}",
+    ]
+    for key, label in (
+        ("settling_time_delta", f"to |e_i| <= delta = {s['delta']:g}"),
+        ("settling_time_tolerance", f"to |e_i| <= {s['tolerance']:g}"),
+    ):
+        d = s[key]
+        text = (
+            f"median {d['median']:.3f} s, p95 {d['p95']:.3f} s, max {d['max']:.3f} s"
+            if d["settled"]
+            else "none settled"
+        )
+        lines.append(f"  settling {label:24s} {text}; never: {d['never']}")
+    lines.append(
+        f"  worst settling time {seconds(s['worst_settling_time'])} (run {s['worst_run']}) "
+        f"against T_max = {s['T_max']:.3f} s (paper)"
+    )
+    for name, key in (("paper", "T_max"), ("rigorous", "T_max_rigorous"), ("tight", "T_max_tight")):
+        censored = " (lower bound: T_max > duration)" if s["fraction_within_censored"][name] else ""
+        lines.append(
+            f"  within T_max {name:9s} {s[key]:8.3f} s: {s['fraction_within'][name]:.1%}{censored}"
+        )
+    w = s["worst_initial_state"]
+    lines += [
+        f"  diverged {s['diverged']}, command over the effort limit {s['saturated']}",
+        f"  worst initial state q = {_vector(w['q'])}, v = {_vector(w['v'])}, "
+        f"true masses x {w['mass_factor']:.4g}",
+        f"  replay: sfsmc track {s['worst_scenario']}"
+        + ("" if s["worst_replay_exact"] else "  (drawn plant: track re-estimates sigma)"),
+        f"  histogram {s['histogram']}",
+    ]
+    rate = tp["runs_per_second"]
+    lines.append(
+        f"  throughput {rate:.1f} runs/s ({tp['runs_this_session']} runs in "
+        f"{tp['wall_time']:.1f} s, {tp['executor']}, {tp['workers']} workers)"
+        if rate
+        else "  throughput: nothing left to run (resumed a finished campaign)"
+    )
+    lines.append(s["settling_time_meaning"])
+    return "\n".join(lines)
+
+
+def _vector(values: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{x:.3f}" for x in values) + "]"
+
+
+def plot_histogram(
+    runs: dict[str, np.ndarray], settling: SettlingBounds, context: CampaignContext, path: Path
+) -> Path:
+    """Histograms of the settling times (to delta, to the tolerance) with each T_max marked."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10.0, 4.2), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    marks = (
+        ("paper", settling.T_max, "C3", "--"),
+        ("tight", settling.T_max_tight, "C2", ":"),
+        ("rigorous", settling.T_max_rigorous, "C4", "-."),
+    )
+    panels = (
+        (runs["settling_time_delta"], f"to |e_i| <= delta = {context.delta:g} rad"),
+        (runs["settling_time_tolerance"], f"to |e_i| <= {context.tolerance:g} rad"),
+    )
+    for ax, (values, label) in zip(axes, panels, strict=True):
+        finite = values[np.isfinite(values)]
+        if finite.size:
+            ax.hist(finite, bins=min(50, max(5, int(math.sqrt(finite.size)) * 2)), color="C0")
+        for name, value, color, style in marks:
+            if value <= context.duration * 1.05:
+                ax.axvline(
+                    value, color=color, ls=style, lw=1.2, label=f"T_max {name} {value:.2f} s"
+                )
+        never = values.size - finite.size
+        ax.set_title(f"settling time {label}" + (f"  ({never} never)" if never else ""))
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("runs")
+        ax.set_xlim(0.0, context.duration)
+        ax.grid(alpha=0.3)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize="small")
+    fig.suptitle(
+        f"sfsmc certify: {len(values)} runs of {context.duration:g} s; T_max assumes ideal "
+        "sliding (NOTES item 6)",
+        fontsize="medium",
+    )
+    fig.savefig(path, format="png")
+    return path

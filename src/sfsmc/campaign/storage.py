@@ -1,0 +1,86 @@
+"""A campaign directory: campaign.json, append-only chunk files (written atomically), resume."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import CampaignError, ScenarioError
+from .chunks import RUN_FIELDS
+
+
+def _chunk_path(out: Path, index: int) -> Path:
+    return out / "chunks" / f"chunk-{index:05d}.npz"
+
+
+def _write_chunk(out: Path, index: int, result: dict[str, np.ndarray]) -> None:
+    """Write atomically: a half-written chunk never looks finished to ``resume``."""
+    path = _chunk_path(out, index)
+    staging = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    np.savez(staging, **result)
+    os.replace(staging, path)
+
+
+def _read_chunk(path: Path) -> dict[str, np.ndarray] | None:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError):
+        return None  # unreadable: run it again
+
+
+def _prepare(out: Path, definition: dict[str, Any], resume: bool) -> None:
+    """Create ``out`` with campaign.json, or check it holds this campaign when resuming."""
+    record = out / "campaign.json"
+    if out.exists() and any(out.iterdir()):
+        if not resume:
+            raise ScenarioError(
+                f"{out}: already exists; sfsmc never overwrites a campaign (choose --out, or "
+                "--resume to complete it)"
+            )
+        if not record.is_file():
+            raise CampaignError(f"{out}: has no campaign.json, so it is no campaign to resume")
+        stored = json.loads(record.read_text())
+        for key, value in definition.items():
+            if stored.get(key) != value:
+                raise CampaignError(
+                    f"{out}: cannot resume: {key} differs from the campaign stored there "
+                    f"({_short(stored.get(key))} there, {_short(value)} now)"
+                )
+    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    if not record.is_file():
+        staging = record.with_name(".campaign.json.tmp")
+        staging.write_text(json.dumps(definition, indent=2))
+        os.replace(staging, record)
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _assemble(out, chunks, q0, v0, factors) -> dict[str, np.ndarray]:
+    """Every run's indices, in run order, from the chunk files."""
+    parts = []
+    for chunk in chunks:
+        result = _read_chunk(_chunk_path(out, chunk.index))
+        if result is None:
+            raise CampaignError(f"{out}: chunk {chunk.index} is missing after the campaign ran")
+        parts.append(result)
+    runs = {name: np.concatenate([p[name] for p in parts]) for name in ("runs", *RUN_FIELDS)}
+    order = np.argsort(runs["runs"], kind="stable")
+    runs = {k: v[order] for k, v in runs.items()}
+    count = len(q0)
+    draw = runs["runs"] // count
+    runs.update(
+        q0=q0[runs["runs"] % count],
+        v0=v0[runs["runs"] % count],
+        draw=draw,
+        mass_factor=factors[draw],
+        chunk_wall_time=np.array([float(p["wall_time"]) for p in parts]),
+    )
+    return runs

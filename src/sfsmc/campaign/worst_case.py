@@ -1,0 +1,132 @@
+"""The worst run of a campaign written as a scenario for ``sfsmc track`` (worst_case.toml)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from ..exceptions import ScenarioError
+from .chunks import CampaignContext
+
+
+def write_worst_scenario(
+    out: Path, plan, context: CampaignContext, scenario_path: Path | None, runs, worst: int
+) -> tuple[str, bool]:
+    """``out/worst_case.toml``: the worst run as a scenario for ``sfsmc track``.
+
+    The gains are pinned to the designed values and the form to the one chosen; on draw 0 (the
+    URDF) track then rebuilds the very same closed loop. On another draw the scenario points at
+    ``worst_plant.urdf`` (the scaled true plant) with the nominal model as a second URDF; track
+    then re-estimates sigma (and M0) on that plant, so the replay is close but not exact.
+    Returns (path, exact).
+    """
+    from ..scenario import read_toml
+    from ..uncertainty import scale_link_inertias
+
+    robot = plan.robot
+    if scenario_path is not None:
+        spec = read_toml(scenario_path, "scenario")
+        base = scenario_path.parent
+        for key in ("variants", "paper"):
+            spec.pop(key, None)
+        if (base / spec["robot"]).exists():
+            spec["robot"] = str((base / spec["robot"]).resolve())
+        if "srdf" in spec:
+            spec["srdf"] = str((base / spec["srdf"]).resolve())
+        reference = spec.get("reference", {})
+        if "file" in reference:
+            reference["file"] = str((base / reference["file"]).resolve())
+        nominal = spec.get("uncertainty", {}).get("nominal_urdf")
+        if nominal is not None:
+            spec["uncertainty"]["nominal_urdf"] = str((base / nominal).resolve())
+    else:
+        resolved = plan.resolved
+        spec = {
+            "robot": context.target,
+            "gravity": robot.gravity.tolist(),
+            "lock": list(robot.locked_joints),
+            "uncertainty": _uncertainty_spec(robot),
+            "disturbance": {"kind": "default"},
+            "reference": resolved["reference"],
+        }
+    factor = float(runs["mass_factor"][worst])
+    exact = factor == 1.0
+    if not exact:
+        (out / "worst_plant.urdf").write_text(scale_link_inertias(robot.urdf_xml, factor))
+        if robot.uncertainty.nominal_urdf is not None:
+            nominal_urdf = str(Path(robot.uncertainty.nominal_urdf).resolve())
+        else:
+            nominal_urdf = "worst_nominal.urdf"
+            text = scale_link_inertias(robot.urdf_xml, robot.uncertainty.mass_scale)
+            (out / nominal_urdf).write_text(text)
+        spec.update(
+            robot="worst_plant.urdf",
+            gravity=robot.gravity.tolist(),
+            lock=list(robot.locked_joints),
+            uncertainty={"nominal_urdf": nominal_urdf},
+        )
+        if robot.source.srdf is not None:
+            spec["srdf"] = str(Path(robot.source.srdf).resolve())
+    spec.update(
+        name=f"{plan.name}-certify-worst",
+        description=(
+            f"worst run {worst} of sfsmc certify {plan.name}: settling time to delta "
+            f"{runs['settling_time_delta'][worst]:.4g} s (plant draw {int(runs['draw'][worst])}, "
+            f"true link masses x {factor:.6g})"
+        ),
+        seed=plan.seed,
+        initial_state={"q": runs["q0"][worst].tolist(), "v": runs["v0"][worst].tolist()},
+        controller={"kind": "sfsmc", "form": context.form, "paper_literal": context.paper_literal},
+        gains=json.loads(context.gains),
+        simulation={
+            "dt": context.dt,
+            "substeps": context.substeps,
+            "duration": context.duration,
+            "effort_limits": context.effort_limits,
+        },
+        metrics=dict(plan.metrics),
+        bounds={"samples": plan.samples},
+    )
+    path = out / "worst_case.toml"
+    path.write_text(toml_text(spec))
+    return str(path), exact
+
+
+def _uncertainty_spec(robot) -> dict[str, Any]:
+    spec = robot.uncertainty.to_dict()
+    if "nominal_urdf" in spec:
+        spec["nominal_urdf"] = str(Path(spec["nominal_urdf"]).resolve())
+    return spec
+
+
+def toml_text(spec: dict[str, Any]) -> str:
+    """A TOML document of plain values: top-level keys, then one table per dict value."""
+    scalars = [f"{k} = {_toml_value(v)}" for k, v in spec.items() if not isinstance(v, dict)]
+    tables = [
+        f"\n[{k}]\n" + "\n".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+        for k, v in spec.items()
+        if isinstance(v, dict) and v
+    ]
+    return "\n".join(scalars) + "\n" + "\n".join(tables) + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    raise ScenarioError(f"cannot write {value!r} to TOML")
