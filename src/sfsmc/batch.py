@@ -34,7 +34,7 @@ from .disturbances import Disturbance
 from .exceptions import ScenarioError
 from .functions import D_diag, f_and_h, sig, switching_constants
 from .robot import Robot
-from .simulate import DIVERGENCE_VELOCITY, SimulationResult, check_settings
+from .simulate import DIVERGENCE_VELOCITY, SimulationResult, check_settings, rk4_step
 from .trajectories import Reference
 
 BACKENDS = ("auto", "parallel", "loop")
@@ -386,7 +386,7 @@ def simulate_batch(
                 break
             for j in range(substeps):
                 i = k * half_steps + 2 * j
-                q, v = _rk4_step(acceleration, h, q, v, tau[None] + d_grid[i : i + 3, None])
+                q, v = rk4_step(acceleration, h, q, v, tau[None] + d_grid[i : i + 3, None])
             finite = np.all(np.isfinite(q) & np.isfinite(v), axis=1)
             fast = np.any(np.abs(np.where(np.isfinite(v), v, 0.0)) > DIVERGENCE_VELOCITY, axis=1)
             bad = ~(finite & ~fast)
@@ -418,24 +418,6 @@ def simulate_batch(
         substeps=substeps,
         controller=repr(controller),
         trajectories=trajectories,
-    )
-
-
-def _rk4_step(acceleration, h, q, v, torque):
-    """One classical RK4 step for all runs; ``torque`` (3, B, n) at start, middle and end.
-
-    The same arithmetic, in the same order, as :func:`sfsmc.simulate._rk4_step`.
-    """
-    k1q, k1v = v, acceleration(q, v, torque[0])
-    k2q = v + 0.5 * h * k1v
-    k2v = acceleration(q + 0.5 * h * k1q, k2q, torque[1])
-    k3q = v + 0.5 * h * k2v
-    k3v = acceleration(q + 0.5 * h * k2q, k3q, torque[1])
-    k4q = v + h * k3v
-    k4v = acceleration(q + h * k3q, k4q, torque[2])
-    return (
-        q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
-        v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v),
     )
 
 

@@ -20,15 +20,22 @@ import numpy as np
 from .controllers import CONTROLLERS, DesignContext, build_controller
 from .disturbances import Disturbance, NoDisturbance
 from .exceptions import ScenarioError
-from .metrics import Metrics, compute_metrics
+from .metrics import Metrics
 from .plants import PLANTS
 from .report import resolve_disturbance
 from .robot import Robot
 from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
-from .simulate import SimulationResult, simulate
-from .track import METRICS_KEYS, SIMULATION_KEYS, _initial_state, _settings, versions
+from .simulate import SimulationResult
+from .track import (
+    METRICS_KEYS,
+    SIMULATION_KEYS,
+    _initial_state,
+    _settings,
+    simulate_and_measure,
+    versions,
+)
 from .trajectories import Reference, reference_from_spec
 
 ENTRY_KEYS = ("kind", "label", "gains")
@@ -158,26 +165,17 @@ def run_compare(plan: ComparePlan, progress=None) -> list[CompareOutcome]:
         controller = build_controller(entry.kind, entry.gains, context)
         steps = round(sim["duration"] / sim["dt"])
         callback = progress(entry.label, steps) if progress is not None else None
-        result = simulate(
+        result, metrics = simulate_and_measure(
             plan.plant,
             controller,
             plan.reference,
             plan.disturbance,
             plan.q0,
             plan.v0,
-            dt=sim["dt"],
-            substeps=sim["substeps"],
-            duration=sim["duration"],
-            effort_limits=sim["effort_limits"],
-            progress=callback,
-        )
-        metrics = compute_metrics(
-            result,
-            plan.plant,
-            start=met["start"],
+            sim,
+            met,
             delta=met["delta"],
-            tolerance=met["tolerance"],
-            s_tolerance=met["s_tolerance"],
+            progress=callback,
         )
         outcomes.append(CompareOutcome(entry, result, metrics, repr(controller)))
     return outcomes

@@ -198,7 +198,7 @@ def simulate(
             break
         for j in range(substeps):
             i = k * half_steps + 2 * j
-            q, v = _rk4_step(acceleration, h, q, v, tau + d_grid[i : i + 3])
+            q, v = rk4_step(acceleration, h, q, v, tau + d_grid[i : i + 3])
         _check_divergence(robot, time + dt, q, v)
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)
@@ -221,10 +221,11 @@ def simulate(
     )
 
 
-def _rk4_step(acceleration, h, q, v, torque):
+def rk4_step(acceleration, h, q, v, torque):
     """One classical RK4 step of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))).
 
-    ``torque`` holds tau + d at the step's start, middle and end (rows 0, 1, 2).
+    ``torque`` holds tau + d at the step's start, middle and end (rows 0, 1, 2). Element-wise
+    in q and v, so the batched simulator steps (B, n) arrays with it too.
     """
     k1q, k1v = v, acceleration(q, v, torque[0])
     k2q = v + 0.5 * h * k1v

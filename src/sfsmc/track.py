@@ -271,6 +271,58 @@ def _gain_fields(gains: SFSMCGains) -> dict[str, Any]:
     return {f.name: getattr(gains, f.name) for f in dataclasses.fields(gains)}
 
 
+def design_case(plan: TrackPlan, case: TrackCase) -> tuple[Controller, SFSMCDesign]:
+    """SFSMC designed for one case of ``plan`` (bounds sampled, form and auto gains chosen)."""
+    return design(
+        plan.robot,
+        case.gains,
+        form=plan.controller["form"],
+        disturbance_bound=plan.disturbance.bound,
+        samples=plan.samples,
+        seed=plan.seed,
+        paper_literal=plan.controller["paper_literal"],
+        dt=plan.simulation["dt"],
+    )
+
+
+def simulate_and_measure(
+    plant,
+    controller: Controller,
+    reference: Reference,
+    disturbance: Disturbance,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    simulation: dict[str, Any],
+    metrics: dict[str, Any],
+    *,
+    delta: float,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[SimulationResult, Metrics]:
+    """One closed-loop run with a plan's ``[simulation]`` settings, and its ``[metrics]``."""
+    result = simulate(
+        plant,
+        controller,
+        reference,
+        disturbance,
+        q0,
+        v0,
+        dt=simulation["dt"],
+        substeps=simulation["substeps"],
+        duration=simulation["duration"],
+        effort_limits=simulation["effort_limits"],
+        progress=progress,
+    )
+    measured = compute_metrics(
+        result,
+        plant,
+        start=metrics["start"],
+        delta=delta,
+        tolerance=metrics["tolerance"],
+        s_tolerance=metrics["s_tolerance"],
+    )
+    return result, measured
+
+
 def run_plan(
     plan: TrackPlan,
     progress: Callable[[str, int], Callable[[int], None] | None] | None = None,
@@ -281,43 +333,27 @@ def run_plan(
     ``progress(label, total_samples)`` may return a callback fed the samples done; ``wrap``
     may wrap each controller (the live viewer taps the joint positions this way).
     """
-    sim, met = plan.simulation, plan.metrics
     outcomes = []
     for case in plan.cases:
-        controller, sfsmc_design = design(
-            plan.robot,
-            case.gains,
-            form=plan.controller["form"],
-            disturbance_bound=plan.disturbance.bound,
-            samples=plan.samples,
-            seed=plan.seed,
-            paper_literal=plan.controller["paper_literal"],
-            dt=sim["dt"],
-        )
+        controller, sfsmc_design = design_case(plan, case)
         if wrap is not None:
             controller = wrap(controller)
-        steps = round(sim["duration"] / sim["dt"])
-        callback = progress(case.label, steps) if progress is not None else None
-        result = simulate(
+        callback = (
+            progress(case.label, round(plan.simulation["duration"] / plan.simulation["dt"]))
+            if progress is not None
+            else None
+        )
+        result, metrics = simulate_and_measure(
             plan.robot,
             controller,
             plan.reference,
             plan.disturbance,
             case.q0,
             case.v0,
-            dt=sim["dt"],
-            substeps=sim["substeps"],
-            duration=sim["duration"],
-            effort_limits=sim["effort_limits"],
-            progress=callback,
-        )
-        metrics = compute_metrics(
-            result,
-            plan.robot,
-            start=met["start"],
+            plan.simulation,
+            plan.metrics,
             delta=case.gains.delta,
-            tolerance=met["tolerance"],
-            s_tolerance=met["s_tolerance"],
+            progress=callback,
         )
         outcomes.append(CaseResult(case, result, metrics, sfsmc_design))
     return outcomes

@@ -141,11 +141,10 @@ def certify(
 
 
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
-    from ..controllers.sfsmc import design
     from ..rundir import default_run_directory
     from ..scenario import find_scenario, load_scenario
     from ..simulate import check_settings
-    from ..track import plan_for_robot, plan_from_scenario
+    from ..track import design_case, plan_for_robot, plan_from_scenario
 
     scenario_path = find_scenario(str(target))
     if scenario_path is not None:
@@ -156,16 +155,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         plan = plan_for_robot(target)
         worker_target = str(Path(target).resolve()) if Path(target).exists() else str(target)
     case, sim, met = plan.cases[0], plan.simulation, plan.metrics
-    controller, sfsmc_design = design(
-        plan.robot,
-        case.gains,
-        form=plan.controller["form"],
-        disturbance_bound=plan.disturbance.bound,
-        samples=plan.samples,
-        seed=plan.seed,
-        paper_literal=plan.controller["paper_literal"],
-        dt=sim["dt"],
-    )
+    controller, sfsmc_design = design_case(plan, case)
     settling = sfsmc_design.settling
     duration = options["duration"]
     rule = "given"
