@@ -53,16 +53,16 @@ import numpy as np
 from sfsmc.exceptions import ScenarioError
 
 # the spec-validation helpers are shared with the references, so messages read the same
-from sfsmc.trajectories import (
-    _as_scalar,
-    _check_keys,
-    _check_kind,
-    _FieldError,
-    _finite_float,
-    _float_array,
-    _fmt,
-    _spec_vector,
-    _under,
+from sfsmc.specs import (
+    FieldError,
+    as_scalar,
+    check_keys,
+    check_kind,
+    finite_float,
+    float_array,
+    fmt,
+    spec_vector,
+    under,
 )
 
 __all__ = [
@@ -101,7 +101,7 @@ class Disturbance(ABC):
 
 def _check_joints(owner: str, n: Any) -> int:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise _FieldError(owner, "n", f" = {_fmt(n)} must be an integer >= 1")
+        raise FieldError(owner, "n", f" = {fmt(n)} must be an integer >= 1")
     return int(n)
 
 
@@ -182,20 +182,20 @@ class SinusoidDisturbance(Disturbance):
 
     def __post_init__(self) -> None:
         keys = ("offset", "amplitude", "frequency", "phase")
-        arrays = [_float_array("SinusoidDisturbance", k, getattr(self, k), 1) for k in keys]
+        arrays = [float_array("SinusoidDisturbance", k, getattr(self, k), 1) for k in keys]
         try:
             arrays = np.broadcast_arrays(*arrays)
         except ValueError:
             lengths = ", ".join(f"{k}: {len(a)}" for k, a in zip(keys, arrays, strict=True))
             rest = f" and the other arguments have lengths {lengths}"
-            raise _FieldError("SinusoidDisturbance", "amplitude", rest) from None
+            raise FieldError("SinusoidDisturbance", "amplitude", rest) from None
         for key, arr in zip(keys, arrays, strict=True):
             arr = np.array(arr)  # own, contiguous copy of the broadcast view
             arr.setflags(write=False)
             object.__setattr__(self, key, arr)
         if np.any(self.frequency < 0):
-            raise _FieldError(
-                "SinusoidDisturbance", "frequency", f" = {_fmt(self.frequency)} must be >= 0"
+            raise FieldError(
+                "SinusoidDisturbance", "frequency", f" = {fmt(self.frequency)} must be >= 0"
             )
 
     @property
@@ -239,17 +239,17 @@ class BandLimitedNoise(Disturbance):
     def __post_init__(self) -> None:
         owner = "BandLimitedNoise"
         n = _check_joints(owner, self.n)
-        bound = _finite_float(owner, "bound", self.bound)
+        bound = finite_float(owner, "bound", self.bound)
         if bound < 0:
-            raise _FieldError(owner, "bound", f" = {_fmt(bound)} must be >= 0")
-        cutoff = _finite_float(owner, "cutoff_hz", self.cutoff_hz)
+            raise FieldError(owner, "bound", f" = {fmt(bound)} must be >= 0")
+        cutoff = finite_float(owner, "cutoff_hz", self.cutoff_hz)
         if cutoff <= 0:
-            raise _FieldError(owner, "cutoff_hz", f" = {_fmt(cutoff)} must be > 0")
+            raise FieldError(owner, "cutoff_hz", f" = {fmt(cutoff)} must be > 0")
         for key in ("seed", "components"):
             value = getattr(self, key)
             least = 0 if key == "seed" else 1
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
-                raise _FieldError(owner, key, f" = {_fmt(value)} must be an integer >= {least}")
+                raise FieldError(owner, key, f" = {fmt(value)} must be an integer >= {least}")
         object.__setattr__(self, "bound", bound)
         object.__setattr__(self, "cutoff_hz", cutoff)
 
@@ -285,10 +285,10 @@ def disturbance_from_spec(
     ``seed`` seeds kind ``noise``; ``where`` is the table's name used in error messages.
     Raises :class:`ScenarioError` with a one-line message naming the key, value and rule.
     """
-    kind = _check_kind(spec, where, _KINDS)
-    with _under(where, rename={"cutoff_hz": "cutoff"}):
+    kind = check_kind(spec, where, _KINDS)
+    with under(where, rename={"cutoff_hz": "cutoff"}):
         if kind in ("none", "default", "paper"):
-            _check_keys(spec, where, [])
+            check_keys(spec, where, [])
             if kind == "none":
                 return NoDisturbance(n)
             if kind == "default":
@@ -300,22 +300,22 @@ def disturbance_from_spec(
                 )
             return PaperEq72()
         if kind == "sinusoid":
-            _check_keys(spec, where, ["amplitude", "frequency"], ["offset", "phase"])
+            check_keys(spec, where, ["amplitude", "frequency"], ["offset", "phase"])
             return SinusoidDisturbance(
-                offset=_spec_vector(spec, "offset", where, n, 0.0),
-                amplitude=_spec_vector(spec, "amplitude", where, n),
-                frequency=_spec_vector(spec, "frequency", where, n),
-                phase=_spec_vector(spec, "phase", where, n, 0.0),
+                offset=spec_vector(spec, "offset", where, n, 0.0),
+                amplitude=spec_vector(spec, "amplitude", where, n),
+                frequency=spec_vector(spec, "frequency", where, n),
+                phase=spec_vector(spec, "phase", where, n, 0.0),
             )
         # kind == "noise"
-        _check_keys(spec, where, ["bound", "cutoff"], ["components"])
+        check_keys(spec, where, ["bound", "cutoff"], ["components"])
         components = spec.get("components", 8)
         if isinstance(components, bool) or not isinstance(components, int):
-            raise ScenarioError(f"{where}.components = {_fmt(components)} must be an integer >= 1")
+            raise ScenarioError(f"{where}.components = {fmt(components)} must be an integer >= 1")
         return BandLimitedNoise(
             n=n,
-            bound=_as_scalar(spec["bound"], f"{where}.bound"),
-            cutoff_hz=_as_scalar(spec["cutoff"], f"{where}.cutoff"),
+            bound=as_scalar(spec["bound"], f"{where}.bound"),
+            cutoff_hz=as_scalar(spec["cutoff"], f"{where}.cutoff"),
             seed=seed,
             components=components,
         )

@@ -48,8 +48,7 @@ import csv
 import math
 import re
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,6 +57,19 @@ import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline, make_smoothing_spline
 
 from sfsmc.exceptions import MissingFileError, ScenarioError
+from sfsmc.specs import (
+    FieldError,
+    as_scalar,
+    as_vector,
+    check_keys,
+    check_kind,
+    finite_float,
+    float_array,
+    fmt,
+    spec_scalar,
+    spec_vector,
+    under,
+)
 
 __all__ = [
     "CsvReference",
@@ -70,131 +82,6 @@ __all__ = [
 ]
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
-
-
-# --- shared validation helpers (also used by sfsmc.disturbances) -------------------------------
-
-
-class _FieldError(ScenarioError):
-    """A bad constructor argument; the spec builders re-raise it under the spec's own key.
-
-    ``str()`` reads ``Owner.key<rest>``, e.g. ``Quintic.duration = -1 must be > 0``.
-    """
-
-    def __init__(self, owner: str, key: str, rest: str) -> None:
-        super().__init__(f"{owner}.{key}{rest}")
-        self.key = key
-        self.rest = rest
-
-
-def _fmt(value: Any) -> str:
-    """Short text of a value for an error message (arrays as lists, 6 significant digits)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    if isinstance(value, list):
-        return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    return repr(value)
-
-
-def _float_array(owner: str, key: str, value: Any, ndim: int) -> np.ndarray:
-    """``value`` as a read-only float array with ``ndim`` dimensions (scalars promoted)."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise _FieldError(owner, key, f" = {_fmt(value)} must be numbers") from None
-    if arr.ndim > ndim:
-        raise _FieldError(owner, key, f" = {_fmt(value)} must have at most {ndim} dimension(s)")
-    while arr.ndim < ndim:
-        arr = arr[np.newaxis]
-    if not np.all(np.isfinite(arr)):
-        raise _FieldError(owner, key, f" = {_fmt(arr)} must be finite")
-    arr.setflags(write=False)  # frozen dataclasses should hold immutable data
-    return arr
-
-
-def _finite_float(owner: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise _FieldError(owner, key, f" = {_fmt(value)} must be a number")
-    if not math.isfinite(value):
-        raise _FieldError(owner, key, f" = {_fmt(float(value))} must be finite")
-    return float(value)
-
-
-def _check_kind(spec: Mapping[str, Any], where: str, kinds: Sequence[str]) -> str:
-    if not isinstance(spec, Mapping):
-        raise ScenarioError(f"{where} = {_fmt(spec)} must be a table with a 'kind' key")
-    if "kind" not in spec:
-        raise ScenarioError(f"{where}.kind is missing; accepted kinds: {', '.join(kinds)}")
-    kind = spec["kind"]
-    if kind not in kinds:
-        raise ScenarioError(
-            f"{where}.kind = {_fmt(kind)} is not known; accepted kinds: {', '.join(kinds)}"
-        )
-    return kind
-
-
-def _check_keys(
-    spec: Mapping[str, Any], where: str, required: Sequence[str], optional: Sequence[str] = ()
-) -> None:
-    """Refuse unknown and missing keys (``kind`` is always accepted)."""
-    accepted = ["kind", *required, *optional]
-    for key in spec:
-        if key not in accepted:
-            raise ScenarioError(
-                f"{where}.{key} is not a key of kind = {_fmt(spec['kind'])}; "
-                f"accepted keys: {', '.join(accepted)}"
-            )
-    for key in required:
-        if key not in spec:
-            raise ScenarioError(f"{where}.{key} is missing (required for kind = {spec['kind']!r})")
-
-
-def _as_scalar(value: Any, label: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{label} = {_fmt(value)} must be a number")
-    if not math.isfinite(value):
-        raise ScenarioError(f"{label} = {_fmt(float(value))} must be finite")
-    return float(value)
-
-
-def _as_vector(value: Any, label: str, n: int) -> np.ndarray:
-    """A per-joint value: a scalar broadcast to n joints or a list of exactly n numbers."""
-    values = [value] * n if isinstance(value, int | float) else value
-    if not isinstance(values, list | tuple) or any(
-        isinstance(v, bool) or not isinstance(v, int | float) for v in values
-    ):
-        raise ScenarioError(f"{label} = {_fmt(value)} must be a number or a list of numbers")
-    if len(values) != n:
-        raise ScenarioError(f"{label} has {len(values)} values, expected n = {n} (one per joint)")
-    arr = np.array(values, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ScenarioError(f"{label} = {_fmt(value)} must be finite")
-    return arr
-
-
-def _spec_scalar(spec: Mapping[str, Any], key: str, where: str, default: Any = None) -> Any:
-    return _as_scalar(spec[key], f"{where}.{key}") if key in spec else default
-
-
-def _spec_vector(
-    spec: Mapping[str, Any], key: str, where: str, n: int, default: Any = None
-) -> np.ndarray:
-    return _as_vector(spec.get(key, default), f"{where}.{key}", n)
-
-
-@contextmanager
-def _under(where: str, rename: Mapping[str, str] | None = None) -> Iterator[None]:
-    """Re-raise a constructor's :class:`_FieldError` under the spec table's name.
-
-    ``rename`` maps constructor argument names to spec keys where they differ.
-    """
-    try:
-        yield
-    except _FieldError as err:
-        key = (rename or {}).get(err.key, err.key)
-        raise ScenarioError(f"{where}.{key}{err.rest}") from None
 
 
 # --- references ------------------------------------------------------------------------------
@@ -249,8 +136,8 @@ class PaperExponential(Reference):
 
     def __post_init__(self) -> None:
         if isinstance(self.joints, bool) or self.joints not in (1, 2):
-            raise _FieldError(
-                "PaperExponential", "joints", f" = {_fmt(self.joints)} must be 1 or 2 (eq 73)"
+            raise FieldError(
+                "PaperExponential", "joints", f" = {fmt(self.joints)} must be 1 or 2 (eq 73)"
             )
 
     @property
@@ -281,12 +168,12 @@ class Sinusoid(Reference):
 
     def __post_init__(self) -> None:
         keys = ("offset", "amplitude", "frequency", "phase")
-        arrays = [_float_array("Sinusoid", k, getattr(self, k), 1) for k in keys]
+        arrays = [float_array("Sinusoid", k, getattr(self, k), 1) for k in keys]
         try:
             arrays = np.broadcast_arrays(*arrays)
         except ValueError:
             lengths = ", ".join(f"{k}: {len(a)}" for k, a in zip(keys, arrays, strict=True))
-            raise _FieldError(
+            raise FieldError(
                 "Sinusoid", "amplitude", f" and the other arguments have lengths {lengths}"
             ) from None
         for key, arr in zip(keys, arrays, strict=True):
@@ -294,7 +181,7 @@ class Sinusoid(Reference):
             arr.setflags(write=False)
             object.__setattr__(self, key, arr)
         if np.any(self.frequency < 0):
-            raise _FieldError("Sinusoid", "frequency", f" = {_fmt(self.frequency)} must be >= 0")
+            raise FieldError("Sinusoid", "frequency", f" = {fmt(self.frequency)} must be >= 0")
 
     @property
     def n(self) -> int:
@@ -335,17 +222,17 @@ class Quintic(Reference):
     t0: float = 0.0
 
     def __post_init__(self) -> None:
-        start = _float_array("Quintic", "start", self.start, 1)
-        goal = _float_array("Quintic", "goal", self.goal, 1)
+        start = float_array("Quintic", "start", self.start, 1)
+        goal = float_array("Quintic", "goal", self.goal, 1)
         if start.shape != goal.shape:
-            raise _FieldError("Quintic", "goal", f" has {len(goal)} values, start has {len(start)}")
-        duration = _finite_float("Quintic", "duration", self.duration)
+            raise FieldError("Quintic", "goal", f" has {len(goal)} values, start has {len(start)}")
+        duration = finite_float("Quintic", "duration", self.duration)
         if duration <= 0:
-            raise _FieldError("Quintic", "duration", f" = {_fmt(duration)} must be > 0")
+            raise FieldError("Quintic", "duration", f" = {fmt(duration)} must be > 0")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goal", goal)
         object.__setattr__(self, "duration", duration)
-        object.__setattr__(self, "t0", _finite_float("Quintic", "t0", self.t0))
+        object.__setattr__(self, "t0", finite_float("Quintic", "t0", self.t0))
 
     @property
     def n(self) -> int:
@@ -377,22 +264,22 @@ class MinimumJerkSpline(Reference):
     _splines: tuple[BSpline, BSpline, BSpline] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        times = _float_array("MinimumJerkSpline", "times", self.times, 1)
+        times = float_array("MinimumJerkSpline", "times", self.times, 1)
         try:
             positions = np.array(self.positions, dtype=float)
         except (TypeError, ValueError):
-            raise _FieldError(
-                "MinimumJerkSpline", "positions", f" = {_fmt(self.positions)} must be numbers"
+            raise FieldError(
+                "MinimumJerkSpline", "positions", f" = {fmt(self.positions)} must be numbers"
             ) from None
         if positions.ndim == 1:  # one joint
             positions = positions[:, None]
-        positions = _float_array("MinimumJerkSpline", "positions", positions, 2)
+        positions = float_array("MinimumJerkSpline", "positions", positions, 2)
         if len(times) < 2:
-            raise _FieldError(
-                "MinimumJerkSpline", "times", f" = {_fmt(times)} must have at least 2 values"
+            raise FieldError(
+                "MinimumJerkSpline", "times", f" = {fmt(times)} must have at least 2 values"
             )
         if positions.shape[0] != len(times):
-            raise _FieldError(
+            raise FieldError(
                 "MinimumJerkSpline",
                 "positions",
                 f" has {positions.shape[0]} waypoints, times has {len(times)}",
@@ -400,10 +287,10 @@ class MinimumJerkSpline(Reference):
         steps = np.diff(times)
         if np.any(steps <= 0):
             i = int(np.argmax(steps <= 0)) + 1
-            raise _FieldError(
+            raise FieldError(
                 "MinimumJerkSpline",
                 "times",
-                f"[{i}] = {_fmt(times[i])} must be > times[{i - 1}] = {_fmt(times[i - 1])}",
+                f"[{i}] = {fmt(times[i])} must be > times[{i - 1}] = {fmt(times[i - 1])}",
             )
         rest = [(1, np.zeros(positions.shape[1])), (2, np.zeros(positions.shape[1]))]
         spline = make_interp_spline(times, positions, k=5, bc_type=(rest, rest))
@@ -460,11 +347,11 @@ class CsvReference(Reference):
         if self.n is not None and (
             isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1
         ):
-            raise _FieldError("CsvReference", "n", f" = {_fmt(self.n)} must be an integer >= 1")
+            raise FieldError("CsvReference", "n", f" = {fmt(self.n)} must be an integer >= 1")
         if self.smoothing is not None:
-            lam = _finite_float("CsvReference", "smoothing", self.smoothing)
+            lam = finite_float("CsvReference", "smoothing", self.smoothing)
             if lam < 0:
-                raise _FieldError("CsvReference", "smoothing", f" = {_fmt(lam)} must be >= 0")
+                raise FieldError("CsvReference", "smoothing", f" = {fmt(lam)} must be >= 0")
             object.__setattr__(self, "smoothing", lam)
         t, q = _read_samples(path, self.n)
         object.__setattr__(self, "n", q.shape[1])
@@ -587,51 +474,51 @@ def reference_from_spec(
     table's name used in error messages. Raises :class:`ScenarioError` (one line naming the
     key, its value and the rule) or :class:`MissingFileError`.
     """
-    kind = _check_kind(spec, where, _KINDS)
-    with _under(where):
+    kind = check_kind(spec, where, _KINDS)
+    with under(where):
         if kind == "paper":
-            _check_keys(spec, where, [])
+            check_keys(spec, where, [])
             if n not in (1, 2):
                 raise ScenarioError(
                     f"{where}.kind = 'paper' (eq 73) defines 1 or 2 joints, the robot has n = {n}"
                 )
             return PaperExponential(joints=n)
         if kind == "sinusoid":
-            _check_keys(spec, where, ["amplitude", "frequency"], ["offset", "phase"])
+            check_keys(spec, where, ["amplitude", "frequency"], ["offset", "phase"])
             return Sinusoid(
-                offset=_spec_vector(spec, "offset", where, n, 0.0),
-                amplitude=_spec_vector(spec, "amplitude", where, n),
-                frequency=_spec_vector(spec, "frequency", where, n),
-                phase=_spec_vector(spec, "phase", where, n, 0.0),
+                offset=spec_vector(spec, "offset", where, n, 0.0),
+                amplitude=spec_vector(spec, "amplitude", where, n),
+                frequency=spec_vector(spec, "frequency", where, n),
+                phase=spec_vector(spec, "phase", where, n, 0.0),
             )
         if kind == "quintic":
-            _check_keys(spec, where, ["start", "goal", "duration"], ["t0"])
+            check_keys(spec, where, ["start", "goal", "duration"], ["t0"])
             return Quintic(
-                start=_spec_vector(spec, "start", where, n),
-                goal=_spec_vector(spec, "goal", where, n),
-                duration=_spec_scalar(spec, "duration", where),
-                t0=_spec_scalar(spec, "t0", where, 0.0),
+                start=spec_vector(spec, "start", where, n),
+                goal=spec_vector(spec, "goal", where, n),
+                duration=spec_scalar(spec, "duration", where),
+                t0=spec_scalar(spec, "t0", where, 0.0),
             )
         if kind == "minimum_jerk":
-            _check_keys(spec, where, ["times", "positions"])
+            check_keys(spec, where, ["times", "positions"])
             times, positions = spec["times"], spec["positions"]
             if not isinstance(times, list | tuple):
-                raise ScenarioError(f"{where}.times = {_fmt(times)} must be a list of numbers")
+                raise ScenarioError(f"{where}.times = {fmt(times)} must be a list of numbers")
             if not isinstance(positions, list | tuple) or len(positions) != len(times):
                 count = len(positions) if isinstance(positions, list | tuple) else "not a list"
                 raise ScenarioError(
                     f"{where}.positions must be a list of {len(times)} waypoints "
                     f"(one per entry of times), got {count}"
                 )
-            rows = [_as_vector(p, f"{where}.positions[{i}]", n) for i, p in enumerate(positions)]
-            stamps = [_as_scalar(v, f"{where}.times[{i}]") for i, v in enumerate(times)]
+            rows = [as_vector(p, f"{where}.positions[{i}]", n) for i, p in enumerate(positions)]
+            stamps = [as_scalar(v, f"{where}.times[{i}]") for i, v in enumerate(times)]
             return MinimumJerkSpline(times=np.array(stamps), positions=np.array(rows))
         # kind == "csv"
-        _check_keys(spec, where, ["file"], ["smoothing"])
+        check_keys(spec, where, ["file"], ["smoothing"])
         file = spec["file"]
         if not isinstance(file, str) or not file:
-            raise ScenarioError(f"{where}.file = {_fmt(file)} must be a non-empty path string")
+            raise ScenarioError(f"{where}.file = {fmt(file)} must be a non-empty path string")
         path = Path(file).expanduser()
         if base_dir is not None and not path.is_absolute():
             path = Path(base_dir) / path
-        return CsvReference(file=path, n=n, smoothing=_spec_scalar(spec, "smoothing", where))
+        return CsvReference(file=path, n=n, smoothing=spec_scalar(spec, "smoothing", where))
