@@ -37,7 +37,8 @@ class Uncertainty:
 
     mass_scale: float | Mapping[str, float] = PAPER_MASS_SCALE
     nominal_urdf: Path | None = None
-    source: str = field(default="default", compare=False)
+    #: Where the spec came from (``default``, a robot folder's defaults, a scenario file).
+    source: str = field(default="default: the paper's ratio 0.8", compare=False)
 
     def __post_init__(self) -> None:
         scales = (
@@ -77,19 +78,24 @@ class Uncertainty:
         return cls(mass_scale=scale, source=source)
 
     def describe(self) -> str:
-        """One line for the user."""
+        """One line for the user, saying where the spec came from."""
         if self.nominal_urdf is not None:
-            return f"nominal model from {self.nominal_urdf}"
-        if isinstance(self.mass_scale, Mapping):
+            what = f"nominal model from {self.nominal_urdf}"
+        elif isinstance(self.mass_scale, Mapping):
             parts = ", ".join(f"{k} x{v:g}" for k, v in self.mass_scale.items())
-            return f"nominal link masses and inertias scaled: {parts}"
-        return f"nominal link masses and inertias = {self.mass_scale:g} x true"
+            what = f"nominal link masses and inertias scaled: {parts}"
+        else:
+            what = f"nominal link masses and inertias = {self.mass_scale:g} x true"
+        return f"{what} ({self.source})"
 
     def to_dict(self) -> dict[str, Any]:
         if self.nominal_urdf is not None:
-            return {"nominal_urdf": str(self.nominal_urdf)}
+            return {"nominal_urdf": str(self.nominal_urdf), "source": self.source}
         scale = self.mass_scale
-        return {"mass_scale": dict(scale) if isinstance(scale, Mapping) else scale}
+        return {
+            "mass_scale": dict(scale) if isinstance(scale, Mapping) else scale,
+            "source": self.source,
+        }
 
 
 def scale_link_inertias(urdf_xml: str, mass_scale: float | Mapping[str, float]) -> str:
