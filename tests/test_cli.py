@@ -138,3 +138,16 @@ def test_console_script_prints_one_line_and_no_traceback(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr
     assert "nope.urdf" in result.stderr and result.stdout == ""
+
+
+def test_bound_resolves_auto_reaching_gains(capsys, tmp_path):
+    gains = tmp_path / "auto.toml"
+    gains.write_text('k1 = "auto"\nk2 = "auto"\n')
+    status, out, _ = run(
+        capsys, "bound", "panda", "--gains", str(gains), "--json", "--samples", "256"
+    )
+    report = json.loads(out)
+    assert status == 0 and "auto for dt = 1 ms" in report["gains_source"]
+    k1 = report["gains"]["k1"]
+    assert len(k1) == 7 and max(k1) == 5.0 and min(k1) < 1.0  # capped on the light wrist
+    assert report["T_r"] > 1.2485 * 1.5  # smallest K enters eq 47

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .bounds import (
     DEFAULT_SAMPLES,
     InertiaBounds,
@@ -26,6 +28,9 @@ from .settling import T_MAX_MEANING, SettlingBounds, settling_bounds
 
 #: Above this 1/(1 - sigma) the paper's constant-M0 law is impractical (NOTES item 14).
 LARGE_AMPLIFICATION = 10.0
+
+#: Sampling period [s] that ``k1 = k2 = "auto"`` gains are capped for in ``bound`` (track's).
+AUTO_GAINS_DT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -188,6 +193,14 @@ def bound(
         gains_source = gains_source or (
             f"scenario {scenario.name}" if scenario is not None else "paper Table 1 (SFSMC)"
         )
+    if gains.k1 is None or gains.k2 is None:  # "auto": capped for a 1 ms loop, as track does
+        from .bounds import estimate_model_error_bounds
+        from .controllers.sfsmc import with_auto_reaching_gains
+
+        model_error = estimate_model_error_bounds(loaded, samples=samples, seed=seed)
+        joint_inertia = np.array(model_error.joint_inertia_min_nominal)
+        gains = with_auto_reaching_gains(gains, joint_inertia, AUTO_GAINS_DT)
+        gains_source = f"{gains_source or 'given'}; k1, k2 auto for dt = 1 ms"
     gains.check_joints(loaded.nv)
     disturbance = resolve_disturbance(scenario, loaded.nv)
     inertia = estimate_inertia_bounds(loaded, samples=samples, seed=seed)

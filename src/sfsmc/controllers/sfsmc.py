@@ -218,6 +218,18 @@ class SFSMC(Controller):
         )
 
 
+def with_auto_reaching_gains(gains: SFSMCGains, joint_inertia: np.ndarray, dt: float) -> SFSMCGains:
+    """``gains`` with K1, K2 left as ``"auto"`` (None) set by :func:`auto_reaching_gains`."""
+    if gains.k1 is not None and gains.k2 is not None:
+        return gains
+    k1, k2 = auto_reaching_gains(joint_inertia, dt, gains.nu1, gains.nu2)
+    return replace(
+        gains,
+        k1=tuple(k1) if gains.k1 is None else gains.k1,
+        k2=tuple(k2) if gains.k2 is None else gains.k2,
+    )
+
+
 @dataclass(frozen=True)
 class SFSMCDesign:
     """Everything :func:`design` decided and measured, for summaries and reports."""
@@ -276,13 +288,7 @@ def design(
     inertia = estimate_inertia_bounds(robot, samples=samples, seed=seed)
     model_error = estimate_model_error_bounds(robot, samples=samples, seed=seed)
     joint_inertia = np.array(model_error.joint_inertia_min_nominal)
-    if gains.k1 is None or gains.k2 is None:
-        k1, k2 = auto_reaching_gains(joint_inertia, dt, gains.nu1, gains.nu2)
-        gains = replace(
-            gains,
-            k1=tuple(k1) if gains.k1 is None else gains.k1,
-            k2=tuple(k2) if gains.k2 is None else gains.k2,
-        )
+    gains = with_auto_reaching_gains(gains, joint_inertia, dt)
     if form == "auto":
         if inertia.amplification <= AUTO_AMPLIFICATION_LIMIT:
             form = "paper"
