@@ -32,7 +32,6 @@ import pinocchio as pin
 from .controllers.sfsmc import SFSMC
 from .disturbances import Disturbance
 from .exceptions import ScenarioError
-from .functions import D_diag, f_and_h, sig, switching_constants
 from .robot import Robot
 from .simulate import DIVERGENCE_VELOCITY, SimulationResult, check_settings, rk4_step
 from .trajectories import Reference
@@ -129,11 +128,8 @@ class BatchSFSMC:
         n = robot.nv
         self.robot, self.gains, self.form = robot, gains, controller.form
         self.sigma, self.m0 = controller.sigma, controller.m0
-        self._constants = switching_constants(gains.delta, gains.alpha, gains.r)
-        self._c1, self._c2 = gains.vector("c1", n), gains.vector("c2", n)
-        self._k1, self._k2 = gains.vector("k1", n), gains.vector("k2", n)
+        self._controller = controller
         self._rho_w = gains.vector("rho_w", n)
-        self._beta_factor = 1.0 if controller.paper_literal else gains.beta
         self._nominal = BatchDynamics(robot.nominal_model, backend, threads)
         self._model, self._data = robot.nominal_model, robot.nominal_model.createData()
 
@@ -141,12 +137,7 @@ class BatchSFSMC:
         self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(tau, S) for states q, v (B, n) and one reference sample q_d, v_d, a_d (n,)."""
-        e, e_dot = q - q_d, v - v_d
-        beta = self.gains.beta
-        f_e, h_e = f_and_h(e, self._constants)
-        S = e_dot + self._c1 * f_e + self._c2 * sig(e, beta)  # eq 36
-        # (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot: the e-part of S_dot (eq 37, NOTES item 3)
-        rate = (self._c1 * h_e + self._beta_factor * self._c2 * D_diag(e, beta - 1)) * e_dot
+        S, rate = self._controller.surface(q - q_d, v - v_d)  # eqs 36-37, shared with SFSMC
         config = self.robot.configuration(q)
         if self.form == "paper":
             # eta of eq 39: C0 q_dot + g0, RNEA with zero acceleration
@@ -162,7 +153,7 @@ class BatchSFSMC:
                 coriolis_s[b] = coriolis @ S[b]
             eta = -(rnea - coriolis_s)
         g = self.gains
-        tau0 = -self._k1 * sig(S, g.nu1) - self._k2 * sig(S, g.nu2)  # eq 41
+        tau0 = self._controller.reaching_law(S)  # eq 41
         w = (
             g.a0 + g.a1 * np.sum(v * v, axis=1) + self.sigma * np.linalg.norm(tau0 - eta, axis=1)
         ) / (1.0 - self.sigma)  # eq 44

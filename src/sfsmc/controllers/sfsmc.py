@@ -37,7 +37,7 @@ from ..bounds import (
     estimate_uncertainty_bounds,
 )
 from ..exceptions import BoundsError, GainError
-from ..functions import D_diag, f, f_and_h, sig, switching_constants, unit_direction
+from ..functions import D_diag, f_and_h, sig, switching_constants, unit_direction
 from ..gains import SFSMCGains
 from ..robot import Robot
 from ..settling import SettlingBounds, settling_bounds
@@ -176,20 +176,25 @@ class SFSMC(Controller):
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {"S": self._S}
 
-    def sliding_variable(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
-        """S = e_dot + C1 F(e) + C2 Sig^beta(e) (eq 36)."""
-        return e_dot + self._c1 * f(e, self._constants) + self._c2 * sig(e, self.gains.beta)
+    def surface(self, e: np.ndarray, e_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """S of eq 36 and the e-part of S_dot, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot (eq 37,
+        NOTES item 3). Element-wise, so it serves a batch of states (B, n) as well."""
+        beta = self.gains.beta
+        f_e, h_e = f_and_h(e, self._constants)
+        S = e_dot + self._c1 * f_e + self._c2 * sig(e, beta)
+        rate = (self._c1 * h_e + self._beta_factor * self._c2 * D_diag(e, beta - 1)) * e_dot
+        return S, rate
+
+    def reaching_law(self, S: np.ndarray) -> np.ndarray:
+        """tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41), element-wise (batches too)."""
+        return -self._k1 * sig(S, self.gains.nu1) - self._k2 * sig(S, self.gains.nu2)
 
     def __call__(
         self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample
     ) -> np.ndarray:
         q_d, v_d, a_d = reference
         e, e_dot = q - q_d, v - v_d
-        beta = self.gains.beta
-        f_e, h_e = f_and_h(e, self._constants)
-        S = e_dot + self._c1 * f_e + self._c2 * sig(e, beta)  # eq 36
-        # (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot: the e-part of S_dot (eq 37, NOTES item 3)
-        rate = (self._c1 * h_e + self._beta_factor * self._c2 * D_diag(e, beta - 1)) * e_dot
+        S, rate = self.surface(e, e_dot)
         config = self.robot.configuration(q)
         if self.form == "paper":
             # eta of eq 39: C0 q_dot + g0 by one RNEA call with zero acceleration
@@ -202,7 +207,7 @@ class SFSMC(Controller):
             coriolis = pin.computeCoriolisMatrix(self._model, self._data, config, v)
             eta = -(rnea - coriolis @ S)
         g = self.gains
-        tau0 = -self._k1 * sig(S, g.nu1) - self._k2 * sig(S, g.nu2)  # eq 41
+        tau0 = self.reaching_law(S)
         w = (g.a0 + g.a1 * float(v @ v) + self.sigma * np.linalg.norm(tau0 - eta)) / (
             1.0 - self.sigma
         )  # eq 44
