@@ -12,6 +12,7 @@ must fail the "drawn" check.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from sfsmc.robot import load_robot
 from sfsmc.scenario import load_scenario
@@ -199,7 +201,12 @@ def check_playing(page) -> None:
         "viewer.animator.mixer.timeScale = 0.1; viewer.animator.reset(); viewer.animator.play()"
     )
     first = page.evaluate("viewer.animator.actions[0].time")
-    page.wait_for_timeout(300)
+    # A software-rendered frame can take long on a busy machine: wait for frames (up to 10 s)
+    # rather than a fixed 300 ms, then check the clock advanced as before.
+    with contextlib.suppress(PlaywrightTimeout):
+        page.wait_for_function(
+            f"viewer.animator.actions[0].time > {first} + 0.005", timeout=10_000, polling=100
+        )
     second = page.evaluate("viewer.animator.actions[0].time")
     page.evaluate("viewer.animator.mixer.timeScale = 1")
     assert second > first + 0.005, (first, second)
