@@ -30,7 +30,7 @@ BATCH = 100
 
 def _setup(name: str):
     from sfsmc.controllers import design
-    from sfsmc.track import plan_for_robot
+    from sfsmc.tracking import plan_for_robot
 
     plan = plan_for_robot(name)
     case = plan.cases[0]

@@ -21,7 +21,7 @@ from _common import best_of, table
 
 from sfsmc.controllers import design
 from sfsmc.simulate import simulate
-from sfsmc.track import plan_for_robot
+from sfsmc.tracking import plan_for_robot
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 

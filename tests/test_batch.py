@@ -17,11 +17,11 @@ from sfsmc.batch import (
 )
 from sfsmc.controllers import design
 from sfsmc.exceptions import ScenarioError, SimulationError
-from sfsmc.functions import unit_direction
 from sfsmc.metrics import compute_metrics
 from sfsmc.robot import load_robot
 from sfsmc.simulate import simulate
-from sfsmc.track import plan_for_robot
+from sfsmc.switching import unit_direction
+from sfsmc.tracking import plan_for_robot
 from sfsmc.uncertainty import scale_link_inertias
 
 BACKENDS = ["loop", "parallel"] if has_parallel_dynamics() else ["loop"]

@@ -26,7 +26,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from sfsmc.robot import load_robot
 from sfsmc.scenario import load_scenario
 from sfsmc.serialize import jsonable
-from sfsmc.track import plan_for_robot, plan_from_scenario, run_plan, summary
+from sfsmc.tracking import plan_for_robot, plan_from_scenario, run_plan, summary
 from sfsmc.viz import LiveViewer, export_html, load_run
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -63,7 +63,7 @@ def test_samples_are_seeded_and_within_the_limits():
 
 def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
     from sfsmc.scenario import load_scenario
-    from sfsmc.track import plan_from_scenario, run_plan
+    from sfsmc.tracking import plan_from_scenario, run_plan
 
     s = reference.summary
     for key in ("runs", "worst_settling_time", "worst_initial_state", "T_max", "T_max_tight"):

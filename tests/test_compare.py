@@ -10,10 +10,10 @@ import pytest
 
 from sfsmc.analyses import sliding_dynamics
 from sfsmc.cli import main
-from sfsmc.compare import plan_compare, run_compare
+from sfsmc.comparison import plan_compare, run_compare
 from sfsmc.controllers import CONTROLLERS, Controller, register
-from sfsmc.functions import sig
 from sfsmc.scenario import load_scenario
+from sfsmc.switching import sig
 
 
 def compare(capsys, *argv):

@@ -8,8 +8,8 @@ import pytest
 from sfsmc.controllers import CONTROLLERS, Controller, DesignContext, build_controller
 from sfsmc.controllers.nfsmc import NFSMC
 from sfsmc.exceptions import GainError, ScenarioError
-from sfsmc.functions import sig
 from sfsmc.plants import InvertedPendulum
+from sfsmc.switching import sig
 
 from .conftest import cached_robot
 

@@ -7,7 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-from sfsmc.robot import SfsmcWarning, load_robot
+from sfsmc.exceptions import SfsmcWarning
+from sfsmc.robot import load_robot
 from sfsmc.uncertainty import Uncertainty
 
 from .conftest import cached_robot

@@ -7,9 +7,9 @@ import pytest
 
 from sfsmc.controllers import SFSMC, design
 from sfsmc.exceptions import BoundsError, GainError
-from sfsmc.functions import D_diag, h, psi, sig, switching_constants
 from sfsmc.gains import SFSMCGains
 from sfsmc.robot import load_robot
+from sfsmc.switching import D_diag, h, psi, sig, switching_constants
 from sfsmc.uncertainty import Uncertainty
 
 from .conftest import cached_robot

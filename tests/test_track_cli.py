@@ -9,7 +9,7 @@ import pytest
 
 from sfsmc.cli import main
 from sfsmc.scenario import load_scenario
-from sfsmc.track import plan_from_scenario, run_plan
+from sfsmc.tracking import plan_from_scenario, run_plan
 
 
 def track(capsys, *argv):

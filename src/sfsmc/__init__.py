@@ -6,6 +6,7 @@ docstrings are the paper's; ``shared/paper/NOTES.md`` lists where the toolkit re
 differently, and each such place says why.
 """
 
+from .bound_report import BoundReport, bound
 from .bounds import (
     InertiaBounds,
     UncertaintyBounds,
@@ -13,13 +14,12 @@ from .bounds import (
     estimate_uncertainty_bounds,
 )
 from .exceptions import SfsmcError
+from .fixed_time import SettlingBounds, settling_bounds
 from .gains import SFSMCGains
 from .metrics import Metrics, compute_metrics
-from .report import BoundReport, bound
 from .robot import Robot, load_robot
-from .robots import resolve_robot
+from .robot_sources import resolve_robot
 from .scenario import Scenario, load_scenario
-from .settling import SettlingBounds, settling_bounds
 from .simulate import SimulationResult, simulate
 from .uncertainty import Uncertainty
 

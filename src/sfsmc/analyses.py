@@ -2,7 +2,7 @@
 
 * ``switching_functions`` (Figure 1): f(x) and h(x) of eqs 30-32 with their bounds k_f |x|
   and k_h of eq 33, plus the least bounds (the ``tight`` constants of
-  :func:`sfsmc.functions.switching_constants`).
+  :func:`sfsmc.switching.switching_constants`).
 * ``sliding_phase`` (Figure 2, Remark 2): the error on each controller's sliding surface (S = 0)
   from the same e(0), i.e. the reduced dynamics each surface imposes:
 
@@ -24,10 +24,10 @@ import numpy as np
 from scipy import integrate
 
 from .exceptions import ScenarioError
-from .functions import f, h, sig, switching_constants
 from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
+from .switching import f, h, sig, switching_constants
 
 ANALYSES = ("switching_functions", "sliding_phase")
 

@@ -4,7 +4,7 @@ The same loop as :func:`sfsmc.simulate.simulate` (a zero-order-hold controller e
 ``substeps`` classical RK4 steps on ABA between samples, the disturbance d(t) of eq 1 in
 continuous time), with every array one axis longer: states are (B, n). The controller is
 SFSMC (eqs 36-44, both forms) vectorised over the batch in numpy: :class:`BatchSFSMC` calls the
-element-wise :mod:`sfsmc.functions` on (B, n) arrays, so it shares their math with
+element-wise :mod:`sfsmc.switching` on (B, n) arrays, so it shares their math with
 :class:`sfsmc.controllers.SFSMC`. The rigid-body work is Pinocchio's: ``abaInParallel`` /
 ``rneaInParallel`` on a ``ModelPool`` when the bindings have them (Pinocchio >= 3), else one
 ``aba`` / ``rnea`` call per run (:class:`BatchDynamics`).
@@ -167,7 +167,7 @@ class BatchSFSMC:
 def unit_directions(s: np.ndarray) -> np.ndarray:
     """b(S) = S / ||S|| of eq 43 for each row of ``s`` (B, n); 0 for a zero row.
 
-    As :func:`sfsmc.functions.unit_direction`: each row is scaled by its largest entry first,
+    As :func:`sfsmc.switching.unit_direction`: each row is scaled by its largest entry first,
     so neither huge nor subnormal entries break the norm; a non-finite row gives NaN.
     """
     scale = np.max(np.abs(s), axis=1, initial=0.0)

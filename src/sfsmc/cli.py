@@ -139,8 +139,8 @@ def _positive(name: str, value: int | None) -> None:
 
 
 def _run_bound(args: argparse.Namespace) -> int:
+    from .bound_report import bound
     from .exceptions import ScenarioError
-    from .report import bound
     from .robot import load_robot
     from .scenario import load_gains, load_scenario
     from .serialize import jsonable
@@ -180,7 +180,7 @@ def _run_track(args: argparse.Namespace) -> int:
     from .rundir import default_run_directory, refuse_existing
     from .scenario import find_scenario, load_scenario
     from .serialize import jsonable
-    from .track import (
+    from .tracking import (
         plan_for_robot,
         plan_from_scenario,
         run_plan,
@@ -305,7 +305,7 @@ def _track_table(plan, outcomes) -> str:
 
 def _run_compare(args: argparse.Namespace) -> int:
     from .analyses import run_analysis
-    from .compare import compare_summary, compare_table, plan_compare, run_compare, write_compare
+    from .comparison import compare_summary, compare_table, plan_compare, run_compare, write_compare
     from .exceptions import ScenarioError
     from .rundir import default_run_directory, refuse_existing
     from .scenario import load_scenario
@@ -368,7 +368,7 @@ def _run_view(args: argparse.Namespace) -> int:
 
 
 def _run_robots(args: argparse.Namespace) -> int:
-    from .robots import EXAMPLE_ROBOTS, known_robot_names
+    from .robot_sources import EXAMPLE_ROBOTS, known_robot_names
 
     names = known_robot_names()
     if args.json:
@@ -403,7 +403,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
-    from .robot import SfsmcWarning
+    from .exceptions import SfsmcWarning
 
     seen = set()
     for item in caught:

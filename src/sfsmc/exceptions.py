@@ -12,6 +12,10 @@ class SfsmcError(Exception):
     """Root of every error sfsmc raises on purpose."""
 
 
+class SfsmcWarning(UserWarning):
+    """Something the user should know, printed by the CLI as one ``warning:`` line."""
+
+
 class RobotNotFoundError(SfsmcError, LookupError):
     """A robot name that is neither a file, a folder under ``robots/`` nor a known robot."""
 

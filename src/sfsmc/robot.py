@@ -24,8 +24,8 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from .exceptions import ModelFileError, ScenarioError
-from .robots import RobotSource, resolve_robot
+from .exceptions import ModelFileError, ScenarioError, SfsmcWarning
+from .robot_sources import RobotSource, resolve_robot
 from .uncertainty import Uncertainty, scale_link_inertias
 from .urdf_checks import CheckedUrdf, check_srdf, read_urdf
 
@@ -34,10 +34,6 @@ DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 #: Joints locked unless ``keep`` names them: grippers and fingers are not arm joints.
 DEFAULT_LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
-
-
-class SfsmcWarning(UserWarning):
-    """Something the user should know, printed by the CLI as one ``warning:`` line."""
 
 
 @dataclass(frozen=True)
@@ -225,7 +221,8 @@ def load_robot(
 
     Args:
         robot: A URDF path, a robot folder, a name under ``robots/`` or an example-robot-data
-            name (see :func:`sfsmc.robots.resolve_robot`), or a resolved :class:`RobotSource`.
+            name (see :func:`sfsmc.robot_sources.resolve_robot`), or a resolved
+            :class:`RobotSource`.
         srdf: SRDF whose ``<rotor_params>`` fill ``model.armature`` (default: found beside).
         gravity: Gravity vector [m/s^2]; default the robot folder's, else (0, 0, -9.81).
         lock: Joints to lock at their neutral position; default every joint whose name contains

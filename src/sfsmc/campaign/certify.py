@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ScenarioError
-from ..settling import SettlingBounds
+from ..fixed_time import SettlingBounds
 from .chunks import DEFAULT_CHUNK_SIZE, CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
     CONNECT_TIMEOUT,
@@ -72,7 +72,7 @@ def certify(
 
     Args:
         target: A robot (name, folder or URDF) or a scenario (TOML path or bundled name); its
-            base case (:mod:`sfsmc.track`) gives reference, disturbance, gains, form, settings.
+            base case (:mod:`sfsmc.tracking`) gives reference, disturbance, gains, form, settings.
             A scenario's first case is used.
         initial_states: N, sampled as :func:`sample_initial_states`.
         uncertainty_draws: K true plants (:func:`sample_mass_factors`); runs = N K.
@@ -144,7 +144,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     from ..rundir import default_run_directory
     from ..scenario import find_scenario, load_scenario
     from ..simulate import check_settings
-    from ..track import design_case, plan_for_robot, plan_from_scenario
+    from ..tracking import design_case, plan_for_robot, plan_from_scenario
 
     scenario_path = find_scenario(str(target))
     if scenario_path is not None:

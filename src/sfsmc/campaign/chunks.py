@@ -102,7 +102,7 @@ def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
         from ..controllers.sfsmc import SFSMC
         from ..gains import SFSMCGains
         from ..scenario import load_scenario
-        from ..track import plan_for_robot, plan_from_scenario
+        from ..tracking import plan_for_robot, plan_from_scenario
 
         plan = (
             plan_from_scenario(load_scenario(context.target))

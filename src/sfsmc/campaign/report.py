@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..settling import T_MAX_MEANING, SettlingBounds
+from ..fixed_time import T_MAX_MEANING, SettlingBounds
 from .chunks import CampaignContext
 
 SETTLING_MEANING = (
@@ -58,7 +58,7 @@ def worst_run(runs: dict[str, np.ndarray]) -> int:
 
 
 def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput):
-    from ..track import versions
+    from ..tracking import versions
 
     settling = sfsmc_design.settling
     settle = runs["settling_time_delta"]

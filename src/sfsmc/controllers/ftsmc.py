@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import GainError
-from ..functions import sig, unit_direction
+from ..switching import sig, unit_direction
 from .controller import Controller, ReferenceSample, positive, register
 
 

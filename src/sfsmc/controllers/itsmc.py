@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import GainError
-from ..functions import sig
+from ..switching import sig
 from .controller import Controller, DesignContext, ReferenceSample, check_gains, positive, register
 
 

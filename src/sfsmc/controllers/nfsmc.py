@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import GainError
-from ..functions import sig
+from ..switching import sig
 from .controller import ReferenceSample, positive, register
 from .sfsmc_siso import SisoController, drift_and_gain
 

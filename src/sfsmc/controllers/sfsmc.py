@@ -37,10 +37,10 @@ from ..bounds import (
     estimate_uncertainty_bounds,
 )
 from ..exceptions import BoundsError, GainError
-from ..functions import D_diag, f_and_h, sig, switching_constants, unit_direction
+from ..fixed_time import SettlingBounds, settling_bounds
 from ..gains import SFSMCGains
 from ..robot import Robot
-from ..settling import SettlingBounds, settling_bounds
+from ..switching import D_diag, f_and_h, sig, switching_constants, unit_direction
 from .controller import Controller, DesignContext, ReferenceSample, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")

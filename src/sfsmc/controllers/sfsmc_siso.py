@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..functions import f_and_h, sig, switching_constants
+from ..switching import f_and_h, sig, switching_constants
 from .controller import Controller, ReferenceSample, positive, register
 
 

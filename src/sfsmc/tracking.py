@@ -24,13 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from .bound_report import resolve_disturbance
 from .controllers.controller import Controller
 from .controllers.sfsmc import SFSMCDesign, design
 from .disturbances import Disturbance
 from .exceptions import ScenarioError
 from .gains import SFSMCGains
 from .metrics import Metrics, compute_metrics
-from .report import resolve_disturbance
 from .robot import Robot, load_robot
 from .rundir import staged_directory
 from .scenario import Scenario
@@ -190,7 +190,7 @@ def plan_for_robot(robot: str | Path | Robot, *, seed: int = 0, samples: int = 4
         "disturbance": {"kind": "default"},
         "initial_state": {"q": initial.tolist(), "v": [0.0] * loaded.nv},
         "gains": gains.to_dict(),
-        "defaults": "bare robot name: see sfsmc.track.plan_for_robot",
+        "defaults": "bare robot name: see sfsmc.tracking.plan_for_robot",
     }
     return plan
 

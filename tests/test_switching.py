@@ -1,4 +1,4 @@
-"""Tests of sfsmc.functions against the paper's formulas (eqs. 6-8, 30-35, 43, 67)."""
+"""Tests of sfsmc.switching against the paper's formulas (eqs. 6-8, 30-35, 43, 67)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sfsmc.exceptions import GainError, SfsmcError
-from sfsmc.functions import (
+from sfsmc.switching import (
     D_diag,
     f,
     h,

@@ -21,10 +21,10 @@ from .bounds import (
     estimate_uncertainty_bounds,
 )
 from .disturbances import Disturbance, default_disturbance, disturbance_from_spec
+from .fixed_time import T_MAX_MEANING, SettlingBounds, settling_bounds
 from .gains import SFSMCGains
 from .robot import Robot, load_robot
 from .scenario import Scenario
-from .settling import T_MAX_MEANING, SettlingBounds, settling_bounds
 
 #: Above this 1/(1 - sigma) the paper's constant-M0 law is impractical (NOTES item 14).
 LARGE_AMPLIFICATION = 10.0

@@ -17,18 +17,18 @@ from typing import Any
 
 import numpy as np
 
+from .bound_report import resolve_disturbance
 from .controllers import CONTROLLERS, DesignContext, build_controller
 from .disturbances import Disturbance, NoDisturbance
 from .exceptions import ScenarioError
 from .metrics import Metrics
 from .plants import PLANTS
-from .report import resolve_disturbance
 from .robot import Robot
 from .rundir import staged_directory
 from .scenario import Scenario
 from .serialize import jsonable
 from .simulate import SimulationResult
-from .track import (
+from .tracking import (
     METRICS_KEYS,
     SIMULATION_KEYS,
     _initial_state,

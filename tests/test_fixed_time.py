@@ -7,14 +7,14 @@ import math
 import pytest
 from scipy import integrate
 
-from sfsmc.gains import SFSMCGains
-from sfsmc.settling import (
+from sfsmc.fixed_time import (
     reaching_time_paper,
     reaching_time_rigorous,
     settling_bounds,
     sliding_time_paper,
     worst_case_time,
 )
+from sfsmc.gains import SFSMCGains
 
 
 def test_table1_gains_give_4_21_s():
