@@ -29,14 +29,13 @@ BATCH = 100
 
 
 def _setup(name: str):
-    from sfsmc.controllers import design
-    from sfsmc.tracking import plan_for_robot
+    from sfsmc.design import design_case
+    from sfsmc.plan import build_plan
 
-    plan = plan_for_robot(name)
+    plan = build_plan(name)
     case = plan.cases[0]
-    controller, info = design(
-        plan.robot, case.gains, form="auto", disturbance_bound=plan.disturbance.bound
-    )
+    info = design_case(plan, case)
+    controller = info.controller()
     rng = np.random.default_rng(0)  # near the start: far from it the real arms diverge at 1 kHz
     q0 = case.q0 + rng.uniform(-0.2, 0.2, (BATCH, plan.robot.nv))
     v0 = rng.uniform(-0.5, 0.5, (BATCH, plan.robot.nv))
@@ -54,7 +53,7 @@ def _cached(name: str):
 
 def one_at_a_time(name: str, count: int, duration: float) -> float:
     """Wall time of ``count`` simulate() runs [s] (in the calling process)."""
-    from sfsmc.simulate import simulate
+    from sfsmc.loop import simulate
 
     plan, controller, _, q0, v0 = _cached(name)
     start = time.perf_counter()

@@ -19,9 +19,9 @@ import numpy as np
 import pinocchio as pin
 from _common import best_of, table
 
-from sfsmc.controllers import design
-from sfsmc.simulate import simulate
-from sfsmc.tracking import plan_for_robot
+from sfsmc.design import design
+from sfsmc.loop import simulate
+from sfsmc.plan import build_plan
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 
@@ -33,7 +33,7 @@ def per_call_us(function, calls: int = 2000) -> float:
 def controller_table() -> str:
     rows = []
     for name in ROBOTS:
-        plan = plan_for_robot(name)
+        plan = build_plan(name)
         robot, case = plan.robot, plan.cases[0]
         q, v = case.q0, np.full(robot.nv, 0.1)
         reference = tuple(np.asarray(x) for x in plan.reference.evaluate(0.5))
@@ -44,7 +44,7 @@ def controller_table() -> str:
         )
         row = [name, robot.nv, f"{rnea:.1f}"]
         for form in ("paper", "inertia_shaped"):
-            controller, _ = design(robot, case.gains, form=form, samples=512)
+            controller = design(robot, case.gains, form=form, samples=512).controller()
             step = lambda c=controller, q=q, v=v, ref=reference: c(0.5, q, v, ref)  # noqa: E731
             row.append(f"{per_call_us(step):.1f}")
         rows.append(row)
@@ -54,9 +54,9 @@ def controller_table() -> str:
 def run_table(duration: float) -> str:
     rows = []
     for name in ROBOTS:
-        plan = plan_for_robot(name)
+        plan = build_plan(name)
         robot, case = plan.robot, plan.cases[0]
-        controller, _ = design(robot, case.gains, form="auto", samples=512)
+        controller = design(robot, case.gains, form="auto", samples=512).controller()
         start = time.perf_counter()
         simulate(robot, controller, plan.reference, plan.disturbance, case.q0, duration=duration)
         wall = time.perf_counter() - start

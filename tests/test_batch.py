@@ -8,35 +8,30 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sfsmc.batch import (
-    BatchDynamics,
-    has_parallel_dynamics,
-    scale_model_masses,
-    simulate_batch,
-    unit_directions,
-)
-from sfsmc.controllers import design
+from sfsmc.batch import scale_model_masses, simulate_batch
+from sfsmc.design import design
+from sfsmc.dynamics import Dynamics, has_parallel_dynamics
 from sfsmc.exceptions import ScenarioError, SimulationError
+from sfsmc.loop import simulate
 from sfsmc.metrics import compute_metrics
+from sfsmc.plan import build_plan
 from sfsmc.robot import load_robot
-from sfsmc.simulate import simulate
 from sfsmc.switching import unit_direction
-from sfsmc.tracking import plan_for_robot
 from sfsmc.uncertainty import scale_link_inertias
 
 BACKENDS = ["loop", "parallel"] if has_parallel_dynamics() else ["loop"]
 
 
 def _loop(name: str, form: str = "auto", **gains):
-    plan = plan_for_robot(name)
+    plan = build_plan(name)
     case = plan.cases[0]
-    controller, _ = design(
+    controller = design(
         plan.robot,
         dataclasses.replace(case.gains, **gains),
         form=form,
         disturbance_bound=plan.disturbance.bound,
         samples=256,
-    )
+    ).controller()
     return plan, controller
 
 
@@ -184,12 +179,12 @@ def test_batch_dynamics_backends_agree_and_unit_directions_match():
     rng = np.random.default_rng(4)
     q = rng.uniform(robot.lower, robot.upper, (5, robot.nv))
     v, tau = rng.normal(size=(5, robot.nv)), rng.normal(size=(5, robot.nv))
-    results = [BatchDynamics(robot.model, b).aba(q, v, tau) for b in BACKENDS]
+    results = [Dynamics(robot.model, b).aba(q, v, tau) for b in BACKENDS]
     for other in results[1:]:
         np.testing.assert_allclose(other, results[0], rtol=1e-9, atol=1e-9)
     s = np.array([[3.0, -4.0], [0.0, 0.0], [1e-300, 2e-300]])
     expected = np.array([unit_direction(row) for row in s])
-    np.testing.assert_allclose(unit_directions(s), expected, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(unit_direction(s), expected, rtol=1e-15, atol=0)
 
 
 def test_bad_batch_input_is_one_line():
@@ -200,4 +195,4 @@ def test_bad_batch_input_is_one_line():
     with pytest.raises(ScenarioError, match="plants has 1 models"):
         simulate_batch(*args, np.zeros((2, 2)), plants=[plan.robot.model], duration=0.01)
     with pytest.raises(ScenarioError, match="backend"):
-        BatchDynamics(plan.robot.model, "gpu")
+        Dynamics(plan.robot.model, "gpu")

@@ -24,9 +24,8 @@ import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 from sfsmc.robot import load_robot
-from sfsmc.scenario import load_scenario
 from sfsmc.serialize import jsonable
-from sfsmc.tracking import plan_for_robot, plan_from_scenario, run_plan, summary
+from sfsmc.tracking import track
 from sfsmc.viz import LiveViewer, export_html, load_run
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -46,15 +45,11 @@ EMPTY_SCENE_TRIANGLES = 2
 
 def make_run(out: Path, target: str, duration: float) -> Path:
     """A short ``sfsmc track`` run directory (trajectory.npz and summary.json; no figures)."""
-    if target.startswith("paper"):
-        plan = plan_from_scenario(load_scenario(target))
-    else:
-        plan = plan_for_robot(target, samples=256)
-    plan.simulation["duration"] = duration
-    outcomes = run_plan(plan)
+    samples = None if target.startswith("paper") else 256
+    run = track(target, duration=duration, samples=samples)
     out.mkdir()
-    outcomes[0].result.save(out / "trajectory.npz")
-    (out / "summary.json").write_text(json.dumps(jsonable(summary(plan, outcomes))))
+    run.cases[0].result.save(out / "trajectory.npz")
+    (out / "summary.json").write_text(json.dumps(jsonable(run.summary())))
     return out
 
 

@@ -15,12 +15,12 @@ import pytest
 from sfsmc.campaign import (
     RUN_FIELDS,
     CampaignError,
-    add_certify_parser,
     certify,
     run_chunk,
     sample_initial_states,
     sample_mass_factors,
 )
+from sfsmc.cli import certify as certify_verb
 from sfsmc.exceptions import ScenarioError, SfsmcError
 from sfsmc.robot import load_robot
 
@@ -62,8 +62,7 @@ def test_samples_are_seeded_and_within_the_limits():
 
 
 def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
-    from sfsmc.scenario import load_scenario
-    from sfsmc.tracking import plan_from_scenario, run_plan
+    from sfsmc.tracking import track
 
     s = reference.summary
     for key in ("runs", "worst_settling_time", "worst_initial_state", "T_max", "T_max_tight"):
@@ -78,7 +77,7 @@ def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
     assert s["worst_settling_time"] == max(reference.runs["settling_time_delta"])
     assert s["worst_initial_state"]["q"] == reference.runs["q0"][worst].tolist()
     if s["worst_replay_exact"]:
-        replay = run_plan(plan_from_scenario(load_scenario(s["worst_scenario"])))[0]
+        replay = track(s["worst_scenario"]).cases[0]
         assert replay.metrics.settling_time_delta == pytest.approx(s["worst_settling_time"])
         np.testing.assert_allclose(
             np.abs(replay.result.e[-1]), reference.runs["final_abs_error"][worst], atol=1e-9
@@ -144,7 +143,7 @@ def test_an_interrupted_campaign_keeps_its_chunks_and_resume_completes_it(refere
 
 def _cli(argv):
     parser = argparse.ArgumentParser(prog="sfsmc")
-    add_certify_parser(parser.add_subparsers(dest="verb", required=True))
+    certify_verb.add_parser(parser.add_subparsers(dest="verb", required=True))
     args = parser.parse_args(argv)
     return args.run(args)
 

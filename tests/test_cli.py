@@ -77,7 +77,7 @@ def test_bound_table_labels_each_reading_and_says_what_t_max_bounds(capsys):
         "T_s",
         "T_max",
         "paper (eqs 47-48)",
-        "rigorous (NOTES 4)",
+        "rigorous (readings 4)",
         "ideal sliding",
     ):
         assert label in out

@@ -8,11 +8,11 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
+from sfsmc import comparison
 from sfsmc.analyses import sliding_dynamics
 from sfsmc.cli import main
-from sfsmc.comparison import plan_compare, run_compare
 from sfsmc.controllers import CONTROLLERS, Controller, register
-from sfsmc.scenario import load_scenario
+from sfsmc.plan import build_plan
 from sfsmc.switching import sig
 
 
@@ -50,19 +50,16 @@ def test_table2_layout_with_the_paper_beside_ours(capsys, tmp_path):
 
 def test_table2_ordering_sfsmc_below_itsmc():
     """The paper's claim against ITSMC holds here (10 s, as the paper's Table 2)."""
-    plan = plan_compare(load_scenario("paper_table2_compare"))
-    plan.entries = [e for e in plan.entries if e.label in ("SFSMC", "ITSMC")]
-    plan.samples = 1024
-    sfsmc, itsmc = (o.metrics for o in run_compare(plan))
+    plan = build_plan("paper_table2_compare", purpose="compare", samples=1024)
+    plan = plan.replace(controllers=[e for e in plan.controllers if e.label in ("SFSMC", "ITSMC")])
+    sfsmc, itsmc = (o.metrics for o in comparison.compare(plan).outcomes)
     assert sfsmc.iae < itsmc.iae
     assert itsmc.iae == pytest.approx(4.2653e-4, rel=0.2)  # within 20 % of Table 2
     assert sfsmc.iae == pytest.approx(3.1463e-4, rel=0.2)
 
 
 def test_sip_table4_runs_every_controller():
-    plan = plan_compare(load_scenario("sip_table4"))
-    plan.simulation["duration"] = 3.0
-    outcomes = run_compare(plan)
+    outcomes = comparison.compare("sip_table4", duration=3.0).outcomes
     assert [o.entry.label for o in outcomes] == ["SFSMC", "FFSMC", "NFSMC"]
     for o in outcomes:
         assert o.metrics.iae < 5e-3 and np.all(np.isfinite(o.result.tau))
@@ -72,9 +69,7 @@ def test_sip_table4_runs_every_controller():
 
 
 def test_link1_table5_uses_2_ms_sampling():
-    plan = plan_compare(load_scenario("link1_table5"))
-    plan.simulation["duration"] = 1.0
-    outcomes = run_compare(plan)
+    outcomes = comparison.compare("link1_table5", duration=1.0).outcomes
     assert all(np.allclose(np.diff(o.result.t), 0.002) for o in outcomes)
 
 

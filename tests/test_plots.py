@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sfsmc import plots
-from sfsmc.simulate import SimulationResult
+from sfsmc.results import SimulationResult
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 HEIGHT, WIDTH = round(plots.FIGSIZE[1] * plots.DPI), round(plots.FIGSIZE[0] * plots.DPI)

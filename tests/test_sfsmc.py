@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sfsmc.controllers import SFSMC, design
+from sfsmc.controllers import SFSMC
+from sfsmc.design import design
 from sfsmc.exceptions import BoundsError, GainError
 from sfsmc.gains import SFSMCGains
 from sfsmc.robot import load_robot
@@ -106,8 +107,8 @@ def test_sigma_at_least_one_is_refused(paper_arm):
 
 
 def test_auto_form_follows_sigma(paper_arm):
-    _, arm = design(paper_arm, SFSMCGains(), samples=256)
-    _, ur5 = design(cached_robot("ur5"), SFSMCGains(a0=None, a1=None), samples=256)
+    arm = design(paper_arm, SFSMCGains(), samples=256)
+    ur5 = design(cached_robot("ur5"), SFSMCGains(a0=None, a1=None), samples=256)
     assert arm.form == "paper" and ur5.form == "inertia_shaped"
     # uniform 0.8 mass scale and no armature: E = I - 0.8 I, sigma = 0.2 exactly
     assert ur5.sigma == pytest.approx(0.2, abs=1e-9)
@@ -116,6 +117,6 @@ def test_auto_form_follows_sigma(paper_arm):
 
 
 def test_inertia_shaped_sigma_of_the_paper_arm_is_below_its_paper_sigma(paper_arm):
-    _, shaped = design(paper_arm, SFSMCGains(), form="inertia_shaped", samples=512)
-    _, paper = design(paper_arm, SFSMCGains(), form="paper", samples=512)
+    shaped = design(paper_arm, SFSMCGains(), form="inertia_shaped", samples=512)
+    paper = design(paper_arm, SFSMCGains(), form="paper", samples=512)
     assert 0 < shaped.sigma < 0.2 < paper.sigma

@@ -7,12 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from sfsmc.controllers import Controller, design
+from sfsmc.controllers import Controller
+from sfsmc.design import design
 from sfsmc.disturbances import NoDisturbance, PaperEq72
 from sfsmc.exceptions import ScenarioError, SimulationError
 from sfsmc.gains import SFSMCGains
+from sfsmc.loop import simulate
 from sfsmc.metrics import compute_metrics, settling_time
-from sfsmc.simulate import SimulationResult, simulate
+from sfsmc.results import SimulationResult
 from sfsmc.trajectories import PaperExponential, Quintic
 
 from .conftest import cached_robot
@@ -60,7 +62,7 @@ def test_default_substeps_are_converged(paper_arm):
     gains = SFSMCGains()
     runs = {}
     for substeps in (1, 4, 16):
-        controller, _ = design(paper_arm, gains, form="paper", samples=256)
+        controller = design(paper_arm, gains, form="paper", samples=256).controller()
         runs[substeps] = simulate(
             paper_arm,
             controller,
@@ -133,7 +135,8 @@ def test_effort_limits_clip_and_are_counted():
 
 def test_paper_table2_case_settles_before_t_max(paper_arm):
     """Section IV.A: the errors settle well before T_max = 4.21 s; IAE near Table 2's."""
-    controller, sfsmc_design = design(paper_arm, SFSMCGains(), form="paper")
+    sfsmc_design = design(paper_arm, SFSMCGains(), form="paper")
+    controller = sfsmc_design.controller()
     result = simulate(
         paper_arm, controller, PaperExponential(), PaperEq72(), [1.0, 1.5], duration=10.0
     )

@@ -253,5 +253,8 @@ def test_unit_direction():
     np.testing.assert_allclose(unit_direction([1e-320, 0.0]), [1.0, 0.0])
     np.testing.assert_allclose(unit_direction([1e300, 1e300]), [2**-0.5, 2**-0.5])
     assert np.all(np.isnan(unit_direction([np.inf, 1.0])))
-    with pytest.raises(ValueError, match="1-D"):
-        unit_direction(np.ones((2, 2)))
+    rows = rng.normal(size=(5, 3)) * 10.0 ** rng.uniform(-200, 200, size=(5, 1))
+    rows[1] = 0.0
+    np.testing.assert_allclose(unit_direction(rows), [unit_direction(r) for r in rows], rtol=1e-15)
+    with pytest.raises(ValueError, match="vector"):
+        unit_direction(1.0)

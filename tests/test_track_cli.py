@@ -7,9 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from sfsmc import tracking
 from sfsmc.cli import main
-from sfsmc.scenario import load_scenario
-from sfsmc.tracking import plan_from_scenario, run_plan
 
 
 def track(capsys, *argv):
@@ -95,10 +94,8 @@ def test_a_diverging_run_is_reported_and_leaves_nothing(capsys, tmp_path):
 
 
 def short(name: str, duration: float = 3.0):
-    plan = plan_from_scenario(load_scenario(name))
-    plan.simulation["duration"] = duration
-    plan.samples = 512
-    return plan, run_plan(plan)
+    run = tracking.track(name, duration=duration, samples=512)
+    return run.plan, run.cases
 
 
 def test_paper_fig7_every_initial_state_settles_under_2_s():

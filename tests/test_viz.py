@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from sfsmc.exceptions import ScenarioError, ViewerError
+from sfsmc.results import SimulationResult
 from sfsmc.robot import load_robot
-from sfsmc.simulate import SimulationResult
 from sfsmc.viz import (
     GHOST_PATH,
     ROBOT_PATH,

@@ -2,48 +2,70 @@
 
 Implements Zhang, Wang, Hou and Li, *Fixed-Time Sliding Mode Control for Uncertain Robot
 Manipulators* (SFSMC) on any fixed-base robot described by a URDF. Equation numbers in the
-docstrings are the paper's; ``shared/paper/NOTES.md`` lists where the toolkit reads the text
-differently, and each such place says why.
+docstrings are the paper's; ``docs/paper_readings.md`` says where the toolkit reads the text
+differently, and each such place says why ("readings item N").
+
+The flow, one value handed on at each arrow::
+
+    scenario / robot name ──▶ Plan ──▶ Design ──▶ Law ──▶ Loop ──▶ Result ──▶ outputs
+    (sfsmc.plan)            (sfsmc.design) (controllers) (sfsmc.loop, sfsmc.batch)
+
+The names below are imported on first use, so ``import sfsmc`` (and ``sfsmc --help``) costs
+no Pinocchio, SciPy or matplotlib.
 """
 
-from .bound_report import BoundReport, bound
-from .bounds import (
-    InertiaBounds,
-    UncertaintyBounds,
-    estimate_inertia_bounds,
-    estimate_uncertainty_bounds,
-)
-from .exceptions import SfsmcError
-from .fixed_time import SettlingBounds, settling_bounds
-from .gains import SFSMCGains
-from .metrics import Metrics, compute_metrics
-from .robot import Robot, load_robot
-from .robot_sources import resolve_robot
-from .scenario import Scenario, load_scenario
-from .simulate import SimulationResult, simulate
-from .uncertainty import Uncertainty
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import Any
 
-__all__ = [
-    "BoundReport",
-    "InertiaBounds",
-    "Metrics",
-    "Robot",
-    "SFSMCGains",
-    "Scenario",
-    "SettlingBounds",
-    "SfsmcError",
-    "SimulationResult",
-    "Uncertainty",
-    "UncertaintyBounds",
-    "bound",
-    "compute_metrics",
-    "estimate_inertia_bounds",
-    "estimate_uncertainty_bounds",
-    "load_robot",
-    "load_scenario",
-    "resolve_robot",
-    "settling_bounds",
-    "simulate",
-]
+__version__ = "0.2.0"
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "BoundReport": "bound_report",
+    "CertifyReport": "campaign",
+    "CompareRun": "comparison",
+    "Design": "design",
+    "InertiaBounds": "bounds",
+    "Metrics": "metrics",
+    "Plan": "plan",
+    "Robot": "robot",
+    "SFSMCGains": "gains",
+    "Scenario": "scenario",
+    "SettlingBounds": "fixed_time",
+    "SfsmcError": "exceptions",
+    "SimulationResult": "results",
+    "TrackRun": "tracking",
+    "Uncertainty": "uncertainty",
+    "UncertaintyBounds": "bounds",
+    "bound": "bound_report",
+    "build_plan": "plan",
+    "certify": "campaign",
+    "compare": "comparison",
+    "compute_metrics": "metrics",
+    "estimate_inertia_bounds": "bounds",
+    "estimate_uncertainty_bounds": "bounds",
+    "load_robot": "robot",
+    "load_scenario": "scenario",
+    "resolve_robot": "robot_sources",
+    "settling_bounds": "fixed_time",
+    "simulate": "loop",
+    "simulate_batch": "batch",
+    "track": "tracking",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sfsmc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # next time, no lookup
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,8 +1,9 @@
 """``sfsmc bound``: every constant of the SFSMC design for one robot, in one report.
 
-:func:`bound` loads the robot (or takes a loaded one), samples its inertia and uncertainty
-bounds and evaluates the fixed-time bounds for the given gains; :class:`BoundReport` holds the
-result, prints as the CLI's table and serialises to the CLI's ``--json`` object.
+:func:`bound` builds the plan (:func:`sfsmc.plan.build_plan`) and designs SFSMC for each of its
+cases with :func:`sfsmc.design.design`, the very design ``sfsmc track`` runs, so the two agree on
+form, gains, sigma and T_max. :class:`BoundReport` prints as the CLI's table and serialises to
+the CLI's ``--json`` object.
 """
 
 from __future__ import annotations
@@ -11,73 +12,89 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .bounds import (
-    DEFAULT_SAMPLES,
-    InertiaBounds,
-    UncertaintyBounds,
-    estimate_inertia_bounds,
-    estimate_uncertainty_bounds,
-)
-from .disturbances import Disturbance, default_disturbance, disturbance_from_spec
-from .fixed_time import T_MAX_MEANING, SettlingBounds, settling_bounds
+from .design import AUTO_AMPLIFICATION_LIMIT, Design, design_case
+from .fixed_time import T_MAX_MEANING
 from .gains import SFSMCGains
-from .robot import Robot, load_robot
+from .plan import Plan, RobotOptions, build_plan
+from .robot import Robot
 from .scenario import Scenario
 
-#: Above this 1/(1 - sigma) the paper's constant-M0 law is impractical (NOTES item 14).
-LARGE_AMPLIFICATION = 10.0
-
-#: Sampling period [s] that ``k1 = k2 = "auto"`` gains are capped for in ``bound`` (track's).
-AUTO_GAINS_DT = 1e-3
+#: Above this 1/(1 - sigma) the paper's constant-M0 law is impractical (readings item 14).
+LARGE_AMPLIFICATION = AUTO_AMPLIFICATION_LIMIT
 
 
 @dataclass(frozen=True)
 class BoundReport:
-    """Inertia, uncertainty and fixed-time bounds of one robot for one set of gains."""
+    """Inertia, uncertainty and fixed-time bounds of one robot: the design of each case."""
 
-    robot: Robot
-    gains: SFSMCGains
+    plan: Plan
+    designs: tuple[Design, ...]
     gains_source: str
-    disturbance: str
-    inertia: InertiaBounds
-    uncertainty: UncertaintyBounds
-    settling: SettlingBounds
+
+    @property
+    def robot(self) -> Robot:
+        return self.plan.robot
+
+    @property
+    def design(self) -> Design:
+        """The first case's design (the only one but for scenarios with variants)."""
+        return self.designs[0]
+
+    @property
+    def inertia(self):
+        return self.design.inertia
+
+    @property
+    def uncertainty(self):
+        return self.design.uncertainty
+
+    @property
+    def settling(self):
+        return self.design.settling
 
     @property
     def warnings(self) -> list[str]:
         """What the user must be told about these numbers."""
         out = []
-        amp = self.inertia.amplification
-        if amp > LARGE_AMPLIFICATION:
+        inertia = self.inertia
+        if inertia.amplification > LARGE_AMPLIFICATION:
+            uses = (
+                "the design uses the inertia-shaped form (readings item 14)"
+                if self.design.form == "inertia_shaped"
+                else 'use the inertia-shaped form (controller.form = "inertia_shaped")'
+            )
             out.append(
-                f"sigma = {self.inertia.sigma:.4f}: the switching gain of eq 44 is amplified "
-                f"{amp:.0f}x by 1/(1 - sigma); with the paper's constant M0 this arm needs "
-                "torques far above its effort limits (NOTES item 14): use the inertia-shaped "
-                'form (controller.form = "inertia_shaped")'
+                f"sigma = {inertia.sigma:.4f}: the switching gain of eq 44 is amplified "
+                f"{inertia.amplification:.0f}x by 1/(1 - sigma); with the paper's constant M0 "
+                f"this arm needs torques far above its effort limits: {uses}"
             )
         return out
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` object (keys documented in the README)."""
-        ib, ub, sb = self.inertia, self.uncertainty, self.settling
-        return {
-            "robot": self.robot.name,
-            "urdf": str(self.robot.source.urdf),
-            "nv": self.robot.nv,
-            "joints": list(self.robot.joint_names),
-            "locked_joints": list(self.robot.locked_joints),
-            "gravity": self.robot.gravity.tolist(),
-            "uncertainty": self.robot.uncertainty.to_dict(),
-            "disturbance": self.disturbance,
+        d, ib, ub, sb = self.design, self.inertia, self.uncertainty, self.settling
+        robot = self.robot
+        out = {
+            "robot": robot.name,
+            "urdf": str(robot.source.urdf),
+            "nv": robot.nv,
+            "joints": list(robot.joint_names),
+            "locked_joints": list(robot.locked_joints),
+            "gravity": robot.gravity.tolist(),
+            "uncertainty": robot.uncertainty.to_dict(),
+            "disturbance": self.disturbance_text,
+            "form": d.form,
+            "form_reason": d.reason,
+            "sigma": d.sigma,
+            "amplification": d.amplification,
             "lambda_min": ib.lambda_min,
             "lambda_max": ib.lambda_max,
             "gamma1": ib.gamma1,
             "gamma2": ib.gamma2,
             "m0": ib.m0,
-            "sigma": ib.sigma,
-            "amplification": ib.amplification,
+            "sigma_paper_form": ib.sigma,
+            "amplification_paper_form": ib.amplification,
+            "sigma_inertia_shaped_form": d.model_error.sigma,
             "refinement": {"lambda_min": ib.refinement[0], "lambda_max": ib.refinement[1]},
             "G_M": ub.G_M,
             "G_m": ub.G_m,
@@ -86,35 +103,43 @@ class BoundReport:
             "d_M": ub.d_M,
             "a0": ub.a0,
             "a1": ub.a1,
-            "gains": self.gains.to_dict(),
+            "gains": d.gains.to_dict(),
             "gains_source": self.gains_source,
-            "T_r": sb.T_r,
-            "T_s": sb.T_s,
-            "T_max": sb.T_max,
-            "T_r_rigorous": sb.T_r_rigorous,
-            "T_max_rigorous": sb.T_max_rigorous,
-            "T_s_lemma1": sb.T_s_lemma1,
-            "T_r_tight": sb.T_r_tight,
-            "T_s_tight": sb.T_s_tight,
-            "T_max_tight": sb.T_max_tight,
-            "l": sb.l,
+            **sb.to_dict(),
             "T_max_meaning": T_MAX_MEANING,
             "samples": ib.samples,
             "seed": ib.seed,
             "warnings": self.warnings,
         }
+        if len(self.designs) > 1:
+            out["cases"] = {
+                case.label: design.to_dict()
+                for case, design in zip(self.plan.cases, self.designs, strict=True)
+            }
+        return out
+
+    @property
+    def disturbance_text(self) -> str:
+        spec = self.plan.resolved.get("disturbance", {})
+        if spec.get("kind") == "default":
+            return f"eq 72 generalised to {self.robot.nv} joints (default)"
+        return repr(self.plan.disturbance)
 
     def __str__(self) -> str:
-        r, ib, ub, sb, g = self.robot, self.inertia, self.uncertainty, self.settling, self.gains
+        r, d, ib, ub, sb = self.robot, self.design, self.inertia, self.uncertainty, self.settling
+        g = d.gains
         locked = ", ".join(r.locked_joints) or "none"
-        gains_a0 = "estimated" if g.a0 is None else f"{g.a0:g}"
-        gains_a1 = "estimated" if g.a1 is None else f"{g.a1:g}"
+        l_rule = (
+            "l = gamma1 + gamma2"
+            if d.form == "paper"
+            else "l = 2 / max lambda_max(M_hat), readings item 14"
+        )
         lines = [
             f"robot        {r.name}  ({r.source.description or r.source.urdf})",
             f"joints       nv = {r.nv}: {', '.join(r.joint_names)}  (locked: {locked})",
             f"gravity      {r.gravity.tolist()} m/s^2",
             f"uncertainty  {r.uncertainty.describe()}",
-            f"disturbance  {self.disturbance}, d_M = {ub.d_M:.4g} N m",
+            f"disturbance  {self.disturbance_text}, d_M = {ub.d_M:.4g} N m",
             f"sampling     {ib.samples} Sobol points, seed {ib.seed}; local refinement moved "
             f"lambda_min by {ib.refinement[0]:.2%}, lambda_max by {ib.refinement[1]:.2%}",
             "",
@@ -125,50 +150,63 @@ class BoundReport:
             f"  M0 = m0 I, m0           {ib.m0:.6g} kg m^2   (eq 25)",
             f"  sigma                   {ib.sigma:.6g}   (eq 28)",
             f"  1/(1 - sigma)           {ib.amplification:.4g}   (switching-gain factor, eq 44)",
-            "Uncertainty bounds (eq 29, NOTES item 9; sampled, true vs nominal model)",
+            "Inertia-shaped form (readings item 14; sampled, nominal vs true model)",
+            f"  sigma = max ||I - M_hat M^-1||   {d.model_error.sigma:.6g}",
+            "",
+            f"Design: form {d.form} ({d.reason})",
+            f"  sigma used              {d.sigma:.6g}",
+            "Uncertainty bounds (eq 29, readings item 9; sampled, true vs nominal model)",
             f"  G_M, G_m                {ub.G_M:.4g}, {ub.G_m:.4g} N m   (eqs 2, 4)",
             f"  C_M, C_m                {ub.C_M:.4g}, {ub.C_m:.4g}   (eqs 2, 4)",
-            f"  a0 estimated            {ub.a0:.4g} N m   (gains use {gains_a0})",
-            f"  a1 estimated            {ub.a1:.4g}   (gains use {gains_a1})",
+            f"  a0 estimated            {ub.a0:.4g} N m   (gains use {g.a0:.4g}, {d.a0_source})",
+            f"  a1 estimated            {ub.a1:.4g}   (gains use {g.a1:.4g})",
+            f"  K1, K2                  {_gain_text(g.k1)}, {_gain_text(g.k2)} N m   (eq 41)",
             f"Fixed-time bound (eqs 46-48), gains: {self.gains_source}",
-            "                          paper (eqs 47-48)  rigorous (NOTES 4)  tight (NOTES 15)",
+            "                          paper (eqs 47-48)  rigorous (readings 4)  "
+            "tight (readings 15)",
             f"  T_r  reaching           {sb.T_r:10.4f} s       {sb.T_r_rigorous:10.4f} s"
-            f"        {sb.T_r_tight:10.4f} s",
+            f"           {sb.T_r_tight:10.4f} s",
             f"  T_s  sliding            {sb.T_s:10.4f} s       {sb.T_s:10.4f} s"
-            f"        {sb.T_s_tight:10.4f} s",
+            f"           {sb.T_s_tight:10.4f} s",
             f"  T_max                   {sb.T_max:10.4f} s       {sb.T_max_rigorous:10.4f} s"
-            f"        {sb.T_max_tight:10.4f} s",
-            f"  (rigorous and tight use ||S||^2 = l V with l = gamma1 + gamma2 = {sb.l:.4g})",
-            "",
-            T_MAX_MEANING,
+            f"           {sb.T_max_tight:10.4f} s",
+            f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
         ]
+        for case, other in zip(self.plan.cases[1:], self.designs[1:], strict=True):
+            s = other.settling
+            lines.append(
+                f"  [{case.label}] T_max = {s.T_max:.4f} s (paper), {s.T_max_rigorous:.4f} s "
+                f"(rigorous), {s.T_max_tight:.4f} s (tight); T_s = {s.T_s:.4f} s"
+            )
+        lines += ["", T_MAX_MEANING]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
-def resolve_disturbance(scenario: Scenario | None, n: int) -> Disturbance:
-    """The scenario's disturbance, or the default (eq 72 generalised to n joints)."""
-    spec = scenario.disturbance if scenario is not None else {}
-    if not spec:
-        return default_disturbance(n)
-    return disturbance_from_spec(spec, n, scenario.seed)
+def _gain_text(value: float | tuple[float, ...]) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(f"{x:.3g}" for x in value) + "]"
+    return f"{value:g}"
 
 
 def bound(
     robot: str | Path | Robot | None = None,
     *,
-    scenario: Scenario | None = None,
+    scenario: str | Path | Scenario | None = None,
     gains: SFSMCGains | None = None,
     gains_source: str | None = None,
     samples: int | None = None,
     seed: int | None = None,
+    robot_options: RobotOptions | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
     Args:
-        robot: A robot name or path, or a loaded :class:`Robot`; default the scenario's.
-        scenario: Sets the robot, gravity, uncertainty, disturbance bound d_M and gains.
-        gains: Gains to evaluate (overrides the scenario's); default Table 1.
+        robot: A robot name or path, or a loaded :class:`Robot`; default the scenario's. With
+            a scenario too, the robot replaces the scenario's.
+        scenario: Sets the robot, gravity, uncertainty, disturbance bound d_M, gains, form and
+            sampling (a TOML path, a bundled name or a :class:`Scenario`).
+        gains: Gains to evaluate (overrides the scenario's); default those of the plan.
         samples, seed: Joint-space sampling (default: the scenario's ``[bounds]``, else
             4096 points, seed 0).
 
@@ -179,45 +217,35 @@ def bound(
     """
     if robot is None and scenario is None:
         raise TypeError("bound() needs a robot or a scenario")
-    if isinstance(robot, Robot):
-        loaded = robot
-    elif robot is not None:
-        loaded = load_robot(robot)
-    else:
-        loaded = scenario.load_robot()
-    settings = scenario.bounds if scenario is not None else {}
-    samples = samples if samples is not None else int(settings.get("samples", DEFAULT_SAMPLES))
-    seed = seed if seed is not None else int(settings.get("seed", scenario.seed if scenario else 0))
-    if gains is None:
-        gains = scenario.gains if scenario is not None else SFSMCGains()
-        gains_source = gains_source or (
-            f"scenario {scenario.name}" if scenario is not None else "paper Table 1 (SFSMC)"
-        )
-    if gains.k1 is None or gains.k2 is None:  # "auto": capped for a 1 ms loop, as track does
-        from .bounds import estimate_model_error_bounds
-        from .controllers.sfsmc import with_auto_reaching_gains
+    target: Any = scenario if scenario is not None else robot
+    if scenario is not None and robot is not None:
+        from dataclasses import replace
 
-        model_error = estimate_model_error_bounds(loaded, samples=samples, seed=seed)
-        joint_inertia = np.array(model_error.joint_inertia_min_nominal)
-        gains = with_auto_reaching_gains(gains, joint_inertia, AUTO_GAINS_DT)
-        gains_source = f"{gains_source or 'given'}; k1, k2 auto for dt = 1 ms"
-    gains.check_joints(loaded.nv)
-    disturbance = resolve_disturbance(scenario, loaded.nv)
-    inertia = estimate_inertia_bounds(loaded, samples=samples, seed=seed)
-    uncertainty = estimate_uncertainty_bounds(
-        loaded, inertia.sigma, disturbance.bound, samples=samples, seed=seed
-    )
-    settling = settling_bounds(gains, loaded.nv, inertia.gamma1 + inertia.gamma2)
-    return BoundReport(
-        robot=loaded,
+        from .scenario import load_scenario
+
+        loaded = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        target = replace(
+            loaded, robot=str(robot.source.urdf) if isinstance(robot, Robot) else str(robot)
+        )
+    plan = build_plan(
+        target,
+        purpose="bound",
+        robot_options=robot_options,
         gains=gains,
-        gains_source=gains_source or "given",
-        disturbance=(
-            f"eq 72 generalised to {loaded.nv} joints (default)"
-            if scenario is None or not scenario.disturbance
-            else repr(disturbance)
-        ),
-        inertia=inertia,
-        uncertainty=uncertainty,
-        settling=settling,
+        seed=seed,
+        samples=samples,
     )
+    designs = tuple(design_case(plan, case) for case in plan.cases)
+    source = gains_source or (
+        "given"
+        if gains is not None
+        else f"scenario {plan.name}"
+        if plan.scenario is not None
+        else "defaults of a bare robot name (Table 1; a0, a1 estimated by eq 29)"
+    )
+    first = plan.cases[0].gains
+    if first.k1 is None or first.k2 is None:
+        source += f"; k1, k2 auto for dt = {plan.simulation.dt * 1e3:g} ms"
+    if first.rho_w is None:
+        source += "; rho_w auto"
+    return BoundReport(plan=plan, designs=designs, gains_source=source)

@@ -17,12 +17,21 @@ samples are then refined locally (scipy.optimize, within the limits) and the rep
 that moved them. Every estimate is a sampled maximum, so it can only under-estimate the true
 supremum; the refinement and :func:`sfsmc.bounds` tests against denser searches measure by how
 much.
+
+Every estimate is computed once per (robot, samples, seed) and kept for as long as the
+:class:`~sfsmc.robot.Robot` lives (the life of a command): a scenario with three variants, or
+``bound`` and ``track`` in one process, sample once. The inertia bounds and the model-error
+bounds read the same CRBA samples of the true model.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import weakref
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -36,6 +45,19 @@ DEFAULT_SAMPLES = 4096
 
 #: lambda_min(M) / lambda_max(M) below this is a singular inertia matrix (a massless chain).
 SINGULAR_RATIO = 1e-10
+
+Value = TypeVar("Value")
+
+#: Estimates already made, per robot (weakly held: they go with the robot).
+_CACHE: weakref.WeakKeyDictionary[Robot, dict[tuple[Any, ...], Any]] = weakref.WeakKeyDictionary()
+
+
+def _cached(robot: Robot, key: tuple[Any, ...], compute: Callable[[], Value]) -> Value:
+    """``compute()`` once per robot and key."""
+    store = _CACHE.setdefault(robot, {})
+    if key not in store:
+        store[key] = compute()
+    return store[key]
 
 
 @dataclass(frozen=True)
@@ -160,14 +182,75 @@ def _sobol(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int) -> np.
     return points
 
 
-def _eigenvalues(robot: Robot, qs: np.ndarray) -> np.ndarray:
-    """Eigenvalues of M(q) for each row of ``qs``, ascending, shape (len(qs), nv)."""
-    model, data = robot.model, robot.data
+def _mass_matrices(robot: Robot, qs: np.ndarray, nominal: bool = False) -> np.ndarray:
+    """M(q) (symmetric) for each row of ``qs`` by CRBA, shape (len(qs), nv, nv)."""
+    model, data = (
+        (robot.nominal_model, robot.nominal_data) if nominal else (robot.model, robot.data)
+    )
     configs = robot.configuration(qs)
     stack = np.empty((len(qs), robot.nv, robot.nv))
     for k in range(len(qs)):
         stack[k] = pin.crba(model, data, configs[k])
-    return np.linalg.eigvalsh(stack, UPLO="U")  # CRBA fills the upper triangle
+    lower = np.tril_indices(robot.nv, -1)  # CRBA fills the upper triangle
+    stack[:, lower[0], lower[1]] = stack[:, lower[1], lower[0]]
+    return stack
+
+
+def _eigenvalues(robot: Robot, qs: np.ndarray) -> np.ndarray:
+    """Eigenvalues of M(q) for each row of ``qs``, ascending, shape (len(qs), nv)."""
+    return np.linalg.eigvalsh(_mass_matrices(robot, qs))
+
+
+@dataclass(frozen=True, eq=False)
+class InertiaSamples:
+    """One set of joint-space samples and the true and nominal M(q) there (CRBA).
+
+    Base joints are pinned (they cannot change M(q)); the nominal stack is computed on first
+    use. Shared by :func:`estimate_inertia_bounds` and :func:`estimate_model_error_bounds`.
+    The robot is held weakly, so the cache that holds these samples never keeps it alive.
+    """
+
+    robot_ref: weakref.ref[Robot]
+    q: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    seed: int
+
+    @functools.cached_property
+    def true(self) -> np.ndarray:
+        """M(q) of the true model at every sample, (samples, nv, nv) [kg m^2]."""
+        return _mass_matrices(self.robot, self.q)
+
+    @property
+    def robot(self) -> Robot:
+        robot = self.robot_ref()
+        if robot is None:
+            raise BoundsError("the robot these samples were taken on no longer exists")
+        return robot
+
+    @functools.cached_property
+    def nominal(self) -> np.ndarray:
+        """M_hat(q) of the nominal model at every sample, (samples, nv, nv) [kg m^2]."""
+        return _mass_matrices(self.robot, self.q, nominal=True)
+
+    @functools.cached_property
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of the true M(q), ascending, (samples, nv) [kg m^2]."""
+        return np.linalg.eigvalsh(self.true)
+
+
+def inertia_samples(robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0) -> InertiaSamples:
+    """The (cached) scrambled Sobol samples of the joint box with base joints pinned."""
+    if samples < 1:
+        raise BoundsError(f"samples = {samples} must be >= 1")
+
+    def sample() -> InertiaSamples:
+        lower, upper = sampling_box(robot, include_base_joints=False)
+        return InertiaSamples(
+            weakref.ref(robot), _sobol(lower, upper, samples, seed), lower, upper, seed
+        )
+
+    return _cached(robot, ("samples", samples, seed), sample)
 
 
 def estimate_inertia_bounds(
@@ -188,11 +271,16 @@ def estimate_inertia_bounds(
     Raises:
         BoundsError: M(q) is singular somewhere (a chain that moves no mass or inertia).
     """
-    if samples < 1:
-        raise BoundsError(f"samples = {samples} must be >= 1")
-    lower, upper = sampling_box(robot, include_base_joints=False)
-    qs = _sobol(lower, upper, samples, seed)
-    eig = _eigenvalues(robot, qs)
+    return _cached(
+        robot,
+        ("inertia", samples, seed, refine, starts),
+        lambda: _inertia_bounds(inertia_samples(robot, samples, seed), refine, starts),
+    )
+
+
+def _inertia_bounds(points: InertiaSamples, refine: bool, starts: int) -> InertiaBounds:
+    robot, qs, lower, upper = points.robot, points.q, points.lower, points.upper
+    eig = points.eigenvalues
     _check_not_singular(robot, qs, eig)
     i_min, i_max = int(np.argmin(eig[:, 0])), int(np.argmax(eig[:, -1]))
     sampled_min, sampled_max = float(eig[i_min, 0]), float(eig[i_max, -1])
@@ -218,8 +306,8 @@ def estimate_inertia_bounds(
         q_lambda_max=tuple(float(x) for x in q_max),
         sampled_lambda_min=sampled_min,
         sampled_lambda_max=sampled_max,
-        samples=samples,
-        seed=seed,
+        samples=len(qs),
+        seed=points.seed,
     )
 
 
@@ -267,8 +355,30 @@ def estimate_uncertainty_bounds(
 
     Each sample draws a joint position (scrambled Sobol, all joints) and one random unit
     velocity direction; C is linear in its velocity argument, so ||C(q, u)|| is the C_M of eq
-    2 at that (q, direction).
+    2 at that (q, direction). The sampled maxima are kept per (robot, samples, seed); sigma and
+    d_M only enter a0 and a1.
     """
+    g_max, dg_max, c_max, dc_max = _cached(
+        robot,
+        ("uncertainty", samples, seed),
+        lambda: _sample_gravity_and_coriolis(robot, samples, seed),
+    )
+    return UncertaintyBounds(
+        G_M=g_max,
+        G_m=dg_max,
+        C_M=c_max,
+        C_m=dc_max,
+        d_M=float(disturbance_bound),
+        sigma=float(sigma),
+        samples=samples,
+        seed=seed,
+    )
+
+
+def _sample_gravity_and_coriolis(
+    robot: Robot, samples: int, seed: int
+) -> tuple[float, float, float, float]:
+    """max ||g||, max ||g - g0||, max ||C(q, u)||, max ||C - C0|| over the samples."""
     lower, upper = sampling_box(robot, include_base_joints=True)
     qs = _sobol(lower, upper, samples, seed + 1)
     directions = np.random.default_rng(seed).standard_normal((samples, robot.nv))
@@ -286,15 +396,11 @@ def estimate_uncertainty_bounds(
         dg[k] = g[k] - pin.computeGeneralizedGravity(nom_m, nom_d, config)
         c[k] = pin.computeCoriolisMatrix(true_m, true_d, config, u)
         dc[k] = c[k] - pin.computeCoriolisMatrix(nom_m, nom_d, config, u)
-    return UncertaintyBounds(
-        G_M=float(np.linalg.norm(g, axis=1).max()),
-        G_m=float(np.linalg.norm(dg, axis=1).max()),
-        C_M=float(np.linalg.norm(c, ord=2, axis=(1, 2)).max()),
-        C_m=float(np.linalg.norm(dc, ord=2, axis=(1, 2)).max()),
-        d_M=float(disturbance_bound),
-        sigma=float(sigma),
-        samples=samples,
-        seed=seed,
+    return (
+        float(np.linalg.norm(g, axis=1).max()),
+        float(np.linalg.norm(dg, axis=1).max()),
+        float(np.linalg.norm(c, ord=2, axis=(1, 2)).max()),
+        float(np.linalg.norm(dc, ord=2, axis=(1, 2)).max()),
     )
 
 
@@ -333,19 +439,19 @@ def estimate_model_error_bounds(
     """Sample sigma = max ||I - M_hat M^-1|| and max lambda_max(M_hat) over the joint space.
 
     The true plant is the robot's true model; a range of true plants (certify's draws) is
-    covered by calling this once per draw. Base joints are pinned as for the inertia bounds.
+    covered by calling this once per draw. The samples (and the true M(q) there) are those of
+    :func:`estimate_inertia_bounds`.
     """
-    lower, upper = sampling_box(robot, include_base_joints=False)
-    qs = _sobol(lower, upper, samples, seed)
-    configs = robot.configuration(qs)
-    n = robot.nv
-    true_stack, nominal_stack = np.empty((samples, n, n)), np.empty((samples, n, n))
-    for k in range(samples):
-        true_stack[k] = pin.crba(robot.model, robot.data, configs[k])
-        nominal_stack[k] = pin.crba(robot.nominal_model, robot.nominal_data, configs[k])
-    for stack in (true_stack, nominal_stack):  # CRBA fills the upper triangle
-        lower_part = np.tril_indices(n, -1)
-        stack[:, lower_part[0], lower_part[1]] = stack[:, lower_part[1], lower_part[0]]
+    return _cached(
+        robot,
+        ("model_error", samples, seed),
+        lambda: _model_error_bounds(inertia_samples(robot, samples, seed)),
+    )
+
+
+def _model_error_bounds(points: InertiaSamples) -> ModelErrorBounds:
+    true_stack, nominal_stack = points.true, points.nominal
+    n = points.robot.nv
     error = np.eye(n) - nominal_stack @ np.linalg.inv(true_stack)
     nominal_inverse_diagonal = np.diagonal(np.linalg.inv(nominal_stack), axis1=1, axis2=2)
     norms = np.linalg.norm(error, ord=2, axis=(1, 2))
@@ -356,7 +462,7 @@ def estimate_model_error_bounds(
         joint_inertia_min_nominal=tuple(
             float(x) for x in (1.0 / nominal_inverse_diagonal).min(axis=0)
         ),
-        q_sigma=tuple(float(x) for x in qs[worst]),
-        samples=samples,
-        seed=seed,
+        q_sigma=tuple(float(x) for x in points.q[worst]),
+        samples=len(points.q),
+        seed=points.seed,
     )

@@ -16,8 +16,8 @@ import numpy as np
 import pinocchio as pin
 
 from .plants import Plant
+from .results import SimulationResult
 from .robot import Robot
-from .simulate import SimulationResult
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 
 @runtime_checkable
 class Plant(Protocol):
-    """What :func:`sfsmc.simulate.simulate` and :func:`sfsmc.metrics.compute_metrics` use."""
+    """What :func:`sfsmc.loop.simulate` and :func:`sfsmc.metrics.compute_metrics` use."""
 
     name: str
     nv: int

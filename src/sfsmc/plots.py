@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 
-    from .simulate import SimulationResult
+    from .results import SimulationResult
 
 #: Figure size [in] and resolution [dots per inch] of every PNG.
 FIGSIZE = (8.0, 4.5)

@@ -1,8 +1,16 @@
-"""Run directories: created whole or not at all, and never over something that exists.
+"""Run directories: their layout, created whole or not at all, never over what exists.
 
 Every command that writes results (``track``, ``compare``) fills a temporary folder beside the
 target and renames it into place only when everything is written, so an error or an interrupt
 leaves nothing half-written, and an existing path is refused before any work is done.
+
+Layout (this module is its one owner; the viewer reads runs through :func:`trajectory_files`):
+
+* ``track``: ``summary.json``, and per case ``trajectory.npz`` with the figures
+  ``positions.png``, ``errors.png``, ``torques.png``, ``sliding.png``, at the top for one case
+  or in a folder per case label (plus overlay ``errors.png`` and ``torques.png``) for several;
+* ``compare``: ``summary.json``, ``table.txt``, one ``trajectory-<label>.npz`` per controller
+  and the overlays ``errors.png``, ``positions.png``, ``torques.png``.
 """
 
 from __future__ import annotations
@@ -14,6 +22,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from .exceptions import ScenarioError
 
@@ -22,6 +31,27 @@ def refuse_existing(out: Path) -> None:
     """Raise if ``out`` exists: sfsmc never overwrites what the user has."""
     if out.exists():
         raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+
+
+def check_writable(out: Path) -> None:
+    """Refuse, before any work, an ``out`` that exists or that cannot be created.
+
+    The nearest existing ancestor must be a folder in which a folder can be made (probed with
+    a temporary folder, removed at once: read-only file systems, /proc and missing permissions
+    all fail here, not after minutes of simulation).
+    """
+    refuse_existing(out)
+    ancestor = out.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ScenarioError(f"{out}: cannot be created: {ancestor} is not a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".sfsmc-probe.", dir=ancestor)
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise ScenarioError(f"{out}: cannot write in {ancestor} ({reason})") from None
+    os.rmdir(probe)
 
 
 def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
@@ -53,3 +83,70 @@ def staged_directory(out: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+
+
+SUMMARY = "summary.json"
+TRAJECTORY = "trajectory.npz"
+
+
+def trajectory_files(run_dir: Path, summary: dict[str, Any]) -> dict[str, Path]:
+    """The trajectory file of each case (``track``) or controller (``compare``) of a run."""
+    if "controllers" in summary:
+        return {label: run_dir / f"trajectory-{label}.npz" for label in summary["controllers"]}
+    labels = list(summary.get("cases", {}))
+    if len(labels) <= 1:
+        return {labels[0] if labels else "run": run_dir / TRAJECTORY}
+    return {label: run_dir / label / TRAJECTORY for label in labels}
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    """``payload`` as plain JSON (numpy values, paths, non-finite floats converted)."""
+    import json
+
+    from .serialize import jsonable
+
+    path.write_text(json.dumps(jsonable(payload), indent=2))
+
+
+def write_track_run(run, out: Path) -> Path:
+    """The run directory of a :class:`sfsmc.tracking.TrackRun`, written atomically."""
+    from .plots import plot_overlay, write_run_plots
+
+    plan = run.plan
+    with staged_directory(out) as staging:
+        several = len(run.cases) > 1
+        for o in run.cases:
+            folder = staging / o.case.label if several else staging
+            folder.mkdir(exist_ok=True)
+            o.result.save(folder / TRAJECTORY)
+            write_run_plots(
+                o.result,
+                folder,
+                delta=o.case.gains.delta,
+                effort_limit=plan.robot.effort_limit,
+                zoom_after=plan.metrics.start,
+            )
+        if several:
+            results = {o.case.label: o.result for o in run.cases}
+            zoom = plan.metrics.start
+            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
+            plot_overlay(results, staging / "torques.png", signal="tau")
+        write_json(staging / SUMMARY, run.summary())
+    return out
+
+
+def write_compare_run(run, out: Path) -> Path:
+    """The run directory of a :class:`sfsmc.comparison.CompareRun`, written atomically."""
+    from .plots import plot_overlay
+
+    with staged_directory(out) as staging:
+        results = {o.entry.label: o.result for o in run.outcomes}
+        zoom = run.plan.metrics.start
+        plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
+        plot_overlay(results, staging / "positions.png", signal="q")
+        plot_overlay(results, staging / "torques.png", signal="tau")
+        for o in run.outcomes:
+            o.result.save(staging / f"trajectory-{o.entry.label}.npz")
+        (staging / "table.txt").write_text(str(run) + "\n")
+        write_json(staging / SUMMARY, run.summary())
+    return out

@@ -280,19 +280,22 @@ def psi(rho_w: ArrayLike, s: ArrayLike) -> FloatArray:
 def unit_direction(s: ArrayLike) -> NDArray[np.float64]:
     """Direction ``b(S) = S / ||S||`` of eq. 43 (Euclidean norm), and 0 when ``S = 0``.
 
-    ``s`` must be one vector (1-D). It is scaled by its largest entry before the norm is taken,
-    so huge or subnormal entries neither overflow nor underflow to a zero norm.
+    ``s`` is one vector (n,) or a stack of them (..., n): the direction is taken along the last
+    axis, row by row. Each vector is scaled by its largest entry before the norm is taken, so
+    huge or subnormal entries neither overflow nor underflow to a zero norm; a vector with a
+    non-finite entry has no direction and gives NaN (so the caller's checks catch it).
 
     Raises:
-        ValueError: if ``s`` is not 1-D.
+        ValueError: if ``s`` is a scalar.
     """
     s = np.asarray(s, dtype=float)
-    if s.ndim != 1:
-        raise ValueError(f"unit_direction needs a 1-D vector, got shape {s.shape}")
-    scale = np.max(np.abs(s), initial=0.0)
-    if scale == 0.0:
-        return np.zeros_like(s)  # eq. 43
-    if not np.isfinite(scale):
-        return np.full_like(s, np.nan)  # no direction; NaN lets the caller's checks catch it
-    t = s / scale
-    return t / math.sqrt(float(t @ t))
+    if s.ndim == 0:
+        raise ValueError("unit_direction needs a vector (n,) or a stack of vectors (..., n)")
+    scale = np.max(np.abs(s), axis=-1, keepdims=True, initial=0.0)
+    finite = np.isfinite(scale)
+    safe = np.where((scale > 0) & finite, scale, 1.0)
+    t = np.where(finite, s, 0.0) / safe
+    norm = np.sqrt(np.sum(t * t, axis=-1, keepdims=True))
+    out = t / np.where(norm > 0, norm, 1.0)
+    out = np.where(scale == 0, 0.0, out)  # eq. 43
+    return np.where(finite, out, np.nan)

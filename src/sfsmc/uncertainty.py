@@ -88,6 +88,13 @@ class Uncertainty:
             what = f"nominal link masses and inertias = {self.mass_scale:g} x true"
         return f"{what} ({self.source})"
 
+    def to_spec(self) -> dict[str, Any]:
+        """The scenario table ``[uncertainty]`` that builds this spec again (paths absolute)."""
+        if self.nominal_urdf is not None:
+            return {"nominal_urdf": str(Path(self.nominal_urdf).resolve())}
+        scale = self.mass_scale
+        return {"mass_scale": dict(scale) if isinstance(scale, Mapping) else scale}
+
     def to_dict(self) -> dict[str, Any]:
         if self.nominal_urdf is not None:
             return {"nominal_urdf": str(self.nominal_urdf), "source": self.source}

@@ -31,9 +31,9 @@ within the simulated duration counts as not within any T_max.
 """
 
 from ..exceptions import CampaignError, ScenarioError
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
 from .certify import DURATION_MARGIN, certify, default_duration
 from .chunks import (
-    DEFAULT_CHUNK_SIZE,
     RUN_FIELDS,
     CampaignContext,
     Chunk,
@@ -41,12 +41,9 @@ from .chunks import (
     make_chunks,
     run_chunk,
 )
-from .cli import add_certify_parser, run_certify
 from .executors import CONNECT_TIMEOUT, MAX_RETRIES, LocalPool, connect_dask, parse_executor
 from .report import SETTLING_MEANING, CertifyReport, format_report, plot_histogram, worst_run
 from .sampling import (
-    DEFAULT_MASS_RANGE,
-    DEFAULT_VELOCITY_RANGE,
     sample_initial_states,
     sample_mass_factors,
 )
@@ -67,7 +64,6 @@ __all__ = [
     "Chunk",
     "LocalPool",
     "ScenarioError",
-    "add_certify_parser",
     "certify",
     "closed_loop",
     "connect_dask",
@@ -76,7 +72,6 @@ __all__ = [
     "make_chunks",
     "parse_executor",
     "plot_histogram",
-    "run_certify",
     "run_chunk",
     "sample_initial_states",
     "sample_mass_factors",

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..exceptions import ScenarioError
 from ..fixed_time import SettlingBounds
-from .chunks import DEFAULT_CHUNK_SIZE, CampaignContext, Chunk, make_chunks, run_chunk
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE, check_seed
+from .chunks import CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
     CONNECT_TIMEOUT,
     MAX_RETRIES,
@@ -28,8 +29,6 @@ from .executors import (
 )
 from .report import CertifyReport, _summary, plot_histogram
 from .sampling import (
-    DEFAULT_MASS_RANGE,
-    DEFAULT_VELOCITY_RANGE,
     _mass_range,
     _velocity_range,
     sample_initial_states,
@@ -63,6 +62,7 @@ def certify(
     position_range: float | None = None,
     mass_range: Sequence[float] = DEFAULT_MASS_RANGE,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
+    robot_options=None,
     connect_timeout: float = CONNECT_TIMEOUT,
     retries: int = MAX_RETRIES,
     runner: Callable[[CampaignContext, Chunk], dict] = run_chunk,
@@ -85,6 +85,7 @@ def certify(
             chunks that have no file yet.
         duration: Simulated time per run [s]; default :func:`default_duration`.
         velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
+        robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.plan.RobotOptions`).
         position_range: None (default): initial positions anywhere within the joint limits;
             a number r: within q_d(0) +- r [rad], clipped into the limits.
         mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
@@ -107,8 +108,7 @@ def certify(
     if workers is not None:
         _check_count("workers", workers)
     _check_count("retries", retries, minimum=0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ScenarioError(f"--seed = {seed!r} must be an integer")
+    check_seed(seed, "--seed")
     _mass_range(mass_range)
     kind, handle = parse_executor(executor)
     if resume and out is None:
@@ -130,6 +130,7 @@ def certify(
             position_range=position_range,
             mass_range=tuple(float(x) for x in mass_range),
             chunk_size=chunk_size,
+            robot_options=robot_options,
             retries=retries,
             runner=runner,
             progress=progress,
@@ -141,46 +142,42 @@ def certify(
 
 
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
+    from ..design import design_case
+    from ..plan import build_plan
     from ..rundir import default_run_directory
-    from ..scenario import find_scenario, load_scenario
-    from ..simulate import check_settings
-    from ..tracking import design_case, plan_for_robot, plan_from_scenario
+    from ..settings import SimulationSettings
 
-    scenario_path = find_scenario(str(target))
-    if scenario_path is not None:
-        scenario_path = scenario_path.resolve()
-        plan = plan_from_scenario(load_scenario(scenario_path))
-        worker_target = str(scenario_path)
-    else:
-        plan = plan_for_robot(target)
-        worker_target = str(Path(target).resolve()) if Path(target).exists() else str(target)
-    case, sim, met = plan.cases[0], plan.simulation, plan.metrics
-    controller, sfsmc_design = design_case(plan, case)
+    plan = build_plan(target, purpose="track", robot_options=options["robot_options"])
+    if "target" not in plan.rebuild:
+        raise ScenarioError(f"{plan.name}: certify needs a scenario file or a robot to rebuild")
+    case = plan.cases[0]
+    sim, met = plan.simulation, plan.metrics
+    sfsmc_design = design_case(plan, case)
+    controller = sfsmc_design.controller()
     settling = sfsmc_design.settling
     duration = options["duration"]
     rule = "given"
     if duration is None:
-        duration = default_duration(settling, sim["dt"])
+        duration = default_duration(settling, sim.dt)
         rule = (
             f"default: max(T_max paper, tight) + {DURATION_MARGIN:g} s, rounded up to whole seconds"
         )
-    check_settings(sim["dt"], sim["substeps"], duration)
+    SimulationSettings(dt=sim.dt, substeps=sim.substeps, duration=duration)  # checks it
     context = CampaignContext(
-        target=worker_target,
-        scenario=scenario_path is not None,
+        plan=json.dumps(dict(plan.rebuild), sort_keys=True),
         case=case.label,
         gains=json.dumps(sfsmc_design.gains.to_dict()),
         form=sfsmc_design.form,
         sigma=controller.sigma,
         m0=controller.m0,
         paper_literal=controller.paper_literal,
-        dt=sim["dt"],
-        substeps=sim["substeps"],
+        dt=sim.dt,
+        substeps=sim.substeps,
         duration=float(duration),
-        effort_limits=sim["effort_limits"],
+        effort_limits=sim.effort_limits,
         delta=case.gains.delta,
-        tolerance=met["tolerance"],
-        s_tolerance=met["s_tolerance"],
+        tolerance=met.tolerance,
+        s_tolerance=met.s_tolerance,
     )
     count, draws = options["initial_states"], options["uncertainty_draws"]
     q0, v0 = sample_initial_states(
@@ -195,7 +192,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     chunks = make_chunks(q0, v0, factors, options["chunk_size"])
     digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
     definition = {
-        "target": worker_target,
+        "target": plan.rebuild["target"],
         "initial_states": count,
         "uncertainty_draws": draws,
         "seed": options["seed"],
@@ -251,7 +248,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput
     )
     summary["worst_scenario"], summary["worst_replay_exact"] = write_worst_scenario(
-        out, plan, context, scenario_path, runs, summary["worst_run"]
+        out, plan, context, runs, summary["worst_run"]
     )
     summary["histogram"] = str(plot_histogram(runs, settling, context, out / "histogram.png"))
     from ..serialize import jsonable

@@ -15,9 +15,6 @@ from typing import Any
 
 import numpy as np
 
-#: Runs per chunk: one batch, one file, the unit of retry and of resume.
-DEFAULT_CHUNK_SIZE = 100
-
 #: Per-run arrays of a chunk result (and of runs.npz), besides ``runs``.
 RUN_FIELDS = (
     "settling_time_delta",
@@ -38,12 +35,12 @@ RUN_FIELDS = (
 class CampaignContext:
     """What a worker needs to rebuild the closed loop: plain values only (picklable, hashable).
 
-    The design (gains with a0, a1, K1, K2, rho_w fixed, sigma, m0, form) is made once by the
-    caller and shipped, so workers never re-estimate bounds and all run the same controller.
+    The plan is shipped as what rebuilds it (:attr:`sfsmc.plan.Plan.rebuild`, as JSON) and
+    the design (gains with a0, a1, K1, K2, rho_w fixed, sigma, m0, form) as its values, made
+    once by the caller, so workers never re-estimate bounds and all run the same controller.
     """
 
-    target: str
-    scenario: bool
+    plan: str  # JSON of Plan.rebuild
     case: str
     gains: str  # JSON of SFSMCGains.to_dict(), every gain set
     form: str
@@ -97,22 +94,16 @@ _LOOPS: dict[CampaignContext, tuple[Any, ...]] = {}
 
 
 def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
-    """(robot, reference, disturbance, controller) of ``context``, built once per process."""
+    """(robot, reference, disturbance, controller, plants) of ``context``, once per process."""
     if context not in _LOOPS:
         from ..controllers.sfsmc import SFSMC
         from ..gains import SFSMCGains
-        from ..scenario import load_scenario
-        from ..tracking import plan_for_robot, plan_from_scenario
+        from ..plan import rebuild_plan
 
-        plan = (
-            plan_from_scenario(load_scenario(context.target))
-            if context.scenario
-            else plan_for_robot(context.target)
-        )
-        gains = SFSMCGains.from_mapping(json.loads(context.gains))
+        plan = rebuild_plan(json.loads(context.plan))
         controller = SFSMC(
             plan.robot,
-            gains,
+            SFSMCGains.from_mapping(json.loads(context.gains)),
             sigma=context.sigma,
             form=context.form,
             m0=context.m0,

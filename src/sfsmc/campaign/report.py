@@ -68,7 +68,7 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
     diverged = np.flatnonzero(runs["diverged"])
     over = np.flatnonzero(runs["over_effort"])
     return {
-        "target": context.target,
+        "target": plan.rebuild["target"],
         "name": plan.name,
         "robot": plan.robot.name,
         "nv": plan.robot.nv,

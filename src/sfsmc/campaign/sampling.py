@@ -9,11 +9,6 @@ import numpy as np
 
 from ..exceptions import ScenarioError
 
-#: Initial joint velocities are drawn in [-this, this] [rad/s or m/s].
-DEFAULT_VELOCITY_RANGE = 1.0
-#: Plant draws 1..K-1 scale the true link masses and inertias by a factor in this range.
-DEFAULT_MASS_RANGE = (0.9, 1.1)
-
 
 def sample_initial_states(
     robot,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,7 @@ from .chunks import CampaignContext
 
 
 def write_worst_scenario(
-    out: Path, plan, context: CampaignContext, scenario_path: Path | None, runs, worst: int
+    out: Path, plan, context: CampaignContext, runs, worst: int
 ) -> tuple[str, bool]:
     """``out/worst_case.toml``: the worst run as a scenario for ``sfsmc track``.
 
@@ -26,6 +27,7 @@ def write_worst_scenario(
     from ..uncertainty import scale_link_inertias
 
     robot = plan.robot
+    scenario_path = plan.scenario
     if scenario_path is not None:
         spec = read_toml(scenario_path, "scenario")
         base = scenario_path.parent
@@ -44,13 +46,15 @@ def write_worst_scenario(
     else:
         resolved = plan.resolved
         spec = {
-            "robot": context.target,
+            "robot": plan.rebuild["target"],
             "gravity": robot.gravity.tolist(),
             "lock": list(robot.locked_joints),
-            "uncertainty": _uncertainty_spec(robot),
+            "uncertainty": robot.uncertainty.to_spec(),
             "disturbance": {"kind": "default"},
             "reference": resolved["reference"],
         }
+        if robot.source.srdf is not None:
+            spec["srdf"] = str(Path(robot.source.srdf).resolve())
     factor = float(runs["mass_factor"][worst])
     exact = factor == 1.0
     if not exact:
@@ -86,19 +90,12 @@ def write_worst_scenario(
             "duration": context.duration,
             "effort_limits": context.effort_limits,
         },
-        metrics=dict(plan.metrics),
-        bounds={"samples": plan.samples},
+        metrics={k: v for k, v in asdict(plan.metrics).items() if v is not None},
+        bounds=asdict(plan.sampling),
     )
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))
     return str(path), exact
-
-
-def _uncertainty_spec(robot) -> dict[str, Any]:
-    spec = robot.uncertainty.to_dict()
-    if "nominal_urdf" in spec:
-        spec["nominal_urdf"] = str(Path(spec["nominal_urdf"]).resolve())
-    return spec
 
 
 def toml_text(spec: dict[str, Any]) -> str:

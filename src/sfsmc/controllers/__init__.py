@@ -20,7 +20,7 @@ from .ffsmc import FFSMC
 from .ftsmc import FTSMC
 from .itsmc import ITSMC
 from .nfsmc import NFSMC
-from .sfsmc import SFSMC, SFSMCDesign, design
+from .sfsmc import SFSMC
 from .sfsmc_siso import SFSMCSiso
 
 __all__ = [
@@ -34,10 +34,8 @@ __all__ = [
     "Controller",
     "DesignContext",
     "ReferenceSample",
-    "SFSMCDesign",
     "SFSMCSiso",
     "build_controller",
     "check_gains",
-    "design",
     "register",
 ]

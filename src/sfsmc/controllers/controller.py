@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -25,12 +25,13 @@ ReferenceSample = tuple[np.ndarray, np.ndarray, np.ndarray]
 CONTROLLERS: dict[str, type[Controller]] = {}
 
 
-@dataclass
+@dataclass(frozen=True)
 class DesignContext:
     """What a controller may use to build itself: the plant and the case's settings.
 
     Bounds the paper's designs need (the inertia bounds of eq 26 for M0, gamma1, gamma2,
-    sigma) are computed once, on first use, and shared by every controller of a comparison.
+    sigma) are sampled once per plant, samples and seed (:mod:`sfsmc.bounds` keeps them), and
+    shared by every controller of a comparison.
     """
 
     plant: Any
@@ -38,17 +39,15 @@ class DesignContext:
     disturbance_bound: float = 0.0
     samples: int = 4096
     seed: int = 0
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    refine: bool = True
 
     def inertia_bounds(self):
-        """Inertia bounds of the true model (eqs 25-28), sampled once."""
-        if "inertia" not in self._cache:
-            from ..bounds import estimate_inertia_bounds
+        """Inertia bounds of the true model (eqs 25-28)."""
+        from ..bounds import estimate_inertia_bounds
 
-            self._cache["inertia"] = estimate_inertia_bounds(
-                self.plant, samples=self.samples, seed=self.seed
-            )
-        return self._cache["inertia"]
+        return estimate_inertia_bounds(
+            self.plant, samples=self.samples, seed=self.seed, refine=self.refine
+        )
 
 
 class Controller(ABC):

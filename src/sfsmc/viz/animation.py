@@ -25,8 +25,8 @@ from .scene import (
 )
 
 if TYPE_CHECKING:
+    from ..results import SimulationResult
     from ..robot import Robot
-    from ..simulate import SimulationResult
 
 
 def check_playback(speed: float, fps: float) -> None:

@@ -20,8 +20,8 @@ from .runs import load_run
 from .windows import _RecordingWindow, _visualizer
 
 if TYPE_CHECKING:
+    from ..results import SimulationResult
     from ..robot import Robot
-    from ..simulate import SimulationResult
 
 
 def export_html(
@@ -37,7 +37,7 @@ def export_html(
     """Write one self-contained HTML file that plays a run offline.
 
     Args:
-        source: A run directory, or a :class:`~sfsmc.simulate.SimulationResult` (then give
+        source: A run directory, or a :class:`~sfsmc.results.SimulationResult` (then give
             ``robot``).
         path: The file to create; an existing file is never overwritten.
         robot: The robot of ``source`` when it is a result.
@@ -52,7 +52,7 @@ def export_html(
     Raises:
         ScenarioError: ``path`` exists, bad ``fps``/``speed``, or a result without a robot.
     """
-    from ..simulate import SimulationResult
+    from ..results import SimulationResult
 
     path = Path(path)
     check_playback(speed, fps)

@@ -14,8 +14,8 @@ from .scene import ROBOT_PATH, _place_camera
 from .windows import _ServerWindow, _visualizer
 
 if TYPE_CHECKING:
+    from ..results import SimulationResult
     from ..robot import Robot
-    from ..simulate import SimulationResult
 
 
 class LiveViewer:

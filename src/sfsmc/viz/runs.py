@@ -12,8 +12,8 @@ from .animation import _check_result, check_playback
 from .live import LiveViewer
 
 if TYPE_CHECKING:
+    from ..results import SimulationResult
     from ..robot import Robot
-    from ..simulate import SimulationResult
 
 
 def load_run(run_dir: str | Path, case: str | None = None) -> tuple[Robot, SimulationResult]:
@@ -28,7 +28,7 @@ def load_run(run_dir: str | Path, case: str | None = None) -> tuple[Robot, Simul
         MissingFileError, ScenarioError: No such run, no such case, joints that differ.
     """
     from ..exceptions import MissingFileError
-    from ..simulate import SimulationResult
+    from ..results import SimulationResult
 
     run_dir = Path(run_dir)
     summary_file = run_dir / "summary.json"

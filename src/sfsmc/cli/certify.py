@@ -1,16 +1,15 @@
-"""The ``sfsmc certify`` verb: its argument parser and the function that runs it."""
+"""``sfsmc certify``: the fixed-time claim checked over many initial states and plant draws."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from .certify import certify
-from .chunks import DEFAULT_CHUNK_SIZE
-from .sampling import DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
+from .options import add_robot_options, robot_options
 
 
-def add_certify_parser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sfsmc certify`` on the CLI's subparsers."""
     parser = subparsers.add_parser(
         "certify",
@@ -58,13 +57,16 @@ def add_certify_parser(subparsers) -> argparse.ArgumentParser:
         "--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="runs per chunk (default 100)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(run=run_certify)
+    add_robot_options(parser)
+    parser.set_defaults(run=run)
     return parser
 
 
-def run_certify(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """``sfsmc certify``: run the campaign, print the report (or summary.json)."""
     import sys
+
+    from ..campaign import certify
 
     bar = None
     progress = None
@@ -99,6 +101,7 @@ def run_certify(args: argparse.Namespace) -> int:
             position_range=args.position_range,
             mass_range=args.mass_range,
             chunk_size=args.chunk_size,
+            robot_options=robot_options(args),
             progress=progress,
         )
     finally:

@@ -1,0 +1,117 @@
+"""The ``sfsmc`` command line: one module a verb, heavy imports inside each verb.
+
+Each verb module (``bound``, ``track``, ``compare``, ``view``, ``certify``, ``robots``) has
+``add_parser(subparsers)`` and ``run(args) -> int``; importing them costs argparse only, so
+``sfsmc --help``, ``--version`` and ``robots`` answer without Pinocchio or matplotlib.
+
+Every error sfsmc raises on bad input becomes one line on stderr (``sfsmc: error: ...``) and
+exit status 2; warnings become ``sfsmc: warning: ...`` lines. Anything else is a bug: one line
+(``sfsmc: internal error: ...``) and exit status 3, the traceback with ``--debug``. Ctrl-C is
+``sfsmc: interrupted`` and status 130; SIGTERM unwinds the same way (status 143), so a run
+directory being written is removed, never left half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import warnings
+from collections.abc import Sequence
+
+from . import bound, certify, compare, robots, track, view
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL_ERROR = 3
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+VERBS = (bound, track, compare, view, certify, robots)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="sfsmc",
+        description="Fixed-time sliding mode control (SFSMC) of robot manipulators.",
+    )
+    parser.add_argument("--version", action="version", version=f"sfsmc {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an internal error"
+    )
+    verbs = parser.add_subparsers(dest="verb", metavar="COMMAND", required=True)
+    for verb in VERBS:
+        verb.add_parser(verbs)
+    return parser
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that cleanups (staged directories) run."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise _Terminated
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``sfsmc`` console script."""
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print("sfsmc: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _run(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..exceptions import SfsmcError
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            status = args.run(args)
+        except SfsmcError as error:
+            _print_warnings(caught)
+            print(f"sfsmc: error: {one_line(error)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("sfsmc: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except _Terminated:
+            print("sfsmc: terminated", file=sys.stderr)
+            return EXIT_TERMINATED
+        except Exception as error:
+            if args.debug:
+                raise
+            _print_warnings(caught)
+            print(
+                f"sfsmc: internal error: {type(error).__name__}: {one_line(error)} "
+                "(rerun with --debug for the traceback)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERNAL_ERROR
+    _print_warnings(caught)
+    return status
+
+
+def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    from ..exceptions import SfsmcWarning
+
+    seen = set()
+    for item in caught:
+        if issubclass(item.category, SfsmcWarning) and str(item.message) not in seen:
+            seen.add(str(item.message))
+            print(f"sfsmc: warning: {one_line(item.message)}", file=sys.stderr)
+
+
+def one_line(message: object) -> str:
+    return " ".join(str(message).split())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

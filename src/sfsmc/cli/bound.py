@@ -1,0 +1,52 @@
+"""``sfsmc bound``: the constants of the design (gamma1, gamma2, M0, sigma, a0, a1, T_max)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .options import add_robot_options, positive, robot_options
+
+
+def add_parser(verbs) -> None:
+    parser = verbs.add_parser(
+        "bound",
+        help="gamma1, gamma2, M0, sigma, a0, a1, Tr, Ts, T_max for a robot",
+        description="Estimate the inertia and uncertainty bounds of a robot by sampling its "
+        "joint space, design SFSMC for it as `sfsmc track` does, and print the fixed-time "
+        "bound T_max.",
+    )
+    parser.add_argument(
+        "robot",
+        nargs="?",
+        help="URDF path, robot folder, robots/ name or example-robot-data name (ur5, panda...)",
+    )
+    parser.add_argument("--scenario", help="scenario TOML (robot, uncertainty, disturbance, gains)")
+    parser.add_argument("--gains", help="gains TOML (Table 1 keys); default the plan's")
+    parser.add_argument("--samples", type=int, help="joint-space samples (default 4096)")
+    parser.add_argument("--seed", type=int, help="sampling seed (default 0)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_robot_options(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bound_report import bound
+    from ..exceptions import ScenarioError
+    from ..scenario import load_gains
+    from ..serialize import jsonable
+
+    positive("samples", args.samples)
+    if args.robot is None and args.scenario is None:
+        raise ScenarioError("bound needs a ROBOT or --scenario FILE")
+    report = bound(
+        args.robot,
+        scenario=args.scenario,
+        gains=load_gains(args.gains) if args.gains else None,
+        gains_source=f"file {args.gains}" if args.gains else None,
+        samples=args.samples,
+        seed=args.seed,
+        robot_options=robot_options(args),
+    )
+    print(json.dumps(jsonable(report.to_dict()), indent=2) if args.json else report)
+    return 0

@@ -1,0 +1,67 @@
+"""``sfsmc compare``: several controllers on the same case (Tables 2, 4, 5; Figures 1, 2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .options import progress_bar
+
+
+def add_parser(verbs) -> None:
+    parser = verbs.add_parser(
+        "compare",
+        help="several controllers on the same case, side by side (Tables 2, 4, 5; Figs 1, 2)",
+        description="Run every controller a scenario lists on the same plant, reference, "
+        "disturbance and initial state; print the paper's table layout with the published "
+        "numbers beside ours and write summary.json and overlay figures.",
+    )
+    parser.add_argument(
+        "scenario", help="a comparison scenario (TOML path or bundled name like sip_table4)"
+    )
+    parser.add_argument("--out", help="directory to create (default runs/<name>-<time>)")
+    parser.add_argument("--duration", type=float, help="simulated time [s]")
+    parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--html", metavar="FILE", help="also write the first controller's run as offline HTML"
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..analyses import run_analysis
+    from ..comparison import compare
+    from ..exceptions import ScenarioError
+    from ..rundir import check_writable, default_run_directory
+    from ..scenario import load_scenario
+    from ..serialize import jsonable
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else default_run_directory(scenario.name)
+    check_writable(out)
+    if args.html:
+        if scenario.analysis or scenario.plant:
+            raise ScenarioError(f"--html: {scenario.name} has no robot motion to draw")
+        check_writable(Path(args.html))
+    if scenario.analysis:
+        table, payload = run_analysis(scenario, out)
+    else:
+        result = compare(
+            scenario,
+            progress=None if args.no_progress else progress_bar,
+            duration=args.duration,
+        )
+        result.write(out)
+        table, payload = str(result), result.summary()
+        if args.html:
+            from ..viz import export_html
+
+            export_html(out, Path(args.html))
+    if args.json:
+        print(json.dumps(jsonable({**payload, "out": str(out)}), indent=2))
+    else:
+        print(table)
+        print(f"wrote {out}/")
+    return 0

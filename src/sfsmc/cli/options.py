@@ -1,0 +1,70 @@
+"""Options and helpers several verbs share: the robot options, the progress bar, checks."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+
+def add_robot_options(parser: argparse.ArgumentParser) -> None:
+    """``--srdf``, ``--lock``, ``--keep``: how the robot is loaded."""
+    parser.add_argument("--srdf", help="SRDF with <rotor_params> (default: found beside the URDF)")
+    parser.add_argument(
+        "--lock",
+        action="append",
+        metavar="JOINT",
+        help="lock this joint (repeatable; default: joints named *finger* or *gripper*)",
+    )
+    parser.add_argument(
+        "--keep",
+        action="append",
+        default=[],
+        metavar="JOINT",
+        help="never lock this joint (repeatable)",
+    )
+
+
+def robot_options(args: argparse.Namespace):
+    """The :class:`sfsmc.plan.RobotOptions` of the parsed ``--srdf/--lock/--keep``, or None."""
+    from ..plan import RobotOptions
+
+    if not (args.srdf or args.lock or args.keep):
+        return None
+    return RobotOptions(
+        srdf=args.srdf,
+        lock=tuple(args.lock) if args.lock else None,
+        keep=tuple(args.keep),
+    )
+
+
+def positive(name: str, value: int | float | None) -> None:
+    """Refuse ``--name`` <= 0 with one line."""
+    from ..exceptions import ScenarioError
+
+    if value is not None and not value > 0:
+        raise ScenarioError(f"--{name} = {value} must be > 0")
+
+
+def progress_bar(label: str, total: int) -> Callable[[int], None]:
+    """A tqdm bar on stderr fed the samples done (disabled when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=total,
+        desc=label,
+        unit="sample",
+        file=sys.stderr,
+        leave=False,
+        disable=None,
+        mininterval=0.5,
+    )
+    done = [0]
+
+    def update(count: int) -> None:
+        bar.update(count - done[0])
+        done[0] = count
+        if count >= total - total % 100:
+            bar.close()
+
+    return update

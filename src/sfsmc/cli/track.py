@@ -1,0 +1,89 @@
+"""``sfsmc track``: SFSMC in closed loop on the true plant; metrics, figures, a run directory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .options import add_robot_options, positive, progress_bar, robot_options
+
+
+def add_parser(verbs) -> None:
+    parser = verbs.add_parser(
+        "track",
+        help="simulate SFSMC tracking a trajectory; metrics, plots, files",
+        description="Simulate the closed loop of SFSMC on the true plant and write "
+        "trajectory.npz, summary.json and PNG figures to a new run directory.",
+    )
+    parser.add_argument(
+        "target", help="a scenario (TOML path or bundled name like paper_table2) or a ROBOT"
+    )
+    parser.add_argument("--out", help="run directory to create (default runs/<name>-<time>)")
+    parser.add_argument("--duration", type=float, help="simulated time [s] (default 10)")
+    parser.add_argument(
+        "--form",
+        choices=["auto", "paper", "inertia_shaped"],
+        help="SFSMC form (default: the scenario's, else auto)",
+    )
+    parser.add_argument("--rho-w", type=float, help="slope rho_w of the tanh switching (eq 67)")
+    parser.add_argument("--samples", type=int, help="joint-space samples for the bounds")
+    parser.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
+    parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--view", action="store_true", help="show the motion live in Meshcat")
+    parser.add_argument(
+        "--html", metavar="FILE", help="also write the run as one offline HTML file"
+    )
+    add_robot_options(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..plan import build_plan
+    from ..rundir import check_writable, default_run_directory
+    from ..serialize import jsonable
+    from ..tracking import track
+
+    positive("samples", args.samples)
+    plan = build_plan(
+        args.target,
+        purpose="track",
+        robot_options=robot_options(args),
+        duration=args.duration,
+        form=args.form,
+        seed=args.seed,
+        samples=args.samples,
+        rho_w=args.rho_w,
+    )
+    out = Path(args.out) if args.out else default_run_directory(plan.name)
+    check_writable(out)  # before minutes of simulation, and again when writing
+    if args.html:
+        check_writable(Path(args.html))
+    viewer = None
+    if args.view:
+        from ..viz import LiveViewer
+
+        viewer = LiveViewer(plan.robot)
+        print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
+    try:
+        result = track(
+            plan,
+            progress=None if args.no_progress else progress_bar,
+            wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
+        )
+    finally:
+        if viewer is not None:
+            viewer.close()
+    result.write(out)
+    if args.html:
+        from ..viz import export_html
+
+        export_html(out, Path(args.html))
+    if args.json:
+        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
+    else:
+        print(result)
+        print(f"wrote {out}/")
+    return 0

@@ -1,0 +1,292 @@
+"""The sampled closed loop: a zero-order-hold controller on the true plant, one run or a batch.
+
+The controller runs every ``dt`` seconds (the paper: 1 ms) and its torque is held until the
+next sample; between samples the true plant ``M q_ddot + C q_dot + g = tau + d`` (eq 1) is
+integrated by ``substeps`` classical RK4 steps on Pinocchio's ABA, with the disturbance
+evaluated in continuous time. The loop knows nothing of the controller's insides: it calls
+``controller(t, q, v, reference)`` and records what :meth:`Controller.diagnostics` reports
+(the sliding variable S).
+
+What one run (:func:`simulate`) and a batch (:func:`sfsmc.batch.simulate_batch`) share lives
+here: the preparation (:func:`prepare_loop`: settings, sizes, the reference and disturbance on
+the time grid), the step between two samples (:func:`integrate_sample`) and the divergence
+check (:func:`diverged`, :func:`divergence_reason`). The step is element-wise in q and v, so it
+advances (n,) and (B, n) states alike.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .controllers.controller import Controller
+from .disturbances import Disturbance
+from .exceptions import ScenarioError, SimulationError
+from .plants import Plant
+from .results import SimulationResult
+from .robot import Robot
+from .settings import SimulationSettings
+from .trajectories import Reference
+
+#: A joint velocity above this is divergence [rad/s or m/s].
+DIVERGENCE_VELOCITY = 1e4
+
+#: A run whose arrays would take more memory than this is refused before it starts [bytes].
+MEMORY_LIMIT = 4 * 2**30
+
+#: float64 arrays of (samples, n) a run keeps: the result's eleven plus the loop's own.
+_ARRAYS_PER_RUN = 12
+
+Acceleration = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class LoopGrid:
+    """The time grid of a run and everything on it known before the loop starts.
+
+    Attributes:
+        t: Sample times (K+1,) [s].
+        q_d, v_d, a_d: The reference at the samples (K+1, n) [rad, rad/s, rad/s^2].
+        d: The disturbance at every half RK4 substep (2 K substeps + 1, n) [N m]: d(t) is a
+            function of time alone, so it is evaluated once, vectorised, instead of 4 substeps
+            calls a sample.
+        dt: Sampling period [s]; substeps: RK4 steps per sample.
+    """
+
+    t: np.ndarray
+    q_d: np.ndarray
+    v_d: np.ndarray
+    a_d: np.ndarray
+    d: np.ndarray
+    dt: float
+    substeps: int
+
+    @property
+    def steps(self) -> int:
+        """Samples after the initial one."""
+        return len(self.t) - 1
+
+    @property
+    def h(self) -> float:
+        """The RK4 step [s]."""
+        return self.dt / self.substeps
+
+    @property
+    def disturbance_at_samples(self) -> np.ndarray:
+        """d(t_k) (K+1, n) [N m]."""
+        return self.d[:: 2 * self.substeps]
+
+    def reference(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, v_d, a_d) at sample k."""
+        return self.q_d[k], self.v_d[k], self.a_d[k]
+
+
+def prepare_loop(
+    plant: Robot | Plant,
+    reference: Reference,
+    disturbance: Disturbance,
+    *,
+    dt: float,
+    substeps: int,
+    duration: float,
+    runs: int = 1,
+    recorded_runs: int | None = None,
+) -> LoopGrid:
+    """Check the settings and sizes, then evaluate the reference and disturbance on the grid.
+
+    ``recorded_runs`` is how many runs keep their trajectories (default all ``runs``); a run
+    that would need more than :data:`MEMORY_LIMIT` bytes is refused here, before any work.
+
+    Raises:
+        ScenarioError: A bad setting, a size mismatch, a reference that is not finite, a run
+            too long for memory.
+    """
+    steps = SimulationSettings(dt=dt, substeps=substeps, duration=duration).steps
+    n = plant.nv
+    if reference.n != n or disturbance.n != n:
+        raise ScenarioError(
+            f"reference has {reference.n} joints and disturbance {disturbance.n}; the robot has {n}"
+        )
+    kept = runs if recorded_runs is None else recorded_runs
+    needed = 8 * n * ((steps + 1) * (_ARRAYS_PER_RUN * max(kept, 1) + 3) + 2 * substeps * steps)
+    if needed > MEMORY_LIMIT:
+        raise ScenarioError(
+            f"simulation.duration = {duration:g} s at dt = {dt:g} s is {steps + 1} samples: the "
+            f"run needs {needed / 2**30:.1f} GiB, above the {MEMORY_LIMIT / 2**30:.0f} GiB "
+            "sfsmc allows; shorten the duration or lengthen dt"
+        )
+    t = np.arange(steps + 1) * dt
+    q_d, v_d, a_d = (np.asarray(x, dtype=float) for x in reference.evaluate(t))
+    bad = ~np.all(np.isfinite(q_d) & np.isfinite(v_d) & np.isfinite(a_d), axis=1)
+    if bad.any():
+        raise ScenarioError(f"the reference is not finite at t = {t[np.argmax(bad)]:.4g} s")
+    h = dt / substeps
+    d = np.asarray(disturbance(np.arange(2 * substeps * steps + 1) * (h / 2)), dtype=float)
+    return LoopGrid(t, q_d, v_d, a_d, d.reshape(-1, n), dt, substeps)
+
+
+def effort_box(plant: Robot | Plant, effort_limits: bool) -> np.ndarray:
+    """The torque limit the command is clipped to: the URDF's efforts, or none [N m]."""
+    return (
+        np.asarray(plant.effort_limit, dtype=float) if effort_limits else np.full(plant.nv, np.inf)
+    )
+
+
+def plant_acceleration(plant: Robot | Plant) -> Acceleration:
+    """(q, v, tau) -> q_ddot of the true plant: ABA straight on the model (the hot path)."""
+    if isinstance(plant, Robot):
+        model, data, configuration = plant.model, plant.data, plant.configuration
+        if not plant.has_continuous_joints:
+            return lambda q, v, tau: pin.aba(model, data, q, v, tau)
+        return lambda q, v, tau: pin.aba(model, data, configuration(q), v, tau)
+    return plant.forward_dynamics
+
+
+def rk4_step(acceleration: Acceleration, h: float, q, v, torque):
+    """One classical RK4 step of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))).
+
+    ``torque`` holds tau + d at the step's start, middle and end (rows 0, 1, 2). Element-wise
+    in q and v, so it steps (B, n) arrays too.
+    """
+    k1q, k1v = v, acceleration(q, v, torque[0])
+    k2q = v + 0.5 * h * k1v
+    k2v = acceleration(q + 0.5 * h * k1q, k2q, torque[1])
+    k3q = v + 0.5 * h * k2v
+    k3v = acceleration(q + 0.5 * h * k2q, k3q, torque[1])
+    k4q = v + h * k3v
+    k4v = acceleration(q + h * k3q, k4q, torque[2])
+    return (
+        q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
+        v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v),
+    )
+
+
+def integrate_sample(
+    acceleration: Acceleration, grid: LoopGrid, k: int, q: np.ndarray, v: np.ndarray, tau
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plant from sample k to k + 1 under the held torque ``tau`` (n,) or (B, n)."""
+    h, base = grid.h, 2 * grid.substeps * k
+    batched = np.ndim(tau) == 2
+    for j in range(grid.substeps):
+        i = base + 2 * j
+        d = grid.d[i : i + 3]
+        q, v = rk4_step(acceleration, h, q, v, tau[None] + d[:, None] if batched else tau + d)
+    return q, v
+
+
+def diverged(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rows (or the one state) whose position or velocity is not finite or too fast."""
+    finite = np.isfinite(q) & np.isfinite(v)
+    fast = np.abs(np.where(finite, v, 0.0)) > DIVERGENCE_VELOCITY
+    return np.any(~finite | fast, axis=-1)
+
+
+def divergence_reason(joint_names: Sequence[str], time: float, v: np.ndarray) -> str:
+    """The one line that says when and where a state (n,) diverged."""
+    finite = np.isfinite(v)
+    fast = np.abs(np.where(finite, v, 0.0)) > DIVERGENCE_VELOCITY
+    joint = int(np.argmax(~finite | fast))
+    value = f"{v[joint]:.4g}" if np.isfinite(v[joint]) else "non-finite"
+    return (
+        f"the closed loop diverged at t = {time:.4f} s: joint '{joint_names[joint]}' "
+        f"velocity {value} (limit {DIVERGENCE_VELOCITY:g})"
+    )
+
+
+def state_vector(name: str, value: Any, n: int) -> np.ndarray:
+    """An initial position or velocity as n finite numbers; anything else refused."""
+    try:
+        vector = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{name} = {value!r} must be {n} numbers") from None
+    if vector.shape != (n,):
+        raise ScenarioError(f"{name} has {vector.size} entries but the robot has {n} joints")
+    if not np.all(np.isfinite(vector)):
+        raise ScenarioError(f"{name} = {vector.tolist()} must be finite")
+    return vector
+
+
+def simulate(
+    robot: Robot | Plant,
+    controller: Controller,
+    reference: Reference,
+    disturbance: Disturbance,
+    q0: np.ndarray,
+    v0: np.ndarray | None = None,
+    *,
+    dt: float = 1e-3,
+    substeps: int = 4,
+    duration: float = 10.0,
+    effort_limits: bool = False,
+    progress: Callable[[int], None] | None = None,
+) -> SimulationResult:
+    """Run the closed loop for ``duration`` seconds.
+
+    Args:
+        robot: Its true model is the plant (or any :class:`sfsmc.plants.Plant`).
+        controller: Called once per sample as ``controller(t, q, v, (q_d, v_d, a_d))``.
+        reference: The desired trajectory.
+        disturbance: The external torque d(t) of eq 1 [N m].
+        q0, v0: Initial joint positions and velocities (length nv).
+        dt: Sampling period of the controller [s].
+        substeps: RK4 steps of the plant per sample.
+        duration: Length of the run [s]; a whole number of samples.
+        effort_limits: Clip the command to the URDF's effort limits (joints with none are
+            left free).
+        progress: Called with the number of samples done, every 100 samples.
+
+    Raises:
+        SimulationError: The state or the torque became non-finite or a velocity exceeded
+            1e4 rad/s; the message gives the time and the joint.
+    """
+    grid = prepare_loop(robot, reference, disturbance, dt=dt, substeps=substeps, duration=duration)
+    n, steps = robot.nv, grid.steps
+    q = state_vector("initial_state.q", q0, n)
+    v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
+    limit = effort_box(robot, effort_limits)
+    acceleration = plant_acceleration(robot)
+    qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
+    taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
+    sliding = np.full((steps + 1, n), np.nan)
+    controller.reset()
+    for k in range(steps + 1):
+        time = grid.t[k]
+        command = np.asarray(controller(time, q, v, grid.reference(k)), dtype=float)
+        if command.shape != (n,) or not np.all(np.isfinite(command)):
+            raise SimulationError(
+                f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
+                f" (shape {command.shape})"
+            )
+        tau = np.clip(command, -limit, limit)
+        qs[k], vs[k], taus[k], commanded[k] = q, v, tau, command
+        S = controller.diagnostics().get("S")
+        if S is not None:
+            sliding[k] = S
+        if k == steps:
+            break
+        q, v = integrate_sample(acceleration, grid, k, q, v, tau)
+        if diverged(q, v):
+            raise SimulationError(divergence_reason(robot.joint_names, time + dt, v))
+        if progress is not None and (k + 1) % 100 == 0:
+            progress(k + 1)
+    return SimulationResult(
+        t=grid.t,
+        q=qs,
+        v=vs,
+        q_d=grid.q_d,
+        v_d=grid.v_d,
+        a_d=grid.a_d,
+        tau=taus,
+        tau_commanded=commanded,
+        e=qs - grid.q_d,
+        S=sliding,
+        disturbance=grid.disturbance_at_samples,
+        joint_names=robot.joint_names,
+        dt=dt,
+        substeps=substeps,
+        controller=repr(controller),
+    )
