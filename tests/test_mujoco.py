@@ -20,7 +20,7 @@ import pytest
 from sfsmc.controllers.controller import Controller
 from sfsmc.disturbances import NoDisturbance
 from sfsmc.robot import Robot, load_robot
-from sfsmc.simulate import simulate
+from sfsmc.loop import simulate
 from sfsmc.trajectories import Sinusoid
 
 from .mujoco_twin import BOUND_INERTIA, MujocoTwin, build_twin, link_inertias, rotor_armature
