@@ -19,8 +19,8 @@ import pytest
 
 from sfsmc.controllers.controller import Controller
 from sfsmc.disturbances import NoDisturbance
-from sfsmc.robot import Robot, load_robot
 from sfsmc.loop import simulate
+from sfsmc.robot import Robot, load_robot
 from sfsmc.trajectories import Sinusoid
 
 from .mujoco_twin import BOUND_INERTIA, MujocoTwin, build_twin, link_inertias, rotor_armature
