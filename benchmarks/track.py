@@ -1,13 +1,16 @@
-"""Cost of ``sfsmc track``: the controller per step, and whole closed-loop runs.
+"""Cost of ``sfsmc track``: one closed-loop step against the bare Pinocchio calls it makes.
 
-Two tables, each with the Pinocchio floor beside it:
+For each robot's default case (a bare robot name; the paper's arm in the paper's form, UR5 and
+Panda in the inertia-shaped form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls
+of the same steps made bare from a Python loop at the run's own states: one ABA per RK4 stage
+(4 per substep), the RNEA and, for the inertia-shaped form, the Coriolis matrix. The ratio
+``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
+loop's bookkeeping). Each timing is the best of 3, the two interleaved.
 
-1. microseconds per control step of SFSMC (both forms) against one bare RNEA call of the
-   same model (what the paper's form needs at the least);
-2. the real-time factor (simulated / wall time) of a 10 s run at 1 kHz with 4 RK4 substeps
-   (160,000 ABA calls) against the time of those ABA calls alone.
+A second table measures the integrator: the largest |q - q_ref| over a 10 s run, for 1, 2, 4
+and 8 RK4 substeps against 16, on each robot's default case.
 
-Run: ``python benchmarks/track.py`` (``--quick`` for a 1 s run).
+Run: ``python benchmarks/track.py`` (``--quick`` for a 0.5 s run and no substeps table).
 """
 
 from __future__ import annotations
@@ -17,92 +20,118 @@ import time
 
 import numpy as np
 import pinocchio as pin
-from _common import best_of, table
+from _common import table
 
-from sfsmc.design import design
+from sfsmc.design import design_case
 from sfsmc.loop import simulate
 from sfsmc.plan import build_plan
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 
 
-def per_call_us(function, calls: int = 2000) -> float:
-    return best_of(lambda: [function() for _ in range(calls)]) / calls * 1e6
+def _case(name: str, duration: float, substeps: int = 4):
+    plan = build_plan(name, duration=duration, samples=1024)
+    case = plan.cases[0]
+    design = design_case(plan, case)
+    return plan, case, design
 
 
-def controller_table() -> str:
+def _run(plan, case, design, substeps: int = 4):
+    sim = plan.simulation
+    return simulate(
+        plan.robot,
+        design.controller(),
+        plan.reference,
+        plan.disturbance,
+        case.q0,
+        case.v0,
+        dt=sim.dt,
+        substeps=substeps,
+        duration=sim.duration,
+    )
+
+
+def _bare_calls(plan, design, result, substeps: int) -> float:
+    """Wall time of the run's Pinocchio calls made bare from Python [s]."""
+    robot = plan.robot
+    model, data = robot.model, robot.data
+    nominal, nominal_data = robot.nominal_model, robot.nominal_data
+    configs = robot.configuration(result.q)
+    shaped = design.form == "inertia_shaped"
+    stages = 4 * substeps
+    start = time.perf_counter()
+    for config, v, tau, a in zip(configs, result.v, result.tau, result.a_d, strict=True):
+        for _ in range(stages):
+            pin.aba(model, data, config, v, tau)
+        pin.rnea(nominal, nominal_data, config, v, a)
+        if shaped:
+            pin.computeCoriolisMatrix(nominal, nominal_data, config, v)
+    return time.perf_counter() - start
+
+
+def step_table(duration: float) -> str:
     rows = []
     for name in ROBOTS:
-        plan = build_plan(name)
-        robot, case = plan.robot, plan.cases[0]
-        q, v = case.q0, np.full(robot.nv, 0.1)
-        reference = tuple(np.asarray(x) for x in plan.reference.evaluate(0.5))
-        config = robot.configuration(q)
-        zero = np.zeros(robot.nv)
-        rnea = per_call_us(
-            lambda r=robot, c=config, v=v, z=zero: pin.rnea(r.model, r.data, c, v, z)
-        )
-        row = [name, robot.nv, f"{rnea:.1f}"]
-        for form in ("paper", "inertia_shaped"):
-            controller = design(robot, case.gains, form=form, samples=512).controller()
-            step = lambda c=controller, q=q, v=v, ref=reference: c(0.5, q, v, ref)  # noqa: E731
-            row.append(f"{per_call_us(step):.1f}")
-        rows.append(row)
-    return table(["robot", "nv", "RNEA us", "SFSMC paper us", "SFSMC shaped us"], rows)
-
-
-def run_table(duration: float) -> str:
-    rows = []
-    for name in ROBOTS:
-        plan = build_plan(name)
-        robot, case = plan.robot, plan.cases[0]
-        controller = design(robot, case.gains, form="auto", samples=512).controller()
-        start = time.perf_counter()
-        simulate(robot, controller, plan.reference, plan.disturbance, case.q0, duration=duration)
-        wall = time.perf_counter() - start
-        calls = round(duration / 1e-3) * 4 * 4  # samples x substeps x RK4 stages
-        rng = np.random.default_rng(0)
-        configs = robot.configuration(rng.uniform(robot.lower, robot.upper, (1000, robot.nv)))
-        velocity, torque = np.full(robot.nv, 0.1), np.zeros(robot.nv)
-
-        def aba_block(r=robot, cs=configs, v=velocity, t=torque):
-            for c in cs:
-                pin.aba(r.model, r.data, c, v, t)
-
-        aba = best_of(aba_block) / len(configs) * calls
+        plan, case, design = _case(name, duration)
+        _run(plan, case, design)  # compile the kernels, warm the caches
+        walls, bares = [], []
+        for _ in range(3):
+            start = time.perf_counter()
+            result = _run(plan, case, design)
+            walls.append(time.perf_counter() - start)
+            bares.append(_bare_calls(plan, design, result, 4))
+        steps = len(result.t)
+        wall, bare = min(walls) / steps * 1e6, min(bares) / steps * 1e6
+        calls = "16 ABA + RNEA" + (" + Coriolis" if design.form == "inertia_shaped" else "")
         rows.append(
             [
                 name,
-                robot.nv,
-                f"{duration:g}",
+                plan.robot.nv,
+                design.form,
                 calls,
-                f"{wall:.2f}",
-                f"{duration / wall:.2f}",
-                f"{aba:.2f}",
-                f"{duration / aba:.1f}",
-                f"{wall / aba:.1f}x",
+                f"{wall:.1f}",
+                f"{bare:.1f}",
+                f"{wall / bare:.2f}x",
+                f"{duration / (min(walls)):.1f}",
             ]
         )
     return table(
         [
             "robot",
             "nv",
-            "sim s",
-            "ABA calls",
-            "wall s",
+            "form",
+            "Pinocchio calls a step",
+            "step us",
+            "bare calls us",
+            "step / bare",
             "real-time x",
-            "ABA-only s",
-            "ABA-only real-time x",
-            "wall / ABA",
         ],
         rows,
     )
 
 
+def substeps_table() -> str:
+    rows = []
+    for name in ROBOTS:
+        plan, case, design = _case(name, 10.0)
+        reference = _run(plan, case, design, substeps=16)
+        row = [name, plan.robot.nv]
+        for substeps in (1, 2, 4, 8):
+            result = _run(plan, case, design, substeps=substeps)
+            row.append(f"{np.abs(result.q - reference.q).max():.1e}")
+        rows.append(row)
+    return table(["robot", "nv", "1 substep", "2", "4", "8"], rows)
+
+
 if __name__ == "__main__":
-    duration = 1.0 if "--quick" in sys.argv else 10.0
-    print(f"Controller alone, microseconds per step (best of 3; pinocchio {pin.__version__})")
-    print(controller_table())
-    print()
-    print(f"Closed loop, {duration:g} s at 1 kHz, 4 RK4 substeps on ABA")
-    print(run_table(duration))
+    quick = "--quick" in sys.argv
+    duration = 0.5 if quick else 2.0
+    print(
+        f"One closed-loop step of a bare robot name's default case, {duration:g} s at 1 kHz, "
+        f"4 RK4 substeps (best of 3; pinocchio {pin.__version__})"
+    )
+    print(step_table(duration))
+    if not quick:
+        print()
+        print("max |q - q(16 substeps)| [rad] over a 10 s run, default case")
+        print(substeps_table())

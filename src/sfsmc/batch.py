@@ -33,10 +33,10 @@ from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import ScenarioError
 from .loop import (
+    Integrator,
     diverged,
     divergence_reason,
     effort_box,
-    integrate_sample,
     prepare_loop,
 )
 from .results import SimulationResult
@@ -219,6 +219,8 @@ def simulate_batch(
             out[rows] = dynamics.aba(config[rows], velocity[rows], torque[rows])
         return out
 
+    integrator = Integrator(acceleration, grid, q.shape)
+
     last_out_delta = np.full(count, -1)
     last_out_tol, last_out_s = last_out_delta.copy(), last_out_delta.copy()
     max_e, max_tau = np.zeros((count, n)), np.zeros((count, n))
@@ -265,7 +267,7 @@ def simulate_batch(
             if k == steps:
                 final_e = abs_e
                 break
-            q, v = integrate_sample(acceleration, grid, k, q, v, tau)
+            integrator.advance(k, q, v, tau)
             bad = diverged(q, v)
             if bad.any():
                 rows = np.flatnonzero(bad)

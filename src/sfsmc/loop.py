@@ -9,13 +9,14 @@ evaluated in continuous time. The loop knows nothing of the controller's insides
 
 What one run (:func:`simulate`) and a batch (:func:`sfsmc.batch.simulate_batch`) share lives
 here: the preparation (:func:`prepare_loop`: settings, sizes, the reference and disturbance on
-the time grid), the step between two samples (:func:`integrate_sample`) and the divergence
-check (:func:`diverged`, :func:`divergence_reason`). The step is element-wise in q and v, so it
+the time grid), the step between two samples (:class:`Integrator`) and the divergence check
+(:func:`diverged`, :func:`divergence_reason`). The step is element-wise in q and v, so it
 advances (n,) and (B, n) states alike.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from . import kernels
 from .controllers.controller import Controller
 from .disturbances import Disturbance
 from .exceptions import ScenarioError, SimulationError
@@ -141,48 +143,69 @@ def plant_acceleration(plant: Robot | Plant) -> Acceleration:
     if isinstance(plant, Robot):
         model, data, configuration = plant.model, plant.data, plant.configuration
         if not plant.has_continuous_joints:
-            return lambda q, v, tau: pin.aba(model, data, q, v, tau)
+            return functools.partial(pin.aba, model, data)
         return lambda q, v, tau: pin.aba(model, data, configuration(q), v, tau)
     return plant.forward_dynamics
 
 
-def rk4_step(acceleration: Acceleration, h: float, q, v, torque):
-    """One classical RK4 step of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))).
+class Integrator:
+    """The plant from one sample to the next: ``substeps`` classical RK4 steps under the held
+    torque, on states of one shape, (n,) or (B, n), advanced in place.
 
-    ``torque`` holds tau + d at the step's start, middle and end (rows 0, 1, 2). Element-wise
-    in q and v, so it steps (B, n) arrays too.
+    Each step is the textbook RK4 of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))), with d at
+    the step's start, middle and end; the stage arithmetic is :mod:`sfsmc.kernels`' (compiled),
+    around one ABA call per stage.
     """
-    k1q, k1v = v, acceleration(q, v, torque[0])
-    k2q = v + 0.5 * h * k1v
-    k2v = acceleration(q + 0.5 * h * k1q, k2q, torque[1])
-    k3q = v + 0.5 * h * k2v
-    k3v = acceleration(q + 0.5 * h * k2q, k3q, torque[1])
-    k4q = v + h * k3v
-    k4v = acceleration(q + h * k3q, k4q, torque[2])
-    return (
-        q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q),
-        v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v),
-    )
+
+    def __init__(self, acceleration: Acceleration, grid: LoopGrid, shape: tuple[int, ...]):
+        self.acceleration, self.grid = acceleration, grid
+        self._buffers = tuple(np.empty(shape) for _ in range(6))
+
+    def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
+        grid, acceleration, h = self.grid, self.acceleration, self.grid.h
+        q2, v2, q3, v3, q4, v4 = self._buffers
+        rows = 2 * grid.substeps
+        d = grid.d[rows * k : rows * (k + 1) + 1]  # at every half step of this sample
+        if q.ndim == 1:  # one run: the hot path, no reshaping
+            torque = tau + d
+            for i in range(0, rows, 2):
+                a1 = acceleration(q, v, torque[i])
+                kernels.rk4_stage(q, v, v, a1, 0.5 * h, q2, v2)
+                a2 = acceleration(q2, v2, torque[i + 1])
+                kernels.rk4_stage(q, v, v2, a2, 0.5 * h, q3, v3)
+                a3 = acceleration(q3, v3, torque[i + 1])
+                kernels.rk4_stage(q, v, v3, a3, h, q4, v4)
+                a4 = acceleration(q4, v4, torque[i + 2])
+                kernels.rk4_combine(q, v, v2, v3, v4, a1, a2, a3, a4, h)
+            return
+        torque = tau[None] + d[:, None]
+        fq, fv, fq2, fv2, fq3, fv3, fq4, fv4 = map(_flat, (q, v, q2, v2, q3, v3, q4, v4))
+        for i in range(0, rows, 2):
+            a1 = _flat(acceleration(q, v, torque[i]))
+            kernels.rk4_stage(fq, fv, fv, a1, 0.5 * h, fq2, fv2)
+            a2 = _flat(acceleration(q2, v2, torque[i + 1]))
+            kernels.rk4_stage(fq, fv, fv2, a2, 0.5 * h, fq3, fv3)
+            a3 = _flat(acceleration(q3, v3, torque[i + 1]))
+            kernels.rk4_stage(fq, fv, fv3, a3, h, fq4, fv4)
+            a4 = _flat(acceleration(q4, v4, torque[i + 2]))
+            kernels.rk4_combine(fq, fv, fv2, fv3, fv4, a1, a2, a3, a4, h)
 
 
-def integrate_sample(
-    acceleration: Acceleration, grid: LoopGrid, k: int, q: np.ndarray, v: np.ndarray, tau
-) -> tuple[np.ndarray, np.ndarray]:
-    """The plant from sample k to k + 1 under the held torque ``tau`` (n,) or (B, n)."""
-    h, base = grid.h, 2 * grid.substeps * k
-    batched = np.ndim(tau) == 2
-    for j in range(grid.substeps):
-        i = base + 2 * j
-        d = grid.d[i : i + 3]
-        q, v = rk4_step(acceleration, h, q, v, tau[None] + d[:, None] if batched else tau + d)
-    return q, v
+def _flat(array: np.ndarray) -> np.ndarray:
+    """A C-ordered flat view of ``array`` (a copy if it is not C-contiguous)."""
+    return np.ascontiguousarray(array).reshape(-1)
 
 
-def diverged(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rows (or the one state) whose position or velocity is not finite or too fast."""
-    finite = np.isfinite(q) & np.isfinite(v)
-    fast = np.abs(np.where(finite, v, 0.0)) > DIVERGENCE_VELOCITY
-    return np.any(~finite | fast, axis=-1)
+def diverged(q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Rows (or the one state) whose position or velocity is not finite or too fast.
+
+    Returns a bool array of the rows (shape (B,), or (1,) for one state), ``out`` if given.
+    """
+    n = q.shape[-1]
+    out = np.empty(q.size // n, dtype=bool) if out is None else out
+    kernels.diverged_rows(q.reshape(-1), v.reshape(-1), n, DIVERGENCE_VELOCITY, out)
+    return out
 
 
 def divergence_reason(joint_names: Sequence[str], time: float, v: np.ndarray) -> str:
@@ -248,7 +271,9 @@ def simulate(
     q = state_vector("initial_state.q", q0, n)
     v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
     limit = effort_box(robot, effort_limits)
-    acceleration = plant_acceleration(robot)
+    clipped = bool(np.isfinite(limit).any())
+    integrator = Integrator(plant_acceleration(robot), grid, (n,))
+    unstable = np.zeros(1, dtype=bool)
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
@@ -261,15 +286,15 @@ def simulate(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
                 f" (shape {command.shape})"
             )
-        tau = np.clip(command, -limit, limit)
+        tau = np.clip(command, -limit, limit) if clipped else command
         qs[k], vs[k], taus[k], commanded[k] = q, v, tau, command
         S = controller.diagnostics().get("S")
         if S is not None:
             sliding[k] = S
         if k == steps:
             break
-        q, v = integrate_sample(acceleration, grid, k, q, v, tau)
-        if diverged(q, v):
+        integrator.advance(k, q, v, tau)
+        if diverged(q, v, unstable)[0]:
             raise SimulationError(divergence_reason(robot.joint_names, time + dt, v))
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)

@@ -32,11 +32,12 @@ from typing import Any
 
 import numpy as np
 
+from .. import kernels
 from ..dynamics import Dynamics
 from ..exceptions import BoundsError, GainError
 from ..gains import SFSMCGains
 from ..robot import Robot
-from ..switching import D_diag, f_and_h, sig, switching_constants, unit_direction
+from ..switching import switching_constants
 from .controller import Controller, DesignContext, ReferenceSample, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")
@@ -85,10 +86,13 @@ class SFSMC(Controller):
         self.robot, self.gains, self.form = robot, gains, form
         self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
         self._constants = switching_constants(gains.delta, gains.alpha, gains.r)
+        c = self._constants
+        self._switching = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r])
         self._c1, self._c2 = gains.vector("c1", n), gains.vector("c2", n)
         self._k1, self._k2 = gains.vector("k1", n), gains.vector("k2", n)
         self._rho_w = gains.vector("rho_w", n)
         self._beta_factor = 1.0 if paper_literal else gains.beta
+        self._switching_code = kernels.UNIT if gains.switching == "unit" else kernels.TANH
         self._nominal = Dynamics(robot.nominal_model)
         self.reset()
 
@@ -133,48 +137,67 @@ class SFSMC(Controller):
 
     def reset(self) -> None:
         self._S = np.zeros(self.robot.nv)
+        self._zero = np.zeros(self.robot.nv)
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {"S": self._S}
 
-    def surface(self, e: np.ndarray, e_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def surface(
+        self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """S of eq 36 and the e-part of S_dot, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot (eq 37,
-        readings item 3); element-wise."""
-        beta = self.gains.beta
-        f_e, h_e = f_and_h(e, self._constants)
-        S = e_dot + self._c1 * f_e + self._c2 * sig(e, beta)
-        rate = (self._c1 * h_e + self._beta_factor * self._c2 * D_diag(e, beta - 1)) * e_dot
+        readings item 3), for states (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9)."""
+        S, rate = np.empty(v.shape), np.empty(v.shape)  # C order: the kernel fills them flat
+        kernels.surface(
+            q.reshape(-1),
+            v.reshape(-1),
+            np.asarray(q_d, dtype=float),
+            np.asarray(v_d, dtype=float),
+            self._c1,
+            self._c2,
+            self._switching,
+            self.gains.beta,
+            self._beta_factor,
+            S.reshape(-1),
+            rate.reshape(-1),
+        )
         return S, rate
-
-    def reaching_law(self, S: np.ndarray) -> np.ndarray:
-        """tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41), element-wise."""
-        return -self._k1 * sig(S, self.gains.nu1) - self._k2 * sig(S, self.gains.nu2)
 
     def __call__(
         self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample
     ) -> np.ndarray:
         """tau of eq 40 for states q, v of shape (n,) or (B, n) and one reference sample."""
         q_d, v_d, a_d = reference
-        S, rate = self.surface(q - q_d, v - v_d)
+        S, rate = self.surface(q, v, q_d, v_d)
         config = self.robot.configuration(q)
         if self.form == "paper":
             # eta of eq 39: C0 q_dot + g0 by one RNEA call with zero acceleration
-            eta = self.m0 * (rate - a_d) - self._nominal.rnea(config, v, np.zeros_like(v))
+            zero = self._zero if v.ndim == 1 else np.zeros_like(v)
+            eta = self.m0 * (rate - a_d) - self._nominal.rnea(config, v, zero)
         else:
-            a_r = a_d - rate
             # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), v_r - v = -S
-            eta = self._nominal.coriolis_times(config, v, S) - self._nominal.rnea(config, v, a_r)
+            eta = self._nominal.coriolis_times(config, v, S) - self._nominal.rnea(
+                config, v, a_d - rate
+            )
         g = self.gains
-        tau0 = self.reaching_law(S)
-        w = (
-            g.a0
-            + g.a1 * np.sum(v * v, axis=-1, keepdims=True)
-            + self.sigma * np.linalg.norm(tau0 - eta, axis=-1, keepdims=True)
-        ) / (1.0 - self.sigma)  # eq 44
-        # b(S) of eq 43, or psi of eq 67 as tanh (readings item 7; rho_w checked positive)
-        direction = unit_direction(S) if g.switching == "unit" else np.tanh(0.5 * self._rho_w * S)
+        tau = np.empty(S.shape)
+        kernels.sfsmc_torque(  # eqs 40-44, 66-67
+            S.reshape(-1),
+            np.ascontiguousarray(eta).reshape(-1),
+            v.reshape(-1),
+            self._k1,
+            self._k2,
+            self._rho_w,
+            g.nu1,
+            g.nu2,
+            g.a0,
+            g.a1,
+            self.sigma,
+            self._switching_code,
+            tau.reshape(-1),
+        )
         self._S = S
-        return -eta + tau0 - direction * w  # eqs 40, 42 (unit) or 66 (tanh)
+        return tau
 
     def __repr__(self) -> str:
         return (
