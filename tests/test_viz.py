@@ -1,4 +1,4 @@
-"""sfsmc.viz and sfsmc.viz_server without a browser: the server's binding and lifetime, the
+"""sfsmc.viz and sfsmc.viz.server without a browser: the server's binding and lifetime, the
 offline export, the run loading and the drawing of robots with and without visuals."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from sfsmc.viz import (
     frame_times,
     load_run,
 )
-from sfsmc.viz_server import MeshcatServer
+from sfsmc.viz.server import MeshcatServer
 
 BARE_URDF = """<?xml version="1.0"?>
 <robot name="bare">
@@ -124,7 +124,7 @@ def test_server_listens_on_loopback_only_and_stops_on_close():
 
 CHILD = """
 import sys, time
-from sfsmc.viz_server import MeshcatServer
+from sfsmc.viz.server import MeshcatServer
 server = MeshcatServer()
 print(server.pid, server.port, flush=True)
 time.sleep(120)
@@ -150,7 +150,7 @@ def test_server_does_not_outlive_a_killed_parent(sig):
 
 
 def test_a_server_that_does_not_answer_times_out():
-    server = MeshcatServer(timeout=0.5)
+    server = MeshcatServer(timeout=0.5, start_timeout=30.0)  # a busy machine starts slowly
     os.kill(server.pid, signal.SIGSTOP)  # alive, bound, silent
     try:
         started = time.monotonic()

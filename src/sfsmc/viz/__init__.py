@@ -9,7 +9,7 @@ seconds of simulated time per second; the reference q_d(t) moves a transparent g
 robot beside it, and the end-effector paths of the run (orange) and of the reference (green)
 are drawn as lines.
 
-- :func:`view_run` serves a run on 127.0.0.1 (:mod:`sfsmc.viz_server`) and plays it.
+- :func:`view_run` serves a run on 127.0.0.1 (:mod:`sfsmc.viz.server`) and plays it.
 - :func:`export_html` writes one self-contained HTML file: Meshcat's viewer script and every
   scene command are inside it, so it plays from ``file://`` with no server and no network.
   (Meshcat's own ``static_html()`` asks a running server for the scene; this module records the

@@ -30,7 +30,7 @@ class LiveViewer:
     """
 
     def __init__(self, robot: Robot, *, open_browser: bool = False, timeout: float = 10.0) -> None:
-        from ..viz_server import MeshcatServer
+        from .server import MeshcatServer
 
         self.robot = robot
         self.server = MeshcatServer(timeout=timeout)

@@ -6,8 +6,10 @@ by an ``atexit`` hook of the parent, so a parent killed by SIGTERM or SIGKILL le
 running with its ports; a client connecting to a zmq URL with nothing behind it blocks forever.
 This module replaces it:
 
-- :class:`MeshcatServer` (the parent's side) runs this file as a script with a
-  pipe on its stdin, reads the two URLs it prints (with a deadline), and talks to it over a
+- :class:`MeshcatServer` (the parent's side) runs this file as a script (``python -P``: the
+  script's folder, which holds ``html.py``, must not shadow the standard library's ``html``
+  that tornado imports; importing ``sfsmc`` instead would cost a second) with a pipe on its
+  stdin, reads the two URLs it prints (with a deadline), and talks to it over a
   ZeroMQ REQ socket whose sends and receives time out.
 - The child (:func:`main`) binds its HTTP/websocket port and its ZeroMQ port on 127.0.0.1
   only, and exits as soon as its stdin reaches end of file (the kernel closes the pipe when
@@ -34,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 try:
-    from .exceptions import ViewerError
+    from ..exceptions import ViewerError
 except ImportError:  # run as a script (the child): importing sfsmc would cost a second
 
     class ViewerError(RuntimeError):  # type: ignore[no-redef]
@@ -52,7 +54,7 @@ SCENE_COMMANDS = ("set_object", "set_transform", "set_property", "delete", "set_
 
 
 class MeshcatServer:
-    """A running ``sfsmc.viz_server`` child process and a ZeroMQ client to it.
+    """A running ``sfsmc.viz.server`` child process and a ZeroMQ client to it.
 
     Use as a context manager, or call :meth:`close`; it is also closed when garbage collected
     and at interpreter exit, and it exits by itself when this process dies.
@@ -63,12 +65,15 @@ class MeshcatServer:
         process: The child process.
     """
 
-    def __init__(self, *, timeout: float = DEFAULT_TIMEOUT, port: int = 0) -> None:
+    def __init__(
+        self, *, timeout: float = DEFAULT_TIMEOUT, port: int = 0, start_timeout: float | None = None
+    ) -> None:
         """Start the server.
 
         Args:
-            timeout: Deadline for the start and for every request [s].
+            timeout: Deadline for every request, and for the start unless ``start_timeout`` [s].
             port: HTTP port to listen on (0: any free port).
+            start_timeout: Deadline for the child to print its URLs [s] (default ``timeout``).
 
         Raises:
             ViewerError: The child exited, printed nothing in time, or did not answer.
@@ -76,9 +81,10 @@ class MeshcatServer:
         import zmq
 
         self.timeout = timeout
+        self.start_timeout = timeout if start_timeout is None else start_timeout
         self._log = tempfile.TemporaryFile()  # noqa: SIM115 - the child's stderr, closed in close()
         self.process = subprocess.Popen(
-            [sys.executable, "-u", __file__, "--parent", str(os.getpid())]
+            [sys.executable, "-u", "-P", __file__, "--parent", str(os.getpid())]
             + (["--port", str(port)] if port else []),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
@@ -110,14 +116,16 @@ class MeshcatServer:
 
     def _read_urls(self) -> dict[str, str]:
         urls: dict[str, str] = {}
-        deadline = time.monotonic() + self.timeout
+        deadline = time.monotonic() + self.start_timeout
         buffer = b""
         with selectors.DefaultSelector() as selector:
             selector.register(self.process.stdout, selectors.EVENT_READ)
             while len(urls) < 2:
                 left = deadline - time.monotonic()
                 if left <= 0 or not selector.select(left):
-                    raise ViewerError(f"the viewer server printed no URL in {self.timeout:g} s")
+                    raise ViewerError(
+                        f"the viewer server printed no URL in {self.start_timeout:g} s"
+                    )
                 chunk = os.read(self.process.stdout.fileno(), 4096)
                 if not chunk:
                     raise ViewerError(f"the viewer server exited: {self._last_log_line()}")
