@@ -252,9 +252,106 @@ def test_exported_html_of_ur5_draws_its_meshes_offline(browser, runs, tmp_path):
     page.wait_for_function("window.sfsmc && window.sfsmc.ready", timeout=60000)
     wait_for_scene(page)
     assert robot_drawn(page, min_triangles=50_000)  # the Collada meshes: ~96k triangles
+    check_all_triangles(page, robot)
+    check_ghost_shares_meshes(page, robot)
     check_follows_kinematics(page, robot, result, speed=0.5, fps=30.0)
+    check_mesh_as_meshcat_loads_it(page, robot, "upper_arm_link_0")
     assert page.refused == [] and page.errors == []
     screenshot(page, "viewer_ur5.png")
+    page.close()
+
+
+def mesh_triangles(page, root: str, name: str) -> int:
+    return page.evaluate(
+        """([root, name]) => {
+        const g = viewer.scene_tree.find(['meshcat', 'sfsmc', root, name, '<object>'])
+            .object.geometry;
+        return (g.index ? g.index.count : g.attributes.position.count) / 3;
+    }""",
+        [root, name],
+    )
+
+
+def check_all_triangles(page, robot) -> None:
+    """Every mesh has all its triangles: at least as many as coal reads from the same file."""
+    for obj in _visual_model(robot)[1].geometryObjects:
+        drawn = mesh_triangles(page, "robot", obj.name)
+        assert obj.geometry.num_tris <= drawn <= 1.001 * obj.geometry.num_tris, obj.name
+
+
+def check_ghost_shares_meshes(page, robot) -> None:
+    """The reference ghost draws the robot's own geometry, recoloured and transparent."""
+    names = [g.name for g in _visual_model(robot)[1].geometryObjects]
+    shared = page.evaluate(
+        """(names) => names.map(name => {
+        const find = root => viewer.scene_tree.find(['meshcat', 'sfsmc', root, name, '<object>'])
+            .object;
+        const ghost = find('reference');
+        return ghost.geometry === find('robot').geometry && ghost.material.transparent &&
+            ghost.material.opacity < 1;
+    })""",
+        names,
+    )
+    assert shared == [True] * len(names)
+
+
+def check_mesh_as_meshcat_loads_it(page, robot, name: str) -> None:
+    """The packed mesh is the one meshcat's own loader reads from the original Collada text.
+
+    The original file's command (as meshcat sends it, uncompressed) is replayed into the page
+    at a scratch path; same triangles, groups and materials; positions within a quantisation
+    level (1/131070 of a component's range, 4 um here), normals within 1e-4.
+    """
+    import base64
+
+    import umsgpack
+    from pinocchio.visualize.meshcat_visualizer import DaeMeshGeometry
+
+    obj = _visual_model(robot)[1].geometryObjects[_visual_model(robot)[1].getGeometryId(name)]
+    original = DaeMeshGeometry(obj.meshPath)
+    original.path = type("Path", (), {"lower": lambda self: "/meshcat/check/original"})()
+    packed = base64.b64encode(umsgpack.packb(original.lower())).decode()
+    diff = page.evaluate(
+        """([packed, name]) => {
+        const text = atob(packed), bytes = new Uint8Array(text.length);
+        for (let i = 0; i < text.length; i++) bytes[i] = text.charCodeAt(i);
+        viewer.handle_command_bytearray(bytes);
+        const a = viewer.scene_tree.find(['meshcat', 'check', 'original', '<object>']).object;
+        const b = viewer.scene_tree.find(['meshcat', 'sfsmc', 'robot', name, '<object>']).object;
+        const pa = a.geometry.attributes.position.array, pb = b.geometry.attributes.position.array;
+        const na = a.geometry.attributes.normal.array, nb = b.geometry.attributes.normal.array;
+        let dp = 0, dn = 0;
+        for (let i = 0; i < pa.length; i++) dp = Math.max(dp, Math.abs(pa[i] - pb[i]));
+        for (let i = 0; i < na.length; i++) dn = Math.max(dn, Math.abs(na[i] - nb[i]));
+        const look = o => JSON.stringify([o.geometry.groups, [o.material].flat(9).map(m =>
+            m && [m.type, m.color && m.color.getHex(), m.specular && m.specular.getHex(),
+                  m.shininess, m.opacity, m.transparent, m.map === undefined])]);
+        a.visible = false;  // (deleting it trips meshcat's dispose of a Collada material)
+        viewer.set_dirty();
+        return {counts: [pa.length, pb.length, na.length, nb.length], dp: dp, dn: dn,
+                same_look: look(a) === look(b), look: look(b)};
+    }""",
+        [packed, name],
+    )
+    counts = diff["counts"]
+    assert counts[0] == counts[1] > 0 and counts[2] == counts[3] == counts[0], diff
+    assert diff["same_look"], diff
+    assert diff["dp"] < 1e-5 and diff["dn"] < 1e-4, diff
+
+
+def test_a_compare_page_names_the_controller_it_plays(browser, tmp_path):
+    from .test_viz import compare_run
+
+    robot = load_robot("paper_2dof")
+    run = compare_run(tmp_path / "cmp", robot)
+    html = export_html(run, tmp_path / "b.html", case="B")
+    page = open_page(browser, html.as_uri(), offline=True)
+    page.wait_for_function("window.sfsmc && window.sfsmc.ready", timeout=30000)
+    label = page.evaluate("document.getElementById('sfsmc-label').textContent")
+    assert label == "paper_2dof: controller B (2 of 2)"
+    assert page.evaluate("[window.sfsmc.case, window.sfsmc.cases]") == ["B", ["A", "B"]]
+    assert page.title() == "sfsmc: paper_2dof: controller B (2 of 2)"
+    assert page.refused == [] and page.errors == []
     page.close()
 
 

@@ -97,7 +97,11 @@ def _build_parser() -> argparse.ArgumentParser:
     view.add_argument("--html", metavar="FILE", help="write this HTML file instead of serving")
     view.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     view.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
-    view.add_argument("--case", help="which case of a run with variants (default the first)")
+    view.add_argument(
+        "--case",
+        metavar="LABEL",
+        help="which case or compared controller to play (default the first; the page names it)",
+    )
     view.add_argument("--open", action="store_true", help="open the page in the default browser")
     view.add_argument("--hold", type=float, help="serve for this many seconds (default: Ctrl-C)")
     view.set_defaults(run=_run_view)
@@ -343,27 +347,19 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 
 def _run_view(args: argparse.Namespace) -> int:
-    from .viz import export_html, view_run
+    from .viz import check_html_path, check_playback, export_html, open_run, view_run
 
-    for name in ("speed", "fps"):
-        if not getattr(args, name) > 0:
-            from .exceptions import ScenarioError
-
-            raise ScenarioError(f"--{name} = {getattr(args, name)} must be > 0")
+    check_playback(args.speed, args.fps)
     if args.html:
-        path = export_html(
-            Path(args.run_dir), Path(args.html), fps=args.fps, speed=args.speed, case=args.case
-        )
+        check_html_path(Path(args.html))  # before the run is read
+    run = open_run(Path(args.run_dir), args.case)
+    if args.html:
+        if run.playing():
+            print(f"sfsmc view: {run.playing()}")
+        path = export_html(run, Path(args.html), fps=args.fps, speed=args.speed)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         return 0
-    view_run(
-        Path(args.run_dir),
-        speed=args.speed,
-        fps=args.fps,
-        open_browser=args.open,
-        hold=args.hold,
-        case=args.case,
-    )
+    view_run(run, speed=args.speed, fps=args.fps, open_browser=args.open, hold=args.hold)
     return 0
 
 

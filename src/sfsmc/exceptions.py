@@ -50,3 +50,8 @@ class CampaignError(SfsmcError, RuntimeError):
 
 class ViewerError(SfsmcError, RuntimeError):
     """The viewer's server could not be started or did not answer in time."""
+
+
+class RunFileError(SfsmcError, ValueError):
+    """A run directory's ``summary.json`` or trajectory that cannot be read: empty, truncated,
+    corrupted, or holding a field of the wrong kind."""

@@ -32,11 +32,11 @@ from .animation import check_playback, frame_times, sample
 from .drawing import Node, RobotDrawing
 from .drawing import _material as _material
 from .drawing import _rod as _rod
-from .html import export_html, page
+from .html import check_html_path, export_html, page
 from .live import LiveViewer
 from .live import _Tap as _Tap
+from .runs import Run, load_run, load_trajectory, open_run, read_summary, view_run
 from .runs import _run_robot as _run_robot
-from .runs import load_run, view_run
 from .scene import (
     ACTUAL_TRACE_RGB,
     GHOST_PATH,
@@ -66,11 +66,16 @@ __all__ = [
     "LiveViewer",
     "Node",
     "RobotDrawing",
+    "Run",
+    "check_html_path",
     "check_playback",
     "export_html",
     "frame_times",
     "load_run",
+    "load_trajectory",
+    "open_run",
     "page",
+    "read_summary",
     "sample",
     "view_run",
 ]

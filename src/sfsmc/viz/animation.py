@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..exceptions import ScenarioError
+from .compact import TrackAnimation
 from .drawing import Node, RobotDrawing
 from .scene import (
     ACTUAL_TRACE_RGB,
@@ -69,7 +70,6 @@ def _compose(
     nodes: list[Node] | None = None,
 ) -> dict[str, Any]:
     """Draw the robot (unless given ``nodes``), its ghost, the paths and the animation."""
-    import meshcat.animation
     import meshcat.geometry as mg
 
     times = frame_times(result, speed, fps)
@@ -78,7 +78,8 @@ def _compose(
     if draw_robot:
         if nodes is None:
             nodes = drawing.draw(vis, ROBOT_PATH)
-        ghost = drawing.draw(vis, GHOST_PATH, GHOST_RGBA)
+        shares = getattr(vis.window, "shares_meshes", False)
+        ghost = drawing.draw(vis, GHOST_PATH, GHOST_RGBA, share_from=ROBOT_PATH if shares else None)
         animated = [(nodes, q), (ghost, q_d)]
         for group, positions in animated:
             for node, matrix in zip(group, drawing.transforms(group, positions[0]), strict=True):
@@ -95,14 +96,12 @@ def _compose(
         )
     _place_camera(vis, drawing.extent(np.vstack([q[:: max(1, len(q) // 50)], q_d[-1:]])))
 
-    animation = meshcat.animation.Animation(default_framerate=fps)
+    animation = TrackAnimation(fps)
     for group, positions in animated:
-        for k, config in enumerate(positions):
-            with animation.at_frame(vis, k) as frame:
-                for node, matrix in zip(
-                    group, drawing.transforms(group, config, False), strict=True
-                ):
-                    frame[node.path].set_transform(matrix)
+        poses = [drawing.transforms(group, config, False) for config in positions]
+        for i, node in enumerate(group):
+            matrices = np.array([frame[i] for frame in poses])
+            animation.add(vis[node.path].path.lower(), matrices[:, :3, 3], _quaternions(matrices))
     if animated:
         vis.set_animation(animation, play=True, repetitions=1)
     return {
@@ -113,3 +112,10 @@ def _compose(
         "t0": float(times[0]),
         "nodes": [n.path for group, _ in animated for n in group],
     }
+
+
+def _quaternions(matrices: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w), three.js's order, of the rotations of 4x4 ``matrices``."""
+    import pinocchio as pin
+
+    return np.array([pin.Quaternion(m[:3, :3]).coeffs() for m in matrices])

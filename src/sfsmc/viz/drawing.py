@@ -113,13 +113,23 @@ class RobotDrawing:
         return max(reach, float(np.max(np.linalg.norm(self.tip_path(qs), axis=1))), 0.1)
 
     # -- drawing -----------------------------------------------------------------------------
-    def draw(self, vis: Any, root: str, rgba: Sequence[float] | None = None) -> list[Node]:
-        """Draw the robot under ``root``; ``rgba`` recolours it (a ghost when alpha < 1)."""
+    def draw(
+        self,
+        vis: Any,
+        root: str,
+        rgba: Sequence[float] | None = None,
+        share_from: str | None = None,
+    ) -> list[Node]:
+        """Draw the robot under ``root``; ``rgba`` recolours it (a ghost when alpha < 1).
+
+        ``share_from``: the root under which the robot is drawn already, whose meshes a
+        recoloured copy reuses (only on a window with ``shares_meshes``: the offline page).
+        """
         if not self.has_visuals:
             return self._draw_skeleton(vis, root, rgba or SKELETON_RGBA)
         if rgba is None:
             return self._draw_visuals(vis, root)
-        return self._draw_ghost(vis, root, rgba)
+        return self._draw_ghost(vis, root, rgba, share_from)
 
     def _draw_visuals(self, vis: Any, root: str) -> list[Node]:
         from pinocchio.visualize import MeshcatVisualizer
@@ -140,11 +150,16 @@ class RobotDrawing:
             )
         return nodes
 
-    def _draw_ghost(self, vis: Any, root: str, rgba: Sequence[float]) -> list[Node]:
-        """Transparent copies; meshes as their triangles (a Collada file keeps its materials)."""
+    def _draw_ghost(
+        self, vis: Any, root: str, rgba: Sequence[float], share_from: str | None = None
+    ) -> list[Node]:
+        """Transparent copies; meshes as their triangles (a Collada file keeps its materials),
+        or, with ``share_from``, as the robot's own meshes recoloured (scaled as the robot's)."""
         import meshcat.geometry as mg
         from pinocchio.visualize import MeshcatVisualizer
         from pinocchio.visualize.meshcat_visualizer import loadMesh
+
+        from .compact import ShareMesh
 
         loader = MeshcatVisualizer(self.model, self.geometry, self.geometry)
         material = _material(rgba)
@@ -152,6 +167,13 @@ class RobotDrawing:
         for obj in self.geometry.geometryObjects:
             shape = obj.geometry
             scale = np.ones(3)  # a mesh's triangles are loaded already scaled
+            path = f"{root}/{obj.name}"
+            if hasattr(shape, "num_tris") and share_from is not None:
+                source = vis[f"{share_from}/{obj.name}"].path.lower()
+                vis.window.send(ShareMesh(vis[path].path.lower(), source, material))
+                scale = np.asarray(obj.meshScale, float)
+                nodes.append(Node(path, obj.parentJoint, obj.placement.homogeneous, scale))
+                continue
             if hasattr(shape, "num_tris"):
                 item = loadMesh(shape)
             else:
@@ -159,7 +181,6 @@ class RobotDrawing:
                 scale = np.asarray(obj.meshScale, float)
             if item is None:
                 continue
-            path = f"{root}/{obj.name}"
             if isinstance(item, mg.Object):
                 vis[path].set_object(item)
             else:

@@ -10,9 +10,15 @@ from typing import Any
 
 
 class _RecordingWindow:
-    """A stand-in for meshcat's ViewerWindow that keeps the packed commands, in order."""
+    """A stand-in for meshcat's ViewerWindow that keeps the packed commands, in order.
+
+    The commands are for the offline page: Collada meshes are packed
+    (:func:`~sfsmc.viz.compact.compact_command`) and meshes may be shared
+    (:class:`~sfsmc.viz.compact.ShareMesh`), which the page's script undoes.
+    """
 
     web_url = ""
+    shares_meshes = True
 
     def __init__(self) -> None:
         self.commands: list[bytes] = []
@@ -20,7 +26,9 @@ class _RecordingWindow:
     def send(self, command: Any) -> None:
         import umsgpack
 
-        self.commands.append(umsgpack.packb(command.lower()))
+        from .compact import compact_command
+
+        self.commands.append(umsgpack.packb(compact_command(command.lower())))
 
 
 class _ServerWindow:
