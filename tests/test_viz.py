@@ -535,7 +535,7 @@ def test_a_run_of_a_robot_folder_is_rebuilt_from_robot_source(tmp_path):
     }
     summary = {"robot": "my_arm_folder", "joints": list(robot.joint_names), "scenario": {}}
     old = fake_run(tmp_path / "old", robot, summary)
-    with pytest.raises(RobotNotFoundError, match="unknown robot 'my_arm_folder'"):
+    with pytest.raises(RobotNotFoundError, match=r"unknown robot 'my_arm_folder'.*no robot_source"):
         load_run(old)  # what a run without robot_source gets
     run = fake_run(tmp_path / "new", robot, {**summary, "robot_source": source})
     loaded, result = load_run(run)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..exceptions import MissingFileError, RunFileError, ScenarioError
+from ..exceptions import MissingFileError, RobotNotFoundError, RunFileError, ScenarioError
 from .animation import _check_result, check_playback
 from .live import LiveViewer
 
@@ -241,7 +241,13 @@ def _run_robot(summary: dict[str, Any], summary_file: Path) -> Robot:
         raise RunFileError(f"{summary_file}: names no robot ('robot_source' or 'robot')")
     if not isinstance(source, str):
         raise RunFileError(f"{summary_file}: 'robot' must be a string, not {_kind(source)}")
-    robot = load_robot(source)
+    try:
+        robot = load_robot(source)
+    except RobotNotFoundError as error:
+        raise RobotNotFoundError(
+            f"{summary_file}: {error}; the run records no robot_source (it predates it), "
+            "so a robot from a folder or URDF path cannot be found again: re-run it"
+        ) from None
     if joints and list(robot.joint_names) != joints:
         every = load_robot(source, lock=[]).joint_names
         robot = load_robot(source, lock=[n for n in every if n not in joints])
