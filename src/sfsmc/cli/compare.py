@@ -44,7 +44,9 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         if scenario.analysis or scenario.plant:
             raise ScenarioError(f"--html: {scenario.name} has no robot motion to draw")
-        check_writable(Path(args.html))
+        from ..viz import check_html_path
+
+        check_html_path(Path(args.html))
     if scenario.analysis:
         table, payload = run_analysis(scenario, out)
     else:

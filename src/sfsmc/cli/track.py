@@ -60,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     check_writable(out)  # before minutes of simulation, and again when writing
     if args.html:
-        check_writable(Path(args.html))
+        from ..viz import check_html_path
+
+        check_html_path(Path(args.html))
     viewer = None
     if args.view:
         from ..viz import LiveViewer

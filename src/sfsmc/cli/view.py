@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .options import positive
-
 
 def add_parser(verbs) -> None:
     parser = verbs.add_parser(
@@ -19,29 +17,28 @@ def add_parser(verbs) -> None:
     parser.add_argument("--html", metavar="FILE", help="write this HTML file instead of serving")
     parser.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     parser.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
-    parser.add_argument("--case", help="which case of a run with variants (default the first)")
+    parser.add_argument(
+        "--case",
+        metavar="LABEL",
+        help="which case or compared controller to play (default the first; the page names it)",
+    )
     parser.add_argument("--open", action="store_true", help="open the page in the default browser")
     parser.add_argument("--hold", type=float, help="serve for this many seconds (default: Ctrl-C)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..viz import export_html, view_run
+    from ..viz import check_html_path, check_playback, export_html, open_run, view_run
 
-    positive("speed", args.speed)
-    positive("fps", args.fps)
+    check_playback(args.speed, args.fps)
     if args.html:
-        path = export_html(
-            Path(args.run_dir), Path(args.html), fps=args.fps, speed=args.speed, case=args.case
-        )
+        check_html_path(Path(args.html))  # before the run is read
+    run = open_run(Path(args.run_dir), args.case)
+    if args.html:
+        if run.playing():
+            print(f"sfsmc view: {run.playing()}")
+        path = export_html(run, Path(args.html), fps=args.fps, speed=args.speed)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         return 0
-    view_run(
-        Path(args.run_dir),
-        speed=args.speed,
-        fps=args.fps,
-        open_browser=args.open,
-        hold=args.hold,
-        case=args.case,
-    )
+    view_run(run, speed=args.speed, fps=args.fps, open_browser=args.open, hold=args.hold)
     return 0

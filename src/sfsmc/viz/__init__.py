@@ -9,7 +9,7 @@ seconds of simulated time per second; the reference q_d(t) moves a transparent g
 robot beside it, and the end-effector paths of the run (orange) and of the reference (green)
 are drawn as lines.
 
-- :func:`view_run` serves a run on 127.0.0.1 (:mod:`sfsmc.viz_server`) and plays it.
+- :func:`view_run` serves a run on 127.0.0.1 (:mod:`sfsmc.viz.server`) and plays it.
 - :func:`export_html` writes one self-contained HTML file: Meshcat's viewer script and every
   scene command are inside it, so it plays from ``file://`` with no server and no network.
   (Meshcat's own ``static_html()`` asks a running server for the scene; this module records the
@@ -32,11 +32,11 @@ from .animation import check_playback, frame_times, sample
 from .drawing import Node, RobotDrawing
 from .drawing import _material as _material
 from .drawing import _rod as _rod
-from .html import export_html, page
+from .html import check_html_path, export_html, page
 from .live import LiveViewer
 from .live import _Tap as _Tap
+from .runs import Run, load_run, load_trajectory, open_run, read_summary, view_run
 from .runs import _run_robot as _run_robot
-from .runs import load_run, view_run
 from .scene import (
     ACTUAL_TRACE_RGB,
     GHOST_PATH,
@@ -66,11 +66,16 @@ __all__ = [
     "LiveViewer",
     "Node",
     "RobotDrawing",
+    "Run",
+    "check_html_path",
     "check_playback",
     "export_html",
     "frame_times",
     "load_run",
+    "load_trajectory",
+    "open_run",
     "page",
+    "read_summary",
     "sample",
     "view_run",
 ]
