@@ -361,6 +361,7 @@ class _Search:
     best: float = math.inf
     best_point: np.ndarray | None = None
     boxes: int = 0
+    seconds: float = 0.0
     exhausted: bool = False
     _count: itertools.count = field(default_factory=itertools.count)
 
@@ -477,12 +478,16 @@ class _Search:
 
 
 def _run(searches: list[_Search], deadline: float) -> None:
-    """Step the search with the widest gap until all are within tolerance or time is up."""
+    """Step the open search that has had the least time until all are within tolerance or the
+    time is up."""
     while time.perf_counter() < deadline:
         open_searches = [s for s in searches if not s.done()]
         if not open_searches:
             return
-        max(open_searches, key=lambda s: s.gap).step()
+        search = min(open_searches, key=lambda s: s.seconds)  # an equal share of the time
+        begin = time.perf_counter()
+        search.step()
+        search.seconds += time.perf_counter() - begin
 
 
 def _relative_width(lo: float, hi: float, attained: float) -> float:
