@@ -46,6 +46,10 @@ def _interval(pair: tuple[float, float]) -> str:
     return f"[{pair[0]:.6g}, {pair[1]:.6g}]"
 
 
+def _width(pair: tuple[float, float], attained: int) -> float:
+    return (pair[1] - pair[0]) / abs(pair[attained])
+
+
 def _percent(width: float) -> str:
     return f"{100 * width:.3g} %" if np.isfinite(width) else "inf"
 
@@ -69,7 +73,8 @@ def main(cases: list[tuple[str, list[float]]]) -> None:
                     f"{budget:g}",
                     _interval(c.lambda_min_enclosure),
                     _interval(c.lambda_max_enclosure),
-                    _percent(c.width),
+                    f"{_percent(_width(c.lambda_min_enclosure, 1))} / "
+                    f"{_percent(_width(c.lambda_max_enclosure, 0))}",
                     " / ".join(f"{v:.4f}" for v in c.open_volume),
                     c.boxes,
                     f"{c.seconds:.1f}",
@@ -106,7 +111,7 @@ def main(cases: list[tuple[str, list[float]]]) -> None:
                 "budget s",
                 "min lambda_min in",
                 "max lambda_max in",
-                "width",
+                "width min / max",
                 "open volume",
                 "boxes",
                 "time s",

@@ -233,7 +233,7 @@ def test_enclosure_contains_the_sampled_extremes(name, budget, random_robot):
     robot = random_robot if name == "random" else cached_robot(name)
     sampled = estimate_inertia_bounds(robot, samples=1024)
     c = certify_inertia_bounds(robot, budget=budget, tolerance=1e-4)
-    assert c.lambda_min_enclosure[0] <= sampled.lambda_min
+    assert 0.0 <= c.lambda_min_enclosure[0] <= sampled.lambda_min  # M is PSD by construction
     assert sampled.lambda_max <= c.lambda_max_enclosure[1]
     eig = dense_eigenvalues(robot, 2000, seed=1)
     assert c.lambda_min_enclosure[0] <= eig[:, 0].min()

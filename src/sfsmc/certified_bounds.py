@@ -7,25 +7,34 @@ inertia-shaped form (NOTES item 14), ``max_q ||I - M_hat(q) M(q)^-1||_2``, ``max
 lambda_max(M_hat(q))`` and the range of the eigenvalues of M(q)^-1 M_hat(q) (part 3).
 
 Method. M(q) is an exact trigonometric polynomial on the box (:mod:`sfsmc.inertia_polynomial`),
-so on a sub-box with centre c every q has ``M(q) = M(c) + sum_k G_k t_k + Delta`` with t = q - c,
-``|Delta| <= R2`` entry-wise and ``||Delta||_2 <= ||R2||_2`` (the spectral norm is monotone on
-non-negative matrices). By Weyl's inequality lambda_min(M(q)) >= lambda_min(M(c) + sum_k G_k t_k)
-- ||R2||_2, and lambda_min of an affine matrix function is concave in t, so its minimum over the
-box is at one of the 2^d vertices: the bound is second order in the box size, which keeps the
-number of boxes near an optimum bounded as they shrink. The zeroth-order bound
-lambda_min(M(c)) - ||R0||_2 is kept where it is better (large boxes). lambda_max is the same for -M.
-For the generalised eigenvalues mu of (M_hat, M) the vertex step uses quasi-concavity of mu_min
-(its super-level sets are the LMIs M_hat - s M >= 0, convex in t) and the remainders enter as
-``mu >= (mu_lin - r_hat/l)/(1 + r/l)``, l a lower bound of lambda_min(M_lin) on the box; for
-sigma, ||E_lin(t)||_2 is convex in t (E linearised at c) and the remainder is bounded from
-||M^-1 - M_c^-1 + M_c^-1 M_L M_c^-1|| <= ||M_2|| / l_c^2 + ||Delta M||^2 / (l_c^2 l).
+so on a sub-box with centre c every q has ``M(q) = M(c) + sum_k G_k t_k + Delta`` with t = q - c
+and ``|Delta| <= R2`` entry-wise, hence ``||Delta||_2 <= ||R2||_2`` (the spectral norm is
+monotone on non-negative matrices). Lower bounds of lambda_min on a box (lambda_max is the same
+for -M), the best of:
+
+* Weyl on the linearisation: lambda_min(M(q)) >= lambda_min(M(c) + sum_k G_k t_k) - ||R2||_2,
+  and lambda_min of an affine matrix function is concave in t, so the minimum over the box is at
+  one of its 2^d vertices. Second order in the box size.
+* Zeroth order: lambda_min(M(c)) - ||R0||_2 (better on large boxes).
+* Eigenbasis comparison (:func:`_eigenbasis_lower`): in the eigenbasis of M(c) the smallest
+  eigenvalue's direction is coupled to the others only by bounded off-diagonal entries, which
+  enter squared over the spectral gap; this is what makes a small, well separated lambda_min
+  (a wrist inertia) boundable at all, since Weyl's ||R2|| is set by the large entries.
+
+For the eigenvalues mu of M^-1 M_hat, the shifted polynomial F = M_hat - s0 M (s0 a sampled mu)
+is bounded like M: ``M_hat - s M = F + (s0 - s) M >= 0`` for s = s0 + lambda_lo(F)/l, l a bound
+of the spectrum of M on the box, which is tight where M_hat is nearly a multiple of M. For
+sigma = ||(M - M_hat) M^-1||_2 the least of three bounds (:class:`_ModelError`). When M_hat =
+alpha M identically (:func:`proportional_factor`, the default uniform mass scale on a robot
+without rotor inertias) sigma = |1 - alpha| and mu = alpha exactly, with no search.
 
 Branch and bound per quantity: a priority queue of boxes keyed by their bound; the worst boxes
-are split in half along the coordinate along which M can vary the most (the "variation" of
-:class:`sfsmc.inertia_polynomial.BoxExpansion`), boxes that cannot beat the best value attained
-(at box centres, at the worst vertex, and after a local polish from the best samples) are
-pruned, and the searches share a time budget, the widest first, until every enclosure is at most
-``tolerance`` wide (relative) or the budget is spent; the width reached is reported.
+are split in half along the coordinate along which M varies most (first-order change plus a
+curvature estimate), boxes that cannot beat the best value attained (at box centres, at the
+worst vertex, after a local polish from the best of 256 Sobol points and the hints) are pruned,
+and the searches take equal shares of the time budget until every enclosure is at most
+``tolerance`` wide (relative to its attained end) or the budget is spent. The width reached and
+the fraction of the box still open are reported.
 
 Rigour. Exact inequalities throughout except floating point: not interval arithmetic, but a
 stated margin is subtracted from every bound (``BoxExpansion.margin``: a-priori rounding bounds
@@ -35,6 +44,15 @@ LAPACK's eigenvalue errors, about n u ||M||), and the enclosures are widened by 
 64 n u max|M_ij| at the grid nodes, times the grid's Lebesgue constant). For sigma and mu the
 margins are scaled by the condition number of M(c). The base joints are held fixed, which is
 exact (and checked at random points) for the inertia matrix of a fixed-base robot.
+
+Cost. Fine on one to three moving joints (paper_2dof: 0.1 % in a fraction of a second). On a
+6-7 joint arm over full joint ranges the bounds only become informative on boxes a few tenths of
+a radian wide in every coordinate, about 10^6 of them, so in a budget of a minute lambda_min's
+lower bound stays below zero (see benchmarks/certified_bounds.py); the sampled estimate of
+:mod:`sfsmc.bounds` remains the practical number there and this module says how far it is
+proven. sigma and mu need a positive lower bound of lambda_min(M) on every box they use, so
+outside the proportional case they are as hard as lambda_min, and sigma's bounds carry
+condition-number factors that make it the slowest.
 """
 
 from __future__ import annotations
@@ -708,7 +726,7 @@ def certify_inertia_bounds(
     high = _Search("lambda_max", _Eigen(poly, -1.0), lo, hi, tolerance)
     _search_all([low, high], _hints(poly, hints), budget, seed)
     fit = poly.fit_margin
-    lambda_min = (low.lower - fit, low.best + fit)
+    lambda_min = (max(low.lower - fit, psd_floor(robot)), low.best + fit)
     lambda_max = (-high.best - fit, -high.lower + fit)
     return CertifiedInertiaBounds(
         lambda_min_enclosure=lambda_min,
@@ -811,6 +829,21 @@ def certify_model_error_bounds(
         fit_margin=max(fit_m, fit_n),
         nv=robot.nv,
     )
+
+
+def psd_floor(robot: Robot) -> float:
+    """0 if M(q) is positive semidefinite by construction, else -inf.
+
+    M(q) = sum_b J_b(q)^T I_b J_b(q) + diag(armature): when every body's spatial inertia I_b is
+    positive semidefinite and the armature non-negative, lambda_min(M(q)) >= 0 for every q, a
+    floor for the enclosure before the search has proven more.
+    """
+    model = robot.model
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j].matrix()
+        if np.linalg.eigvalsh(inertia)[0] < -1e-12 * max(np.abs(inertia).max(), 1e-300):
+            return -math.inf
+    return 0.0 if np.all(np.asarray(model.armature) >= 0) else -math.inf
 
 
 def _sampled_mu(poly: InertiaPolynomial, nominal: InertiaPolynomial, seed: int):

@@ -186,7 +186,8 @@ class BoxExpansion:
     Attributes:
         value: M(c) at the centres, (B, n, n).
         gradient: dM/dx_k at the centres per internal coordinate, (B, d, n, n).
-        radius0, radius2: Entry-wise bounds of the first- and second-order remainders, (B, n, n).
+        radius0, radius2: Entry-wise bounds of |M(q) - M(c)| and of
+            |M(q) - M(c) - sum_k G_k (x_k - c_k)| over the box, (B, n, n).
         linear: Entry-wise bound of |sum_k G_k (x_k - c_k)|, (B, n, n).
         variation: An estimate of how much M can change along each coordinate in the box
             (first-order change plus curvature), the split heuristic, (B, d).
@@ -206,15 +207,14 @@ class BoxExpansion:
 class InertiaPolynomial:
     """M(q) on the free coordinates as a sum of coefficient matrices times basis products.
 
-    Internal coordinates x (length d, one per free joint ``axes_joints``): the angle itself
-    [rad] for a revolute or continuous joint, s = (q - centre) / half in [-1, 1] for a
+    Internal coordinates x (length d, one per free joint in ``joints``): the angle itself
+    [rad] for a revolute or continuous joint, s = (q - centre) / half-width in [-1, 1] for a
     prismatic one. Other joints are held at ``fixed`` (they do not change M).
 
     Attributes:
         n: Size of M (robot.nv).
         joints: Index in q of each free coordinate; kinds: ``angle`` or ``linear`` for each.
-        centre, half: Per free coordinate, the box of x is [centre - half, centre + half]
-            (for a linear coordinate always [-1, 1] after scaling).
+        lower, upper: The joint box of each free coordinate [rad or m].
         fixed: Joint positions (length n) used for the coordinates that are not free.
         groups: Coefficient tensors by dependency set.
         dropped: Entry-wise bound of the dropped coefficients (added to every radius).
@@ -222,6 +222,7 @@ class InertiaPolynomial:
         fit_margin: Spectral-norm bound of |this polynomial - M(q)| [kg m^2].
         residual: Max |polynomial - CRBA| at the check points over max |M_ij|.
         grid_points: CRBA calls made on the grid.
+        scale: max |M_ij| over the grid [kg m^2].
     """
 
     n: int
