@@ -18,11 +18,11 @@ from sfsmc.certified_bounds import (
     proportional_factor,
 )
 from sfsmc.exceptions import BoundsError
+from sfsmc.fixed_time import settling_bounds
 from sfsmc.gains import SFSMCGains
 from sfsmc.inertia_polynomial import fit_inertia_polynomial, robot_inertia_polynomial
 from sfsmc.robot import load_robot
 from sfsmc.serialize import jsonable
-from sfsmc.settling import settling_bounds
 from sfsmc.uncertainty import Uncertainty
 
 from .conftest import cached_robot

@@ -68,6 +68,7 @@ from scipy import optimize
 from scipy.stats import qmc
 
 from .exceptions import BoundsError
+from .fixed_time import SettlingBounds, settling_bounds
 from .gains import SFSMCGains
 from .inertia_polynomial import (
     UNIT_ROUNDOFF,
@@ -76,7 +77,6 @@ from .inertia_polynomial import (
     robot_inertia_polynomial,
 )
 from .robot import Robot
-from .settling import SettlingBounds, settling_bounds
 
 DEFAULT_BUDGET = 10.0  # [s]
 DEFAULT_TOLERANCE = 1e-3  # relative width of every enclosure
