@@ -41,7 +41,7 @@ def test_sampled_extremes_agree_with_a_dense_search(name):
     dense = estimate_inertia_bounds(robot, samples=65536, seed=7, starts=12)
     assert default.lambda_min == pytest.approx(dense.lambda_min, rel=5e-3)
     assert default.lambda_max == pytest.approx(dense.lambda_max, rel=5e-3)
-    assert default.sigma > 0.99  # NOTES item 14: real arms have sigma close to 1
+    assert default.sigma > 0.99  # readings item 14: real arms have sigma close to 1
 
 
 def test_refinement_never_makes_extremes_worse():

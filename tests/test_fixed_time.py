@@ -1,4 +1,4 @@
-"""Fixed-time bounds (eqs 46-48) and their rigorous and tight readings (NOTES items 4, 5, 15)."""
+"""Fixed-time bounds (eqs 46-48) and their rigorous and tight readings (readings items 4, 5, 15)."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def test_rigorous_reaching_time_reduces_to_eq_47_when_l_is_1():
 
 
 def test_rigorous_reaching_time_of_the_paper_arm():
-    # l = gamma1 + gamma2 = 0.2859: the proof supports about 6 s, not 1.25 s (NOTES item 4)
+    # l = gamma1 + gamma2 = 0.2859: the proof supports about 6 s, not 1.25 s (readings item 4)
     value = reaching_time_rigorous(5, 5, 2.5, 0.5, 2, 0.28591)
     assert 5.8 < value < 6.2
 

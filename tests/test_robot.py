@@ -17,7 +17,7 @@ R1, R2, J1, J2, G = 1.0, 0.8, 5.0, 5.0, 9.8
 
 
 def paper_dynamics(q, v, m1=0.5, m2=1.5):
-    """Eqs 68-71 with H4 = J2 + m2 r2^2 and the Coriolis term of NOTES item 8."""
+    """Eqs 68-71 with H4 = J2 + m2 r2^2 and the Coriolis term of readings item 8."""
     h1 = (m1 + m2) * R1**2 + m2 * R2**2 + J1
     h2 = m2 * R1 * R2
     h3 = m2 * R2**2

@@ -1,4 +1,4 @@
-"""SFSMC (eqs 36-44): the closed-loop identities of eqs 38/45 and NOTES item 14, both forms."""
+"""SFSMC (eqs 36-44): the closed-loop identities of eqs 38/45 and readings item 14, both forms."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def reaching_terms(gains: SFSMCGains, S: np.ndarray, w: float) -> np.ndarray:
 
 
 def s_dot(gains, e, e_dot, e_ddot):
-    """Eq 37 with the factor beta of NOTES item 3."""
+    """Eq 37 with the factor beta of readings item 3."""
     c = switching_constants(gains.delta)
     return e_ddot + (gains.c1 * h(e, c) + gains.beta * gains.c2 * D_diag(e, gains.beta - 1)) * e_dot
 
@@ -67,7 +67,7 @@ def test_paper_literal_drops_beta_and_breaks_the_identity(paper_arm):
 
 @pytest.mark.parametrize("name", ["paper_2dof", "ur5"])
 def test_inertia_shaped_form_satisfies_its_error_dynamics(name):
-    """With an exact nominal model and no disturbance: M S_dot + C S = tau0 + tau1 (NOTES 14)."""
+    """An exact nominal model, no disturbance: M S_dot + C S = tau0 + tau1 (readings item 14)."""
     robot = load_robot(name, uncertainty=Uncertainty(mass_scale=1.0))
     n = robot.nv
     rng = np.random.default_rng(1)

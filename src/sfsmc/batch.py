@@ -73,7 +73,7 @@ class BatchResult:
     Attributes:
         t: Sample times (K+1,).
         settling_time_delta: First time after which every |e_i| <= delta for the rest of the
-            run (the ball T_max bounds, NOTES item 6); inf if never, or if the run diverged.
+            run (the ball T_max bounds, readings item 6); inf if never, or if the run diverged.
         settling_time_tolerance: The same for |e_i| <= tolerance.
         reaching_time: First time after which ||S|| <= s_tolerance for the rest of the run.
         max_abs_error, final_abs_error: max_k |e_i| and |e_i| at the last sample.

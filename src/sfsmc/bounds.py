@@ -1,10 +1,10 @@
 """Bounds the SFSMC design needs, estimated by sampling the robot's joint space.
 
 * Inertia bounds (eqs 25-28): gamma1 = min and gamma2 = max over q of the eigenvalues of
-  M^-1(q) (the reading of eq 26 in NOTES items 1 and 9), i.e. 1/max lambda_max(M) and
+  M^-1(q) (the reading of eq 26 in readings items 0 and 1), i.e. 1/max lambda_max(M) and
   1/min lambda_min(M); then M0 = 2/(gamma1 + gamma2) I (eq 25) and
   sigma = (gamma2 - gamma1)/(gamma2 + gamma1) (eq 28).
-* Uncertainty bounds (eq 29, NOTES item 9): from rho = -E(tau - C qd - g + d) - dC qd - dg + d,
+* Uncertainty bounds (eq 29, readings item 9): from rho = -E(tau - C qd - g + d) - dC qd - dg + d,
   ``a0 = sigma (G_M + d_M) + G_m + d_M`` and ``a1 = sigma C_M + C_m`` with G_M = max ||g||,
   G_m = max ||g - g0||, C_M = max ||C(q, u)||, C_m = max ||C(q, u) - C0(q, u)|| over q and
   unit u (eqs 2, 4), true model against nominal.
@@ -127,7 +127,7 @@ class InertiaBounds:
 
 @dataclass(frozen=True)
 class UncertaintyBounds:
-    """Sampled bounds of eqs 2 and 4 and the a0, a1 of eq 29 they give (NOTES item 9).
+    """Sampled bounds of eqs 2 and 4 and the a0, a1 of eq 29 they give (readings item 9).
 
     Units: G_M, G_m, d_M, a0 [N m]; C_M, C_m [N m s / rad]; a1 [N m s^2 / rad^2].
     """
@@ -406,7 +406,7 @@ def _sample_gravity_and_coriolis(
 
 @dataclass(frozen=True)
 class ModelErrorBounds:
-    """Bounds for the inertia-shaped SFSMC (NOTES item 14), sampled over q.
+    """Bounds for the inertia-shaped SFSMC (readings item 14), sampled over q.
 
     Attributes:
         sigma: max ||E(q)|| with E = I - M_hat(q) M^-1(q) (2-norm): the model error alone.

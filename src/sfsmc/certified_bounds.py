@@ -3,7 +3,7 @@
 :mod:`sfsmc.bounds` samples lambda_min(M(q)) and lambda_max(M(q)), so its gamma1, gamma2 and sigma
 can only be optimistic. Here branch and bound on the joint box gives intervals that provably
 contain ``min_q lambda_min(M(q))`` and ``max_q lambda_max(M(q))`` (issue 13, part 2), and, for the
-inertia-shaped form (NOTES item 14), ``max_q ||I - M_hat(q) M(q)^-1||_2``, ``max_q
+inertia-shaped form (readings item 14), ``max_q ||I - M_hat(q) M(q)^-1||_2``, ``max_q
 lambda_max(M_hat(q))`` and the range of the eigenvalues of M(q)^-1 M_hat(q) (part 3).
 
 Method. M(q) is an exact trigonometric polynomial on the box (:mod:`sfsmc.inertia_polynomial`),
@@ -606,7 +606,7 @@ class CertifiedInertiaBounds:
 
 @dataclass(frozen=True)
 class CertifiedModelErrorBounds:
-    """Enclosures for the inertia-shaped form (NOTES item 14) over the joint box.
+    """Enclosures for the inertia-shaped form (readings item 14) over the joint box.
 
     Attributes:
         sigma_enclosure: [lo, hi] containing max_q ||I - M_hat(q) M(q)^-1||_2; lo is attained
@@ -759,7 +759,7 @@ def certify_model_error_bounds(
 ) -> CertifiedModelErrorBounds:
     """Certified sigma = max ||I - M_hat M^-1||_2, eigenvalues of M^-1 M_hat, max lambda(M_hat).
 
-    The true plant is the robot's true model and M_hat its nominal model (NOTES item 14); the
+    The true plant is the robot's true model and M_hat its nominal model (readings item 14); the
     box is that of :func:`certify_inertia_bounds`, arguments as there (``hints`` seed every
     search). When M_hat = alpha M identically (:func:`proportional_factor`, the default uniform
     mass scale on a robot without rotor inertias) sigma = |1 - alpha| and mu = alpha exactly and

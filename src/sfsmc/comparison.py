@@ -123,8 +123,8 @@ def compare_table(plan: Plan, outcomes: list[CompareOutcome]) -> str:
             f" {max(m.chattering):9.3g}"
         )
     lines.append(
-        "IAE is eq 87 (an RMS error, NOTES item 10); ECI floor: the ECI of exact inverse dynamics "
-        "along the reference; chatter: max over joints of mean |tau_k - tau_k-1|."
+        "IAE is eq 87 (an RMS error, readings item 10); ECI floor: the ECI of exact inverse "
+        "dynamics along the reference; chatter: max over joints of mean |tau_k - tau_k-1|."
     )
     return "\n".join(lines)
 

@@ -4,16 +4,16 @@ Three readings are computed side by side:
 
 * **paper**: eqs 47 and 48 as printed (T_max = 4.21 s for Table 1).
 * **rigorous**: the reaching bound that actually follows from the proof once the factor between
-  V and ||S|| dropped from eq 58 is restored (NOTES item 4): with ||S||^2 = l V,
+  V and ||S|| dropped from eq 58 is restored (readings item 4): with ||S||^2 = l V,
   ``T_r <= 2 / (k1 n^((1-nu1)/2) l^((1+nu1)/2) (nu1-1)) + 2 / (k2 l^((1+nu2)/2) (1-nu2))``.
-  The sliding phase keeps eq 48, which is valid (conservative by a factor 2, NOTES item 5).
-* **tight**: the least upper bounds of the same comparison systems (NOTES item 15): for
+  The sliding phase keeps eq 48, which is valid (conservative by a factor 2, readings item 5).
+* **tight**: the least upper bounds of the same comparison systems (readings item 15): for
   ``x_dot = -a x^p - b x^q`` the worst case over all initial states is
   ``Gamma(m_p) Gamma(m_q) / (q - p) a^(-m_q) b^(-m_p)`` (Aldana-Lopez et al., 2019), and the
   sliding phase's time to reach |e| = delta from anywhere is
   ``int_delta^inf de / (c1 e^alpha + c2 e^beta)``.
 
-What T_max bounds (NOTES item 6): the time to reach the ball |e_i| <= delta, assuming ideal
+What T_max bounds (readings item 6): the time to reach the ball |e_i| <= delta, assuming ideal
 sliding (S = 0 exactly once reached). Inside the ball convergence is only asymptotic, and with
 the smooth switching of eqs 66-67 S reaches only a neighbourhood of 0.
 """
@@ -27,7 +27,7 @@ from scipy import integrate, special
 
 from .gains import SFSMCGains
 
-#: One line on what T_max means, printed wherever T_max is shown (NOTES item 6).
+#: One line on what T_max means, printed wherever T_max is shown (readings item 6).
 T_MAX_MEANING = (
     "T_max bounds the time to reach |e_i| <= delta assuming ideal sliding (S = 0 once reached); "
     "inside that ball convergence is only asymptotic, and with tanh switching S only reaches a "
@@ -51,10 +51,10 @@ def _reaching_coefficients(
 
 
 def reaching_time_rigorous(k1: float, k2: float, nu1: float, nu2: float, n: int, l: float) -> float:
-    """Reaching time with the V-to-||S|| factor l restored (NOTES item 4) [s].
+    """Reaching time with the V-to-||S|| factor l restored (readings item 4) [s].
 
     ``l = gamma1 + gamma2`` for the paper's constant M0 (||S||^2 = l V with V = S^T M0 S / 2);
-    the inertia-shaped variant uses ``l = 2 / max lambda_max(M_hat)`` (NOTES item 14).
+    the inertia-shaped variant uses ``l = 2 / max lambda_max(M_hat)`` (readings item 14).
     For l = 1 this is eq 47.
     """
     a, b, p, q = _reaching_coefficients(k1, k2, nu1, nu2, n, l)
@@ -62,7 +62,7 @@ def reaching_time_rigorous(k1: float, k2: float, nu1: float, nu2: float, n: int,
 
 
 def reaching_time_tight(k1: float, k2: float, nu1: float, nu2: float, n: int, l: float) -> float:
-    """Least upper bound of the reaching time of the comparison system (NOTES item 15) [s]."""
+    """Least upper bound of the reaching time of the comparison system (readings item 15) [s]."""
     a, b, p, q = _reaching_coefficients(k1, k2, nu1, nu2, n, l)
     return float(worst_case_time(a, b, p, q))
 
@@ -84,7 +84,7 @@ def sliding_time_paper(c1: float, c2: float, alpha: float, beta: float) -> float
 
 
 def sliding_time_lemma1(c1: float, c2: float, alpha: float, beta: float) -> float:
-    """Lemma 1 applied directly to eq 59: half of eq 48 (NOTES item 5) [s]."""
+    """Lemma 1 applied directly to eq 59: half of eq 48 (readings item 5) [s]."""
     return 1.0 / (c1 * (1 - alpha)) + 1.0 / (c2 * (beta - 1))
 
 

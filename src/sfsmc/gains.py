@@ -38,10 +38,10 @@ class SFSMCGains:
         nu1, nu2: Reaching-law powers (eq 41), nu1 > 1 and 0 < nu2 < 1.
         a0, a1: Bound of the lumped uncertainty (eq 29) [N m], [N m s^2]; None (``"estimate"``
             in TOML): estimated from the models by
-            :func:`sfsmc.bounds.estimate_uncertainty_bounds` (NOTES item 9).
+            :func:`sfsmc.bounds.estimate_uncertainty_bounds` (readings item 9).
         switching: ``unit`` for b(S) = S/||S|| (eq 43), ``tanh`` for psi(rho_w, S) (eq 66-67).
         rho_w: Slope of psi (eq 67), one number or one per joint; the paper does not give it
-            for the manipulator, our default 100 is FFSMC's rho (Table 3, NOTES item 12).
+            for the manipulator, our default 100 is FFSMC's rho (Table 3, readings item 12).
             None (``"auto"`` in TOML): chosen per joint by :func:`sfsmc.controllers.design` so
             that the sampled loop stays stable (see ``auto_switching_slope``).
     """

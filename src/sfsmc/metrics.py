@@ -1,10 +1,10 @@
 """Performance indices of a closed-loop run (eqs 87-88 and the usual control-engineering ones).
 
-The paper calls eq 87 "IAE" although it is an RMS error (NOTES item 10); sfsmc keeps the
+The paper calls eq 87 "IAE" although it is an RMS error (readings item 10); sfsmc keeps the
 paper's name in tables (``iae``) and says what it is here. Both eq 87 and eq 88 are taken over
 the samples with t >= ``start`` (the paper: 2 s). ECI has a floor no tracking controller can
 beat: the RMS of the exact inverse-dynamics torque of the true plant along the reference minus
-the disturbance it must cancel (NOTES item 10); it is reported beside ECI.
+the disturbance it must cancel (readings item 10); it is reported beside ECI.
 """
 
 from __future__ import annotations

@@ -155,7 +155,7 @@ class Robot:
         return np.triu(upper) + np.triu(upper, 1).T
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray, nominal: bool = False) -> np.ndarray:
-        """Coriolis matrix C(q, v) with M_dot - 2C skew-symmetric (NOTES item 8), a copy."""
+        """Coriolis matrix C(q, v) with M_dot - 2C skew-symmetric (readings item 8), a copy."""
         model, data = self._pick(nominal)
         return pin.computeCoriolisMatrix(model, data, self.configuration(q), np.asarray(v)).copy()
 

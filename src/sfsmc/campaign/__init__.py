@@ -23,7 +23,7 @@ its chunk is retried), any :class:`concurrent.futures.Executor`, or a Dask clust
 worker that dies). Every finished chunk is written at once to ``out/chunks/chunk-NNNNN.npz``, so an
 interrupted campaign keeps what it finished and ``resume=True`` completes it.
 
-What "settling time" means (NOTES item 6): the first time after which every |e_i| <= delta for
+What "settling time" means (readings item 6): the first time after which every |e_i| <= delta for
 the rest of the run: the ball T_max bounds, assuming ideal sliding (S = 0 once reached). Inside
 the ball convergence is only asymptotic (the settling time to a tolerance is reported beside
 it), and with tanh switching S only reaches a neighbourhood of 0. A run that never settles

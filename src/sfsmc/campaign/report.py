@@ -16,7 +16,7 @@ from .chunks import CampaignContext
 
 SETTLING_MEANING = (
     "settling time = first time after which every |e_i| <= delta (resp. the tolerance) for the "
-    "rest of the run (NOTES item 6); runs that never settle within the duration, or diverge, "
+    "rest of the run (readings item 6); runs that never settle within the duration, or diverge, "
     "count as not within. " + T_MAX_MEANING
 )
 
@@ -247,7 +247,7 @@ def plot_histogram(
         axes[0].legend(fontsize="small")
     fig.suptitle(
         f"sfsmc certify: {len(values)} runs of {context.duration:g} s; T_max assumes ideal "
-        "sliding (NOTES item 6)",
+        "sliding (readings item 6)",
         fontsize="medium",
     )
     fig.savefig(path, format="png")

@@ -5,7 +5,7 @@
 + k psi(rho, S)]`` (eq 97) with
 ``phi = sig^(1/a2)(e2 + k1 sig^a1(e1)) / k2 + k1 a2/(2 a2 - 1) (e2 + k1 sig^a1(e1))`` (eq 98).
 Table 3's gains by default (k1 = 5, k2 = 0.1, a1 = 1.1, a2 = 3, a = c = 1, gamma1 = 5/3,
-gamma2 = 5/9, k = 2, rho = 100). psi is tanh(rho S / 2) (NOTES item 7).
+gamma2 = 5/9, k = 2, rho = 100). psi is tanh(rho S / 2) (readings item 7).
 """
 
 from __future__ import annotations

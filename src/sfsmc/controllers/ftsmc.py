@@ -4,7 +4,7 @@
 ``tau = -M0(q) [M2 S + (zeta + M1) S/||S|| + F2 + Gamma2^-1 (I + Gamma1 D^(Gamma1-1)(e))
 Sig^(2-Gamma2)(e_dot)]`` (eq 76) with ``zeta = ||M0^-1(q)|| (b0 + b1 ||q|| + b2 ||q_dot||^2)``
 (eq 77) and ``F2 = -M0^-1(q) (C0(q, q_dot) q_dot + g0(q)) - q_dd_d`` (eq 78, read with the
-``q_dot`` the text drops: NOTES item 11). M0(q), C0, g0 are the nominal model's (the paper's
+``q_dot`` the text drops: readings item 11). M0(q), C0, g0 are the nominal model's (the paper's
 FTSMC uses the nominal masses, not the constant M0 of eq 25). Since
 ``-M0 F2 = C0 q_dot + g0 + M0 q_dd_d``, the whole law is one RNEA call of the nominal model at
 the commanded acceleration, plus one CRBA for ||M0^-1(q)||.

@@ -12,7 +12,7 @@ Surface and law (eqs 81-84)::
     tau = C0 q_dot + g0 + M0 q_dd_d - M0 (Kp Sig^a1(x1) + Kd Sig^a2(x2))
           - M0 (lambda1 Sig^(1/2)(S_hat) + int lambda2 sign(S_hat) dt)
 
-Readings (NOTES item 11): eq 80 puts tau inside its own observer gain, an algebraic loop, so
+Readings (readings item 11): eq 80 puts tau inside its own observer gain, an algebraic loop, so
 the previous sample's tau is used; "sign(e1)" and "+ e2" of eq 79 are read as the observer
 errors x1 - xh1 and x2 - xh2. M0 is the constant 2/(gamma1 + gamma2) I of eq 25 (the paper
 gives ITSMC the same M0 as SFSMC) and C0, g0 the nominal model's. The integrals and the

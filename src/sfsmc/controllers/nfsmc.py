@@ -1,7 +1,7 @@
 """NFSMC: the non-singular fixed-time SMC of Zuo [29] for the SIP, eqs 99-102.
 
 Surface ``S = e1 + sig^(q1/p1)(kappa e2)`` with ``kappa(e1) = 1/(a1 |e1|^(m1/n1 - p1/q1) + c1)``
-(eqs 63-64, 99, 101; eq 99's ``kappa e1`` is read as eq 63's ``kappa e2``: NOTES item 12).
+(eqs 63-64, 99, 101; eq 99's ``kappa e1`` is read as eq 63's ``kappa e2``: readings item 12).
 
 The law of eq 100 is garbled (a factor 1/(b kappa) inside a bracket already multiplied by
 -1/b, and a sign); it is re-derived here from the surface so that
@@ -13,7 +13,7 @@ The law of eq 100 is garbled (a factor 1/(b kappa) inside a bracket already mult
         (a2 sig^(m2/n2)(S) + c2 sig^(p2/q2)(S)) - gamma sign(S)],   rho' = m1/n1 - p1/q1
 
 with ``mu`` of eq 102 removing the singularity of |e2|^(1-q1/p1) at e2 = 0 (Table 3's
-``tau_1 = 0.1`` is its ``vartheta_1``: NOTES item 12). Table 3 gives no gamma; 2 (FFSMC's k,
+``tau_1 = 0.1`` is its ``vartheta_1``: readings item 12). Table 3 gives no gamma; 2 (FFSMC's k,
 and the bound of eq 91's disturbance) is the default.
 """
 

@@ -4,7 +4,7 @@
 ``u = -b^-1 [f - x1d_ddot + C1 h(e1) e2 + C2 beta |e1|^(beta-1) e2 + k psi(rho, S)
 + a3 sig^gamma1(S) + c3 sig^gamma2(S)]`` (eq 95), with f(x), b(x) the plant's exact drift and
 control gain (eq 90). Table 3 gives no k and rho; FFSMC's k = 2, rho = 100 are used
-(NOTES item 12). psi is tanh(rho S / 2) (NOTES item 7).
+(readings item 12). psi is tanh(rho S / 2) (readings item 7).
 """
 
 from __future__ import annotations
