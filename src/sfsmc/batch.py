@@ -37,6 +37,7 @@ from .loop import (
     diverged,
     divergence_reason,
     effort_box,
+    error_limits,
     prepare_loop,
 )
 from .results import SimulationResult
@@ -220,6 +221,7 @@ def simulate_batch(
         return out
 
     integrator = Integrator(acceleration, grid, q.shape)
+    unstable, error_limit = np.zeros(count, dtype=bool), error_limits(robot)
 
     last_out_delta = np.full(count, -1)
     last_out_tol, last_out_s = last_out_delta.copy(), last_out_delta.copy()
@@ -268,10 +270,15 @@ def simulate_batch(
                 final_e = abs_e
                 break
             integrator.advance(k, q, v, tau)
-            bad = diverged(q, v)
+            bad = diverged(q, v, grid.q_d[k + 1], error_limit, unstable)
             if bad.any():
                 rows = np.flatnonzero(bad)
-                why = [divergence_reason(robot.joint_names, time + dt, v[b]) for b in rows]
+                why = [
+                    divergence_reason(
+                        robot.joint_names, time + dt, q[b], v[b], grid.q_d[k + 1], error_limit
+                    )
+                    for b in rows
+                ]
                 fail(rows, time + dt, why, k)
     never = np.where(failed, steps, 0)
     return BatchResult(

@@ -10,26 +10,33 @@ Tables 2, 4 and 5 with our value beside the paper's. The plant is the scenario's
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .controllers import DesignContext, build_controller
+from .exceptions import SimulationError
 from .metrics import Metrics
 from .plan import ControllerEntry, Plan, build_plan, robot_source
 from .results import SimulationResult
 from .robot import Robot
-from .tracking import Progress, simulate_case, versions
+from .tracking import Progress, Verdict, assess, simulate_case, versions
 
 
 @dataclass(frozen=True)
 class CompareOutcome:
-    """One controller of a comparison, simulated and measured."""
+    """One controller of a comparison, simulated and measured; a runaway has no result and
+    ``verdict.failures`` says when and how it diverged."""
 
     entry: ControllerEntry
-    result: SimulationResult
-    metrics: Metrics
+    result: SimulationResult | None
+    metrics: Metrics | None
     controller: str
+    verdict: Verdict = field(default_factory=Verdict)
+
+    @property
+    def diverged(self) -> bool:
+        return self.result is None
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,16 @@ class CompareRun:
 
     def summary(self) -> dict[str, Any]:
         return compare_summary(self.plan, list(self.outcomes))
+
+    @property
+    def tracked(self) -> bool:
+        """No controller diverged."""
+        return not any(o.verdict.failures for o in self.outcomes)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """(controller label, text) of every failure, then every warning."""
+        failures = [(o.entry.label, f) for o in self.outcomes for f in o.verdict.failures]
+        return failures + [(o.entry.label, w) for o in self.outcomes for w in o.verdict.warnings]
 
     def write(self, out: Path) -> Path:
         """summary.json, table.txt and overlay figures (Figs. 4-6, 10-12), written atomically."""
@@ -76,10 +93,18 @@ def compare(
     for entry in plan.controllers:
         controller = build_controller(entry.kind, entry.gains, context)
         callback = progress(entry.label, sim.steps) if progress is not None else None
-        result, metrics = simulate_case(
-            plan, controller, case.q0, case.v0, delta=met.delta, progress=callback
+        try:
+            result, metrics = simulate_case(
+                plan, controller, case.q0, case.v0, delta=met.delta, progress=callback
+            )
+        except SimulationError as error:  # a runaway is a row of the table, not the end of it
+            verdict = Verdict(failures=(str(error),))
+            outcomes.append(CompareOutcome(entry, None, None, repr(controller), verdict))
+            continue
+        verdict = assess(
+            plan.plant, metrics, duration=sim.duration, effort_limits=sim.effort_limits
         )
-        outcomes.append(CompareOutcome(entry, result, metrics, repr(controller)))
+        outcomes.append(CompareOutcome(entry, result, metrics, repr(controller), verdict))
     return CompareRun(plan, tuple(outcomes))
 
 
@@ -108,6 +133,9 @@ def compare_table(plan: Plan, outcomes: list[CompareOutcome]) -> str:
         "-" * len(header),
     ]
     for o in outcomes:
+        if o.diverged:
+            lines.append(f"{o.entry.label:12s} DIVERGED: {o.verdict.failures[0]}")
+            continue
         m = o.metrics
         settle = (
             "never"
@@ -152,7 +180,9 @@ def compare_summary(plan: Plan, outcomes: list[CompareOutcome]) -> dict[str, Any
                 "kind": o.entry.kind,
                 "gains": dict(o.entry.gains),
                 "controller": o.controller,
-                "metrics": o.metrics.to_dict(),
+                "diverged": o.diverged,
+                "metrics": o.metrics.to_dict() if o.metrics is not None else None,
+                "problems": o.verdict.to_dict(),
                 "paper": plan.paper.get(o.entry.label),
             }
             for o in outcomes

@@ -32,7 +32,8 @@ Spec format
 Keys per kind (``kind`` is always required; numbers must be finite, a scalar is broadcast to
 the n joints, a vector must have exactly n entries):
 
-- ``none``, ``default`` (eq 72 generalised to n joints): no other key.
+- ``none``, ``default`` (eq 72 generalised to n joints, scaled to the robot's effort limits:
+  :func:`default_disturbance`): no other key.
 - ``paper``: no other key; the robot must have n = 2 joints (eq 72).
 - ``sinusoid``: ``amplitude`` [N m], ``frequency`` [Hz] (>= 0), optional ``offset`` [N m] (0)
   and ``phase`` [rad] (0).
@@ -145,26 +146,40 @@ class PaperEq72(Disturbance):
 
 @dataclass(frozen=True)
 class GeneralisedEq72(Disturbance):
-    """Eq 72 extended to ``n`` joints [N m].
+    """Eq 72 extended to ``n`` joints, each joint's share scaled by ``scale`` [N m].
 
     Joint i (0-based) gets 2 sin t if i is even and cos 2t if i is odd, plus 0.5 sin(200 pi t)
-    on every joint, so n = 2 is eq 72 exactly. Bound sqrt(#even 2.5^2 + #odd 1.5^2).
+    on every joint, all times ``scale[i]`` (default 1), so n = 2 unscaled is eq 72 exactly.
+    Bound sqrt(sum_i (scale_i a_i)^2) with a_i = 2.5 (even) or 1.5 (odd).
     """
 
     n: int
+    scale: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         _check_joints("GeneralisedEq72", self.n)
+        if self.scale is not None:
+            scale = tuple(float(x) for x in self.scale)
+            if len(scale) != self.n or not all(math.isfinite(x) and x >= 0 for x in scale):
+                raise ScenarioError(
+                    f"GeneralisedEq72.scale = {list(scale)} must be {self.n} numbers >= 0"
+                )
+            object.__setattr__(self, "scale", scale)
+
+    @property
+    def _gains(self) -> np.ndarray:
+        return np.ones(self.n) if self.scale is None else np.array(self.scale)
 
     @property
     def bound(self) -> float:
-        n_even, n_odd = (self.n + 1) // 2, self.n // 2
-        return math.sqrt(n_even * 2.5**2 + n_odd * 1.5**2)
+        amplitude = np.where(np.arange(self.n) % 2 == 0, 2.5, 1.5) * self._gains
+        return float(math.sqrt(np.sum(amplitude**2)))
 
     def _at(self, t: np.ndarray) -> np.ndarray:
         fast = 0.5 * np.sin(200 * np.pi * t)
         even, odd = 2 * np.sin(t) + fast, np.cos(2 * t) + fast
-        return np.column_stack([odd if i % 2 else even for i in range(self.n)])
+        d = np.column_stack([odd if i % 2 else even for i in range(self.n)])
+        return d if self.scale is None else d * self._gains
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,20 +284,40 @@ class BandLimitedNoise(Disturbance):
         return np.einsum("jk,tjk->tj", self._amplitude, waves)
 
 
-def default_disturbance(n: int) -> Disturbance:
-    """Eq 72 generalised to ``n`` joints (:class:`GeneralisedEq72`); equals eq 72 for n = 2."""
-    return GeneralisedEq72(n)
+#: The default disturbance keeps eq 72's amplitudes on a joint at least this strong [N m]...
+FULL_DISTURBANCE_EFFORT = 100.0
+
+
+def default_disturbance(n: int, effort: np.ndarray | None = None) -> Disturbance:
+    """Eq 72 generalised to ``n`` joints (:class:`GeneralisedEq72`), scaled to the actuators.
+
+    Eq 72's 2.5 N m peak is 1.25 % of the paper's arm's 200 N m; on a real arm's wrist (12 N m
+    on Panda) it would be a fifth of the joint's authority. With ``effort`` (the URDF's limits
+    [N m]) each joint's share is scaled by min(1, effort_i / 100 N m): unchanged on joints of
+    100 N m and more (the paper's arm: eq 72 exactly), 2.5 % of the effort limit below.
+    """
+    if effort is None:
+        return GeneralisedEq72(n)
+    effort = np.asarray(effort, dtype=float)
+    scale = np.where(np.isfinite(effort), np.minimum(1.0, effort / FULL_DISTURBANCE_EFFORT), 1.0)
+    return GeneralisedEq72(n) if np.all(scale == 1.0) else GeneralisedEq72(n, tuple(scale))
 
 
 _KINDS = ("none", "paper", "sinusoid", "noise", "default")
 
 
 def disturbance_from_spec(
-    spec: Mapping[str, Any], n: int, seed: int, *, where: str = "disturbance"
+    spec: Mapping[str, Any],
+    n: int,
+    seed: int,
+    *,
+    where: str = "disturbance",
+    effort: np.ndarray | None = None,
 ) -> Disturbance:
     """Build a disturbance for ``n`` joints from a TOML table (format in the module docstring).
 
-    ``seed`` seeds kind ``noise``; ``where`` is the table's name used in error messages.
+    ``seed`` seeds kind ``noise``; ``where`` is the table's name used in error messages;
+    ``effort`` (the URDF's limits [N m]) scales kind ``default`` (:func:`default_disturbance`).
     Raises :class:`ScenarioError` with a one-line message naming the key, value and rule.
     """
     kind = check_kind(spec, where, _KINDS)
@@ -292,7 +327,7 @@ def disturbance_from_spec(
             if kind == "none":
                 return NoDisturbance(n)
             if kind == "default":
-                return default_disturbance(n)
+                return default_disturbance(n, effort)
             if n != 2:
                 raise ScenarioError(
                     f"{where}.kind = 'paper' (eq 72) needs n = 2 joints, the robot has n = {n}; "

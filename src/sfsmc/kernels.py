@@ -158,13 +158,27 @@ def rk4_combine(
 
 
 @njit(cache=True)
-def diverged_rows(q: np.ndarray, v: np.ndarray, n: int, limit: float, out: np.ndarray) -> bool:
-    """Flag each row whose q or v is not finite or whose |v| exceeds ``limit``; any flagged?"""
+def diverged_rows(
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    error_limit: np.ndarray,
+    speed_limit: float,
+    out: np.ndarray,
+) -> bool:
+    """Flag each row whose q or v is not finite, |v_i| > speed_limit or |q_i - q_d,i| >
+    error_limit_i; any flagged? (q_d, error_limit: length n, for every row.)"""
+    n = q_d.shape[0]
     found = False
     for row in range(q.shape[0] // n):
         bad = False
-        for i in range(row * n, row * n + n):
-            if not (math.isfinite(q[i]) and math.isfinite(v[i])) or abs(v[i]) > limit:
+        for j in range(n):
+            i = row * n + j
+            if (
+                not (math.isfinite(q[i]) and math.isfinite(v[i]))
+                or abs(v[i]) > speed_limit
+                or abs(q[i] - q_d[j]) > error_limit[j]
+            ):
                 bad = True
         out[row] = bad
         found = found or bad

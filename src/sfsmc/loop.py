@@ -197,25 +197,60 @@ def _flat(array: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(array).reshape(-1)
 
 
-def diverged(q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Rows (or the one state) whose position or velocity is not finite or too fast.
+def error_limits(plant: Robot | Plant) -> np.ndarray:
+    """|e_i| beyond which a run has run away [rad or m]: the joint's range plus half a turn.
+
+    No position in the limits is that far from any reference inside them, so an error this
+    large is a controller that lost the joint (or a joint spinning off), not a transient.
+    """
+    if not isinstance(plant, Robot):
+        return np.full(plant.nv, np.inf)
+    span = np.minimum(plant.upper - plant.lower, 2 * np.pi)
+    kinds = np.array([j.kind for j in plant.joints])
+    return np.where(kinds == "prismatic", 2 * (plant.upper - plant.lower), span + np.pi)
+
+
+def diverged(
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    error_limit: np.ndarray,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Rows (or the one state) that diverged: q or v not finite, a velocity above
+    :data:`DIVERGENCE_VELOCITY`, or an error above ``error_limit`` (:func:`error_limits`).
 
     Returns a bool array of the rows (shape (B,), or (1,) for one state), ``out`` if given.
     """
     n = q.shape[-1]
     out = np.empty(q.size // n, dtype=bool) if out is None else out
-    kernels.diverged_rows(q.reshape(-1), v.reshape(-1), n, DIVERGENCE_VELOCITY, out)
+    kernels.diverged_rows(q.reshape(-1), v.reshape(-1), q_d, error_limit, DIVERGENCE_VELOCITY, out)
     return out
 
 
-def divergence_reason(joint_names: Sequence[str], time: float, v: np.ndarray) -> str:
-    """The one line that says when and where a state (n,) diverged."""
-    finite = np.isfinite(v)
+def divergence_reason(
+    joint_names: Sequence[str],
+    time: float,
+    q: np.ndarray,
+    v: np.ndarray,
+    q_d: np.ndarray,
+    error_limit: np.ndarray,
+) -> str:
+    """The one line that says when, where and how a state (n,) diverged."""
+    finite = np.isfinite(q) & np.isfinite(v)
     fast = np.abs(np.where(finite, v, 0.0)) > DIVERGENCE_VELOCITY
-    joint = int(np.argmax(~finite | fast))
+    far = np.abs(np.where(finite, q - q_d, 0.0)) > error_limit
+    joint = int(np.argmax(~finite | fast | far))
+    name = joint_names[joint]
+    if far[joint] and not fast[joint]:
+        return (
+            f"the closed loop diverged at t = {time:.4f} s: joint '{name}' ran away, "
+            f"{abs(q[joint] - q_d[joint]):.4g} from the reference (more than its range plus "
+            f"half a turn, {error_limit[joint]:.4g})"
+        )
     value = f"{v[joint]:.4g}" if np.isfinite(v[joint]) else "non-finite"
     return (
-        f"the closed loop diverged at t = {time:.4f} s: joint '{joint_names[joint]}' "
+        f"the closed loop diverged at t = {time:.4f} s: joint '{name}' "
         f"velocity {value} (limit {DIVERGENCE_VELOCITY:g})"
     )
 
@@ -273,7 +308,7 @@ def simulate(
     limit = effort_box(robot, effort_limits)
     clipped = bool(np.isfinite(limit).any())
     integrator = Integrator(plant_acceleration(robot), grid, (n,))
-    unstable = np.zeros(1, dtype=bool)
+    unstable, error_limit = np.zeros(1, dtype=bool), error_limits(robot)
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
@@ -294,8 +329,10 @@ def simulate(
         if k == steps:
             break
         integrator.advance(k, q, v, tau)
-        if diverged(q, v, unstable)[0]:
-            raise SimulationError(divergence_reason(robot.joint_names, time + dt, v))
+        if diverged(q, v, grid.q_d[k + 1], error_limit, unstable)[0]:
+            raise SimulationError(
+                divergence_reason(robot.joint_names, time + dt, q, v, grid.q_d[k + 1], error_limit)
+            )
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)
     return SimulationResult(

@@ -35,9 +35,16 @@ class Metrics:
             run (the ball T_max bounds); inf if never.
         settling_time_tolerance: The same for |e_i| <= tolerance.
         reaching_time: First time after which ||S|| <= s_tolerance for the rest of the run.
-        max_abs_torque: max_k |tau_i| per joint.
+        max_abs_torque: max_k |tau_i| per joint (applied torque).
         chattering: mean_k |tau_k - tau_{k-1}| per joint [N m per sample].
         saturated_fraction: Fraction of samples where an effort limit clipped the command.
+        window: (first, last) sample time of the window eqs 87-88 are taken over [s]: from
+            ``start`` when the run goes beyond it, else the whole run (``window_note`` says so).
+        final_abs_error: |e_i| at the last sample per joint.
+        peak_effort_ratio: max_k |commanded tau_i| / effort_i per joint (0 with no limit).
+        over_effort_fraction: Fraction of samples where the command exceeded a URDF effort
+            limit (clipped when effort limits are on, applied as commanded when off).
+        limit_excursion: The farthest a joint went beyond its position limits per joint [rad].
     """
 
     start: float
@@ -55,6 +62,12 @@ class Metrics:
     max_abs_torque: tuple[float, ...]
     chattering: tuple[float, ...]
     saturated_fraction: float
+    window: tuple[float, float] = (0.0, 0.0)
+    window_note: str = ""
+    final_abs_error: tuple[float, ...] = ()
+    peak_effort_ratio: tuple[float, ...] = ()
+    over_effort_fraction: float = 0.0
+    limit_excursion: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -68,19 +81,28 @@ class Metrics:
         def time(value: float) -> str:
             return "never" if math.isinf(value) else f"{value:.3f} s"
 
-        return [
-            (f"IAE (eq 87, RMS of ||e||, t >= {self.start:g} s)", f"{self.iae:.4e} rad"),
-            (f"ECI (eq 88, RMS of ||tau||, t >= {self.start:g} s)", f"{self.eci:.4f} N m"),
+        first = self.window[0]
+        rows = [
+            (f"IAE (eq 87, RMS of ||e||, t >= {first:g} s)", f"{self.iae:.4e} rad"),
+            (f"ECI (eq 88, RMS of ||tau||, t >= {first:g} s)", f"{self.eci:.4f} N m"),
             ("ECI floor (inverse dynamics along q_d, minus d)", f"{self.eci_floor:.4f} N m"),
             (f"settling time to |e_i| <= delta = {self.delta:g}", time(self.settling_time_delta)),
             (f"settling time to |e_i| <= {self.tolerance:g}", time(self.settling_time_tolerance)),
             (f"reaching time of ||S|| <= {self.s_tolerance:g}", time(self.reaching_time)),
             ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g") + " rad"),
-            (f"max |e_i| (t >= {self.start:g} s)", vec(self.max_abs_error_after_start, ".3g")),
+            (f"max |e_i| (t >= {first:g} s)", vec(self.max_abs_error_after_start, ".3g")),
+            ("final |e_i|", vec(self.final_abs_error, ".3g") + " rad"),
             ("max |tau_i|", vec(self.max_abs_torque, ".4g") + " N m"),
+            ("peak |commanded tau_i| / URDF effort", vec(self.peak_effort_ratio, ".3g")),
+            ("samples over a URDF effort limit", f"{self.over_effort_fraction:.1%}"),
+            ("saturated (clipped) samples", f"{self.saturated_fraction:.1%}"),
             ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
-            ("saturated samples", f"{self.saturated_fraction:.1%}"),
         ]
+        if any(x > 0 for x in self.limit_excursion):
+            rows.append(("beyond the joint limits by", vec(self.limit_excursion, ".3g") + " rad"))
+        if self.window_note:
+            rows.append(("note", self.window_note))
+        return rows
 
 
 def settling_time(t: np.ndarray, inside: np.ndarray) -> float:
@@ -114,10 +136,31 @@ def compute_metrics(
     tolerance: float = 1e-3,
     s_tolerance: float = 1e-2,
 ) -> Metrics:
-    """All indices of ``result``; ``delta`` is the gains' ball radius (eq 30)."""
+    """All indices of ``result``; ``delta`` is the gains' ball radius (eq 30).
+
+    Eqs 87-88 are taken over t >= ``start``; a run that ends at or before ``start`` has no such
+    window, so they are taken over the whole run and ``window_note`` says so (never silently
+    over one sample).
+    """
     after = result.t >= start - 1e-12
-    if not after.any():
+    note = ""
+    if result.t[-1] <= start + 1e-12:
         after = np.ones_like(result.t, dtype=bool)
+        note = (
+            f"the run ({result.t[-1]:g} s) ends before metrics.start = {start:g} s: eqs 87-88 "
+            "are taken over the whole run"
+        )
+    effort = np.asarray(robot.effort_limit, dtype=float)
+    commanded = np.abs(result.tau_commanded)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(np.isfinite(effort), commanded.max(axis=0) / effort, 0.0)
+    lower = getattr(robot, "lower", None)
+    if lower is not None and getattr(robot, "upper", None) is not None:
+        bounded = np.array([j.kind != "continuous" for j in robot.joints])
+        beyond = np.maximum(robot.lower - result.q, result.q - robot.upper).max(axis=0)
+        excursion = np.where(bounded, np.maximum(beyond, 0.0), 0.0)
+    else:
+        excursion = np.zeros(result.n)
     e_norm2 = np.sum(result.e**2, axis=1)
     floor_torque = inverse_dynamics_torque(robot, result) - result.disturbance
     s_norm = np.linalg.norm(np.nan_to_num(result.S, nan=np.inf), axis=1)
@@ -138,4 +181,10 @@ def compute_metrics(
         max_abs_torque=tuple(np.abs(result.tau).max(axis=0).tolist()),
         chattering=tuple(np.abs(np.diff(result.tau, axis=0)).mean(axis=0).tolist()),
         saturated_fraction=float(result.saturated.mean()),
+        window=(float(result.t[after][0]), float(result.t[after][-1])),
+        window_note=note,
+        final_abs_error=tuple(abs_e[-1].tolist()),
+        peak_effort_ratio=tuple(ratio.tolist()),
+        over_effort_fraction=float(np.any(commanded > effort, axis=1).mean()),
+        limit_excursion=tuple(excursion.tolist()),
     )

@@ -265,18 +265,41 @@ def default_move(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     The start pose is the neutral pose clipped into the limits shrunk by 10 % of each range;
     the goal moves every joint by 0.5 rad (alternating sign, or back where that would leave the
-    shrunk box); the arm starts 0.1 rad off the start pose so the reaching phase shows.
+    shrunk box); the arm starts 0.1 rad off the start pose so the reaching phase shows. The move
+    must stay within reach: where following it (the true plant's inverse dynamics along the
+    quintic, sampled) would take more than :data:`REACH_MARGIN` of a joint's effort limit, or
+    its speed more than that share of the velocity limit, the move is halved, up to 4 times.
     """
     span = robot.upper - robot.lower
     inner_lo, inner_hi = robot.lower + 0.1 * span, robot.upper - 0.1 * span
     start = np.clip(np.zeros(robot.nv), inner_lo, inner_hi)
     signs = np.where(np.arange(robot.nv) % 2 == 0, 1.0, -1.0)
-    goal = start + signs * DEFAULT_MOVE
-    outside = (goal < inner_lo) | (goal > inner_hi)
-    goal[outside] = (start - signs * DEFAULT_MOVE)[outside]
-    goal = np.clip(goal, inner_lo, inner_hi)
+    for halving in range(5):
+        move = DEFAULT_MOVE / 2**halving
+        goal = start + signs * move
+        outside = (goal < inner_lo) | (goal > inner_hi)
+        goal[outside] = (start - signs * move)[outside]
+        goal = np.clip(goal, inner_lo, inner_hi)
+        if _within_reach(robot, start, goal):
+            break
     initial = np.clip(start + DEFAULT_INITIAL_OFFSET, inner_lo, inner_hi)
     return start, goal, initial
+
+
+#: The default move asks at most this share of each joint's effort and velocity limits.
+REACH_MARGIN = 0.5
+
+
+def _within_reach(robot: Robot, start: np.ndarray, goal: np.ndarray) -> bool:
+    times = np.linspace(0.0, DEFAULT_MOVE_TIME, 61)
+    q, v, a = Quintic(start=start, goal=goal, duration=DEFAULT_MOVE_TIME).evaluate(times)
+    torque = np.array([robot.inverse_dynamics(*row) for row in zip(q, v, a, strict=True)])
+    velocity_limit = np.asarray(robot.model.velocityLimit, dtype=float)
+    speed_limit = np.where(velocity_limit > 0, velocity_limit, np.inf)  # 0: none given
+    return bool(
+        np.all(np.abs(torque).max(axis=0) <= REACH_MARGIN * robot.effort_limit)
+        and np.all(np.abs(v).max(axis=0) <= REACH_MARGIN * speed_limit)
+    )
 
 
 def _plan_for_robot(
@@ -325,7 +348,7 @@ def _plan_for_robot(
         name=robot.name,
         plant=robot,
         reference=reference,
-        disturbance=default_disturbance(robot.nv),
+        disturbance=default_disturbance(robot.nv, robot.effort_limit),
         cases=(case,),
         controller=controller,
         simulation=simulation,
@@ -397,7 +420,7 @@ def _plan_from_scenario(
         name=scenario.name,
         plant=plant,
         reference=reference,
-        disturbance=_disturbance(scenario, n, seed),
+        disturbance=_disturbance(scenario, plant, seed),
         cases=cases,
         controller=controller,
         simulation=simulation,
@@ -445,11 +468,17 @@ def _load_plant(scenario: Scenario, options: RobotOptions | None) -> Robot | Pla
     )
 
 
-def _disturbance(scenario: Scenario, n: int, seed: int) -> Disturbance:
-    """The scenario's d(t); a closed-form plant carries its own (the SIP's eq 91), so none."""
+def _disturbance(scenario: Scenario, plant: Robot | Plant, seed: int) -> Disturbance:
+    """The scenario's d(t); a closed-form plant carries its own (the SIP's eq 91), so none.
+
+    The default (no table, or ``kind = "default"``) is eq 72 on n joints scaled to the robot's
+    effort limits (:func:`sfsmc.disturbances.default_disturbance`).
+    """
+    n = plant.nv
+    effort = plant.effort_limit if isinstance(plant, Robot) else None
     if not scenario.disturbance:
-        return NoDisturbance(n) if scenario.plant else default_disturbance(n)
-    return disturbance_from_spec(scenario.disturbance, n, seed)
+        return NoDisturbance(n) if scenario.plant else default_disturbance(n, effort)
+    return disturbance_from_spec(scenario.disturbance, n, seed, effort=effort)
 
 
 def _cases(

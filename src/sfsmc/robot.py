@@ -148,41 +148,62 @@ class Robot:
     def _pick(self, nominal: bool) -> tuple[pin.Model, pin.Data]:
         return (self.nominal_model, self.nominal_data) if nominal else (self.model, self.data)
 
+    def _vector(self, name: str, value: np.ndarray, unit: str) -> np.ndarray:
+        """``value`` as nv finite numbers, or a one-line error naming it (not Pinocchio's)."""
+        try:
+            vector = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{self.name}: {name} must be {self.nv} numbers [{unit}]") from None
+        if vector.shape != (self.nv,):
+            raise ScenarioError(
+                f"{self.name}: {name} has shape {vector.shape}, the robot has nv = {self.nv} "
+                f"joints ({', '.join(self.joint_names)})"
+            )
+        if not np.all(np.isfinite(vector)):
+            raise ScenarioError(f"{self.name}: {name} = {vector.tolist()} must be finite [{unit}]")
+        return vector
+
     def mass_matrix(self, q: np.ndarray, nominal: bool = False) -> np.ndarray:
         """Inertia matrix M(q) [kg m^2] by CRBA (eq 1), symmetric, a copy."""
         model, data = self._pick(nominal)
-        upper = pin.crba(model, data, self.configuration(q))
+        upper = pin.crba(model, data, self.configuration(self._vector("q", q, "rad")))
         return np.triu(upper) + np.triu(upper, 1).T
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray, nominal: bool = False) -> np.ndarray:
         """Coriolis matrix C(q, v) with M_dot - 2C skew-symmetric (readings item 8), a copy."""
         model, data = self._pick(nominal)
-        return pin.computeCoriolisMatrix(model, data, self.configuration(q), np.asarray(v)).copy()
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        return pin.computeCoriolisMatrix(model, data, self.configuration(q), v).copy()
 
     def gravity_torque(self, q: np.ndarray, nominal: bool = False) -> np.ndarray:
         """Gravity torque g(q) [N m] by RNEA."""
         model, data = self._pick(nominal)
-        return pin.computeGeneralizedGravity(model, data, self.configuration(q)).copy()
+        config = self.configuration(self._vector("q", q, "rad"))
+        return pin.computeGeneralizedGravity(model, data, config).copy()
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray, nominal: bool = False) -> np.ndarray:
         """C(q, v) v + g(q) [N m] by one RNEA call."""
         model, data = self._pick(nominal)
-        return pin.nonLinearEffects(model, data, self.configuration(q), np.asarray(v)).copy()
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        return pin.nonLinearEffects(model, data, self.configuration(q), v).copy()
 
     def inverse_dynamics(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray, nominal: bool = False
     ) -> np.ndarray:
         """Torque M(q) a + C(q, v) v + g(q) [N m] by RNEA."""
         model, data = self._pick(nominal)
-        config = self.configuration(q)
-        return pin.rnea(model, data, config, np.asarray(v), np.asarray(a)).copy()
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        a = self._vector("a", a, "rad/s^2")
+        return pin.rnea(model, data, self.configuration(q), v, a).copy()
 
     def forward_dynamics(
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, nominal: bool = False
     ) -> np.ndarray:
         """Joint acceleration M^-1 (tau - C v - g) [rad/s^2] by ABA."""
         model, data = self._pick(nominal)
-        return pin.aba(model, data, self.configuration(q), np.asarray(v), np.asarray(tau)).copy()
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        tau = self._vector("tau", tau, "N m")
+        return pin.aba(model, data, self.configuration(q), v, tau).copy()
 
     def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
         """The true kinematic model with its URDF visual geometry, joints locked as here.

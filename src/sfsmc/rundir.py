@@ -92,7 +92,11 @@ TRAJECTORY = "trajectory.npz"
 def trajectory_files(run_dir: Path, summary: dict[str, Any]) -> dict[str, Path]:
     """The trajectory file of each case (``track``) or controller (``compare``) of a run."""
     if "controllers" in summary:
-        return {label: run_dir / f"trajectory-{label}.npz" for label in summary["controllers"]}
+        return {
+            label: run_dir / f"trajectory-{label}.npz"
+            for label, entry in summary["controllers"].items()
+            if not (isinstance(entry, dict) and entry.get("diverged"))
+        }
     labels = list(summary.get("cases", {}))
     if len(labels) <= 1:
         return {labels[0] if labels else "run": run_dir / TRAJECTORY}
@@ -140,13 +144,15 @@ def write_compare_run(run, out: Path) -> Path:
     from .plots import plot_overlay
 
     with staged_directory(out) as staging:
-        results = {o.entry.label: o.result for o in run.outcomes}
+        results = {o.entry.label: o.result for o in run.outcomes if not o.diverged}
         zoom = run.plan.metrics.start
-        plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
-        plot_overlay(results, staging / "positions.png", signal="q")
-        plot_overlay(results, staging / "torques.png", signal="tau")
+        if results:  # every controller may have diverged
+            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
+            plot_overlay(results, staging / "positions.png", signal="q")
+            plot_overlay(results, staging / "torques.png", signal="tau")
         for o in run.outcomes:
-            o.result.save(staging / f"trajectory-{o.entry.label}.npz")
+            if not o.diverged:
+                o.result.save(staging / f"trajectory-{o.entry.label}.npz")
         (staging / "table.txt").write_text(str(run) + "\n")
         write_json(staging / SUMMARY, run.summary())
     return out

@@ -17,7 +17,7 @@ from __future__ import annotations
 import datetime as _dt
 import platform
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +36,73 @@ Progress = Callable[[str, int], Callable[[int], None] | None]
 
 
 @dataclass(frozen=True)
+class Verdict:
+    """What a run did that was not asked: ``failures`` (the exit status says so) and
+    ``warnings`` (printed, recorded), each a list of one-line texts."""
+
+    failures: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, list[str]]:
+        return {"failures": list(self.failures), "warnings": list(self.warnings)}
+
+
+def assess(
+    plant: Robot | Any,
+    metrics: Metrics,
+    *,
+    duration: float,
+    effort_limits: bool,
+    t_max: float | None = None,
+) -> Verdict:
+    """Did the run do what was asked? A run that did not says so (readings item 6).
+
+    A failure: the run covered T_max (eqs 46-48) but the error was not inside the ball
+    |e_i| <= delta by T_max. Warnings: a run shorter than T_max (the claim is not checked),
+    joints beyond their limits, commands above the URDF's effort limits (clipped when they are
+    on: saturation), metrics taken over the whole run because it ends before ``start``.
+    """
+    failures, warnings = [], []
+    names = plant.joint_names
+    if t_max is not None:
+        settle = metrics.settling_time_delta
+        if duration + 1e-9 < t_max:
+            warnings.append(
+                f"the run ({duration:g} s) is shorter than T_max = {t_max:.3f} s: the "
+                "fixed-time claim is not checked"
+            )
+        elif not settle <= t_max:
+            when = "never" if settle == float("inf") else f"only at {settle:.3f} s"
+            failures.append(
+                f"the error did not settle into |e_i| <= {metrics.delta:g} by T_max = "
+                f"{t_max:.3f} s ({when}; final |e| = {max(metrics.final_abs_error):.3g})"
+            )
+    beyond = np.asarray(metrics.limit_excursion)
+    if beyond.size and beyond.max() > 0:
+        j = int(np.argmax(beyond))
+        warnings.append(f"left the joint limits: joint '{names[j]}' by {beyond[j]:.3g}")
+    ratio = np.asarray(metrics.peak_effort_ratio)
+    if metrics.over_effort_fraction > 0 and ratio.size:
+        j = int(np.argmax(ratio))
+        what = "clipped there (saturated)" if effort_limits else "applied: effort limits are off"
+        warnings.append(
+            f"the command exceeded the URDF effort limits in {metrics.over_effort_fraction:.1%} "
+            f"of the samples (peak {ratio[j]:.3g}x on joint '{names[j]}'), {what}"
+        )
+    if metrics.window_note:
+        warnings.append(metrics.window_note)
+    return Verdict(tuple(failures), tuple(warnings))
+
+
+@dataclass(frozen=True)
 class CaseResult:
-    """A simulated case: the arrays, their metrics and the controller's design."""
+    """A simulated case: the arrays, their metrics, the controller's design and the verdict."""
 
     case: Case
     result: SimulationResult
     metrics: Metrics
     design: Design
+    verdict: Verdict = field(default_factory=Verdict)
 
 
 def simulate_case(
@@ -104,6 +164,7 @@ class TrackRun:
                 "T_max_tight": d.settling.T_max_tight,
                 "metrics": o.metrics.to_dict(),
                 "controller": o.result.controller,
+                "problems": o.verdict.to_dict(),
             }
         first = self.cases[0]
         robot = plan.robot
@@ -127,11 +188,23 @@ class TrackRun:
             "T_max": first.design.settling.T_max,
             "T_max_meaning": T_MAX_MEANING,
             "metrics": first.metrics.to_dict(),
+            "tracked": self.tracked,
+            "problems": [f"[{label}] {text}" for label, text in self.problems()],
             "cases": cases,
             "paper": dict(plan.paper),
             "versions": versions(),
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         }
+
+    @property
+    def tracked(self) -> bool:
+        """No case failed (:func:`assess`)."""
+        return not any(o.verdict.failures for o in self.cases)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """(case label, text) of every failure, then every warning."""
+        failures = [(o.case.label, f) for o in self.cases for f in o.verdict.failures]
+        return failures + [(o.case.label, w) for o in self.cases for w in o.verdict.warnings]
 
     def write(self, out: Path) -> Path:
         """Write the run directory ``out`` atomically; an existing ``out`` is never touched."""
@@ -210,10 +283,18 @@ def track(
         if wrap is not None:
             controller = wrap(controller)
         callback = progress(case.label, plan.simulation.steps) if progress is not None else None
+        delta = plan.metrics.delta if plan.metrics.delta is not None else case.gains.delta
         result, metrics = simulate_case(
-            plan, controller, case.q0, case.v0, delta=case.gains.delta, progress=callback
+            plan, controller, case.q0, case.v0, delta=delta, progress=callback
         )
-        outcomes.append(CaseResult(case, result, metrics, case_design))
+        verdict = assess(
+            plan.plant,
+            metrics,
+            duration=plan.simulation.duration,
+            effort_limits=plan.simulation.effort_limits,
+            t_max=case_design.settling.T_max,
+        )
+        outcomes.append(CaseResult(case, result, metrics, case_design, verdict))
     return TrackRun(plan, tuple(outcomes))
 
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import progress_bar
+from .options import progress_bar, report_problems
 
 
 def add_parser(verbs) -> None:
@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
         from ..viz import check_html_path
 
         check_html_path(Path(args.html))
+    status = 0
     if scenario.analysis:
         table, payload = run_analysis(scenario, out)
     else:
@@ -57,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         )
         result.write(out)
         table, payload = str(result), result.summary()
+        status = report_problems(result.problems(), failed=not result.tracked)
         if args.html:
             from ..viz import export_html
 
@@ -66,4 +68,4 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(table)
         print(f"wrote {out}/")
-    return 0
+    return status

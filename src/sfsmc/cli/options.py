@@ -68,3 +68,16 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
             bar.close()
 
     return update
+
+
+#: Exit status of a run that ran but did not do what was asked (did not track, diverged).
+EXIT_DID_NOT_TRACK = 1
+
+
+def report_problems(problems: list[tuple[str, str]], failed: bool) -> int:
+    """Each problem as one ``sfsmc: warning:`` line on stderr; the exit status."""
+    for label, text in problems:
+        print(f"sfsmc: warning: [{label}] {text}", file=sys.stderr)
+    if failed:
+        print("sfsmc: the run did not do what was asked (see the warnings)", file=sys.stderr)
+    return EXIT_DID_NOT_TRACK if failed else 0

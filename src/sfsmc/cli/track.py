@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from .options import add_robot_options, positive, progress_bar, robot_options
+from .options import add_robot_options, positive, progress_bar, report_problems, robot_options
 
 
 def add_parser(verbs) -> None:
@@ -88,4 +88,4 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(result)
         print(f"wrote {out}/")
-    return 0
+    return report_problems(result.problems(), failed=not result.tracked)
