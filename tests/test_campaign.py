@@ -169,11 +169,15 @@ def test_bad_input_is_one_sfsmc_error(tmp_path, options, error, message):
 
 def test_cli_prints_the_report_and_json(tmp_path, capsys):
     argv = ["certify", "paper_1dof", "--initial-states", "3", "--duration", "0.2"]
+    argv += ["--position-range", "0.3"]  # from anywhere, the explicit law diverges here
     assert _cli([*argv, "--out", str(tmp_path / "a"), "--workers", "1", "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert "worst settling time" in text and "within T_max tight" in text
     assert _cli([*argv, "--out", str(tmp_path / "b"), "--json", "--no-progress"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["runs"] == 3 and summary["worst_scenario"].endswith("worst_case.toml")
+    anywhere = ["certify", "paper_1dof", "--initial-states", "3", "--duration", "0.2"]
+    assert _cli([*anywhere, "--out", str(tmp_path / "c"), "--no-progress"]) == 1
+    assert "runs diverged" in capsys.readouterr().err
     with pytest.raises(SfsmcError, match="initial-states"):
         _cli(["certify", "paper_1dof", "--initial-states", "0"])

@@ -26,10 +26,12 @@ bounds read the same CRBA samples of the true model.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any, TypeVar
 
@@ -191,6 +193,30 @@ def _sobol(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int) -> np.
     return points
 
 
+#: Called with (samples done, samples in this pass, what) while the bounds are sampled.
+SamplingProgress = Callable[[int, int, str], None]
+
+_PROGRESS: contextvars.ContextVar[SamplingProgress | None] = contextvars.ContextVar(
+    "sfsmc_bounds_progress", default=None
+)
+
+
+@contextlib.contextmanager
+def reporting(progress: SamplingProgress | None) -> Iterator[None]:
+    """Within the block, the sampling loops report to ``progress`` (the CLI's progress bar)."""
+    token = _PROGRESS.set(progress)
+    try:
+        yield
+    finally:
+        _PROGRESS.reset(token)
+
+
+def _report(done: int, total: int, what: str) -> None:
+    progress = _PROGRESS.get()
+    if progress is not None and (done % 256 == 0 or done == total):
+        progress(done, total, what)
+
+
 def _mass_matrices(robot: Robot, qs: np.ndarray, nominal: bool = False) -> np.ndarray:
     """M(q) (symmetric) for each row of ``qs`` by CRBA, shape (len(qs), nv, nv)."""
     model, data = (
@@ -198,8 +224,10 @@ def _mass_matrices(robot: Robot, qs: np.ndarray, nominal: bool = False) -> np.nd
     )
     configs = robot.configuration(qs)
     stack = np.empty((len(qs), robot.nv, robot.nv))
+    what = "M_hat(q), nominal model" if nominal else "M(q), true model"
     for k in range(len(qs)):
         stack[k] = pin.crba(model, data, configs[k])
+        _report(k + 1, len(qs), what)
     lower = np.tril_indices(robot.nv, -1)  # CRBA fills the upper triangle
     stack[:, lower[0], lower[1]] = stack[:, lower[1], lower[0]]
     return stack
@@ -405,6 +433,7 @@ def _sample_gravity_and_coriolis(
         dg[k] = g[k] - pin.computeGeneralizedGravity(nom_m, nom_d, config)
         c[k] = pin.computeCoriolisMatrix(true_m, true_d, config, u)
         dc[k] = c[k] - pin.computeCoriolisMatrix(nom_m, nom_d, config, u)
+        _report(k + 1, samples, "g(q), C(q, u)")
     return (
         float(np.linalg.norm(g, axis=1).max()),
         float(np.linalg.norm(dg, axis=1).max()),

@@ -20,6 +20,7 @@ from .metrics import Metrics
 from .plan import ControllerEntry, Plan, build_plan, robot_source
 from .results import SimulationResult
 from .robot import Robot
+from .serialize import NULL_MEANING
 from .tracking import Progress, Verdict, assess, simulate_case, versions
 
 
@@ -188,6 +189,7 @@ def compare_summary(plan: Plan, outcomes: list[CompareOutcome]) -> dict[str, Any
             for o in outcomes
         },
         "versions": versions(),
+        "null": NULL_MEANING,
     }
 
 

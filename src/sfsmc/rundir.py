@@ -65,24 +65,65 @@ def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
     return candidate
 
 
+#: The file that marks a staging folder as sfsmc's, with the pid of the process writing it.
+STAGING_MARK = ".sfsmc-staging"
+
+
 @contextlib.contextmanager
 def staged_directory(out: Path) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``out`` when the block completes.
 
-    On any exception the folder is removed and ``out`` is never created.
+    On any exception (Ctrl-C and SIGTERM included: the CLI turns it into one) the folder is
+    removed and ``out`` is never created. A staging folder left by a process that was killed
+    outright (SIGKILL, a power cut) is removed by the next run writing beside it.
     """
     refuse_existing(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out.parent)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     umask = os.umask(0)
     os.umask(umask)
     staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run is an ordinary folder
+    mark = staging / STAGING_MARK
     try:
+        mark.write_text(f"{os.getpid()}\n")
         yield staging
+        mark.unlink()
         os.replace(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+
+
+def remove_stale_staging(folder: Path) -> list[Path]:
+    """Remove the staging folders in ``folder`` whose writing process no longer runs.
+
+    Only folders that carry :data:`STAGING_MARK` are considered, so nothing of the user's is
+    touched. Returns the folders removed.
+    """
+    removed = []
+    for candidate in folder.glob(".*"):
+        mark = candidate / STAGING_MARK
+        if not mark.is_file():
+            continue
+        try:
+            pid = int(mark.read_text().strip())
+        except (OSError, ValueError):
+            continue
+        if not _running(pid):
+            shutil.rmtree(candidate, ignore_errors=True)
+            removed.append(candidate)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
 
 
 SUMMARY = "summary.json"

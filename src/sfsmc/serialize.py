@@ -8,12 +8,18 @@ from typing import Any
 
 import numpy as np
 
+#: What null stands for in sfsmc's JSON (JSON has no infinity).
+NULL_MEANING = (
+    "null is a time never reached (a settling time of a run that never settles: infinite) or a "
+    "value that does not exist (NaN)"
+)
+
 
 def jsonable(value: Any) -> Any:
     """``value`` with numpy arrays and scalars, tuples and paths made plain JSON.
 
-    JSON has no inf or NaN: NaN becomes null and an infinite time ("never") the string
-    ``"inf"``/``"-inf"``.
+    JSON has no inf or NaN: both become null (:data:`NULL_MEANING`, which every summary.json
+    carries as ``"null"``).
     """
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
@@ -26,5 +32,5 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        return None
     return value

@@ -30,6 +30,7 @@ from .metrics import Metrics, compute_metrics
 from .plan import Case, Plan, build_plan, robot_source
 from .results import SimulationResult
 from .robot import Robot
+from .serialize import NULL_MEANING
 
 #: ``progress(label, total_samples)`` may return a callback fed the samples done.
 Progress = Callable[[str, int], Callable[[int], None] | None]
@@ -194,6 +195,7 @@ class TrackRun:
             "paper": dict(plan.paper),
             "versions": versions(),
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "null": NULL_MEANING,
         }
 
     @property

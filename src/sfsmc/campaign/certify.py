@@ -61,7 +61,7 @@ def certify(
     velocity_range: float | Sequence[float] = DEFAULT_VELOCITY_RANGE,
     position_range: float | None = None,
     mass_range: Sequence[float] = DEFAULT_MASS_RANGE,
-    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    chunk_size: int | None = None,
     robot_options=None,
     connect_timeout: float = CONNECT_TIMEOUT,
     retries: int = MAX_RETRIES,
@@ -89,7 +89,10 @@ def certify(
         position_range: None (default): initial positions anywhere within the joint limits;
             a number r: within q_d(0) +- r [rad], clipped into the limits.
         mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
-        chunk_size: Runs per chunk (the unit of work, retry and resume).
+        chunk_size: Runs per chunk (the unit of work, retry and resume); default the initial
+            states shared out among the local workers, at most
+            :data:`~sfsmc.settings.DEFAULT_CHUNK_SIZE` (100), or the stored campaign's when
+            resuming.
         connect_timeout: Seconds to wait for a Dask scheduler.
         retries: Times a chunk is rerun after its worker died (or, off the local pool, failed).
         runner: The chunk function (default :func:`run_chunk`), importable by the workers.
@@ -102,11 +105,12 @@ def certify(
     for name, value in (
         ("initial-states", initial_states),
         ("uncertainty-draws", uncertainty_draws),
-        ("chunk-size", chunk_size),
     ):
         _check_count(name, value)
     if workers is not None:
         _check_count("workers", workers)
+    if chunk_size is not None:
+        _check_count("chunk-size", chunk_size)
     _check_count("retries", retries, minimum=0)
     check_seed(seed, "--seed")
     _mass_range(mass_range)
@@ -144,7 +148,7 @@ def certify(
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
     from ..design import design_case
     from ..plan import build_plan
-    from ..rundir import default_run_directory
+    from ..rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
 
     plan = build_plan(target, purpose="track", robot_options=options["robot_options"])
@@ -189,7 +193,14 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         center=np.asarray(plan.reference.evaluate(0.0)[0], dtype=float),
     )
     factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
-    chunks = make_chunks(q0, v0, factors, options["chunk_size"])
+    out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
+    if not out.exists():
+        check_writable(out)  # before any run, not after the first chunk
+    workers = options["workers"] or len(os.sched_getaffinity(0))
+    chunk_size = options["chunk_size"] or _default_chunk_size(
+        out, options["resume"], count, workers if kind == "local" else 1
+    )
+    chunks = make_chunks(q0, v0, factors, chunk_size)
     digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
     definition = {
         "target": plan.rebuild["target"],
@@ -199,16 +210,14 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         "velocity_range": _velocity_range(options["velocity_range"], plan.robot.nv).tolist(),
         "position_range": options["position_range"],
         "mass_range": list(options["mass_range"]),
-        "chunk_size": options["chunk_size"],
+        "chunk_size": chunk_size,
         "chunks": len(chunks),
         "context": asdict(context),
         "samples_sha256": digest,
     }
-    out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
     _prepare(out, definition, options["resume"])
     finished = {c.index for c in chunks if _read_chunk(_chunk_path(out, c.index)) is not None}
     todo = [c for c in chunks if c.index not in finished]
-    workers = options["workers"] or len(os.sched_getaffinity(0))
     counter = [len(finished)]
 
     def done(chunk: Chunk, result: dict) -> None:
@@ -237,7 +246,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         "executor": executor_label,
         "workers": workers if kind == "local" else _cluster_workers(kind, handle),
         "chunks": len(chunks),
-        "chunk_size": options["chunk_size"],
+        "chunk_size": chunk_size,
         "chunks_this_session": len(todo),
         "runs_this_session": int(sum(len(c.runs) for c in todo)),
         "wall_time": wall,
@@ -256,6 +265,20 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary = jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return CertifyReport(out=out, summary=summary, runs=runs)
+
+
+def _default_chunk_size(out: Path, resume: bool, count: int, workers: int) -> int:
+    """The stored campaign's chunk size when resuming, else the runs of a draw shared out among
+    the workers (every worker busy), at most DEFAULT_CHUNK_SIZE."""
+    record = out / "campaign.json"
+    if resume and record.is_file():
+        try:
+            stored = json.loads(record.read_text(encoding="utf-8")).get("chunk_size")
+        except (UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            stored = None  # _prepare says what is wrong with the record
+        if isinstance(stored, int) and stored >= 1:
+            return stored
+    return max(1, min(DEFAULT_CHUNK_SIZE, math.ceil(count / workers)))
 
 
 def _cluster_workers(kind: str, handle: Any) -> int | None:

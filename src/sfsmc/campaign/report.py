@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..fixed_time import T_MAX_MEANING, SettlingBounds
+from ..serialize import NULL_MEANING
 from .chunks import CampaignContext
 
 SETTLING_MEANING = (
@@ -28,6 +29,20 @@ class CertifyReport:
     out: Path
     summary: dict[str, Any]
     runs: dict[str, np.ndarray] = field(repr=False)
+
+    @property
+    def problems(self) -> list[str]:
+        """Runs that break the fixed-time claim: diverged, or not within T_max (one line each)."""
+        s, out = self.summary, []
+        if s["diverged"]:
+            out.append(f"{s['diverged']} of {s['runs']} runs diverged")
+        within = s["fraction_within"]["paper"]
+        if within < 1.0 and not s["fraction_within_censored"]["paper"]:
+            out.append(
+                f"{1 - within:.1%} of the runs did not settle into |e_i| <= delta within "
+                f"T_max = {s['T_max']:.3f} s (worst: {_seconds(s['worst_settling_time'])})"
+            )
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         return self.summary
@@ -149,6 +164,7 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "out": str(out),
         "versions": versions(),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "null": NULL_MEANING,
     }
 
 
@@ -156,7 +172,7 @@ def format_report(summary: dict[str, Any]) -> str:
     """The printed summary of a campaign."""
 
     def seconds(value: Any) -> str:
-        return "never" if value in ("inf", None) else f"{value:.3f} s"
+        return "never" if value is None else f"{value:.3f} s"
 
     s = summary
     tp = s["throughput"]
@@ -197,12 +213,20 @@ def format_report(summary: dict[str, Any]) -> str:
     rate = tp["runs_per_second"]
     lines.append(
         f"  throughput {rate:.1f} runs/s ({tp['runs_this_session']} runs in "
-        f"{tp['wall_time']:.1f} s, {tp['executor']}, {tp['workers']} workers)"
+        f"{tp['wall_time']:.1f} s, {tp['executor']}, {_count(tp['workers'], 'worker')})"
         if rate
         else "  throughput: nothing left to run (resumed a finished campaign)"
     )
     lines.append(s["settling_time_meaning"])
     return "\n".join(lines)
+
+
+def _seconds(value: float | None) -> str:
+    return "never" if value is None else f"{value:.3f} s"
+
+
+def _count(value: int | None, noun: str) -> str:
+    return f"? {noun}s" if value is None else f"{value} {noun}" + ("" if value == 1 else "s")
 
 
 def _vector(values: Sequence[float]) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -26,16 +27,24 @@ def _write_chunk(out: Path, index: int, result: dict[str, np.ndarray]) -> None:
 
 
 def _read_chunk(path: Path) -> dict[str, np.ndarray] | None:
+    """A finished chunk's arrays, or None when it is missing or unreadable (run it again)."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            return {name: data[name] for name in data.files}
-    except (OSError, ValueError, EOFError):
-        return None  # unreadable: run it again
+            arrays = {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError):
+        return None
+    if not {"runs", "wall_time", *RUN_FIELDS} <= set(arrays):
+        return None  # an older or foreign file: not one of ours
+    return arrays
 
 
 def _prepare(out: Path, definition: dict[str, Any], resume: bool) -> None:
     """Create ``out`` with campaign.json, or check it holds this campaign when resuming."""
     record = out / "campaign.json"
+    if resume and not out.is_dir():
+        raise CampaignError(f"--resume: {out} does not exist, so there is no campaign to complete")
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(f"{out}: exists and is not a folder")
     if out.exists() and any(out.iterdir()):
         if not resume:
             raise ScenarioError(
@@ -44,18 +53,37 @@ def _prepare(out: Path, definition: dict[str, Any], resume: bool) -> None:
             )
         if not record.is_file():
             raise CampaignError(f"{out}: has no campaign.json, so it is no campaign to resume")
-        stored = json.loads(record.read_text())
-        for key, value in definition.items():
-            if stored.get(key) != value:
-                raise CampaignError(
-                    f"{out}: cannot resume: {key} differs from the campaign stored there "
-                    f"({_short(stored.get(key))} there, {_short(value)} now)"
-                )
+        try:
+            stored = json.loads(record.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise CampaignError(f"{record}: is not a campaign record (not JSON: {error})") from None
+        if not isinstance(stored, dict):
+            raise CampaignError(f"{record}: is not a campaign record (not a JSON object)")
+        difference = _first_difference(stored, json.loads(json.dumps(definition)))
+        if difference is not None:
+            key, there, now = difference
+            raise CampaignError(
+                f"{out}: cannot resume: {key} differs from the campaign stored there "
+                f"({_short(there)} there, {_short(now)} now)"
+            )
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     if not record.is_file():
         staging = record.with_name(".campaign.json.tmp")
         staging.write_text(json.dumps(definition, indent=2))
         os.replace(staging, record)
+
+
+def _first_difference(stored: Any, wanted: Any, path: str = "") -> tuple[str, Any, Any] | None:
+    """The first (dotted key, stored, wanted) that differs between two JSON values."""
+    if isinstance(stored, dict) and isinstance(wanted, dict):
+        for key in wanted:
+            if key not in stored:
+                return (f"{path}{key}", None, wanted[key])
+            found = _first_difference(stored[key], wanted[key], f"{path}{key}.")
+            if found is not None:
+                return found
+        return None
+    return None if stored == wanted else (path.rstrip(".") or "the record", stored, wanted)
 
 
 def _short(value: Any) -> str:

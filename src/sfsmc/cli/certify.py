@@ -6,7 +6,7 @@ import argparse
 import json
 
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
-from .options import add_robot_options, robot_options
+from .options import add_robot_options, report_problems, robot_options, sampling_bar
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -54,7 +54,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="factor on the true link masses of draws 2..K (default 0.9 1.1)",
     )
     parser.add_argument(
-        "--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="runs per chunk (default 100)"
+        "--chunk-size",
+        type=int,
+        help=f"runs per chunk (default: the runs shared out among the workers, at most "
+        f"{DEFAULT_CHUNK_SIZE})",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_robot_options(parser)
@@ -87,23 +90,8 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
 
     try:
-        report = certify(
-            args.target,
-            initial_states=args.initial_states,
-            uncertainty_draws=args.uncertainty_draws,
-            seed=args.seed,
-            executor=args.executor,
-            workers=args.workers,
-            out=args.out,
-            resume=args.resume,
-            duration=args.duration,
-            velocity_range=args.velocity_range,
-            position_range=args.position_range,
-            mass_range=args.mass_range,
-            chunk_size=args.chunk_size,
-            robot_options=robot_options(args),
-            progress=progress,
-        )
+        with sampling_bar(not args.no_progress):
+            report = _certify(args, certify, progress)
     finally:
         if bar is not None:
             bar.close()
@@ -112,4 +100,26 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(report)
         print(f"wrote {report.out}/")
-    return 0
+    return report_problems(
+        [("certify", text) for text in report.problems], failed=bool(report.problems)
+    )
+
+
+def _certify(args: argparse.Namespace, certify, progress):
+    return certify(
+        args.target,
+        initial_states=args.initial_states,
+        uncertainty_draws=args.uncertainty_draws,
+        seed=args.seed,
+        executor=args.executor,
+        workers=args.workers,
+        out=args.out,
+        resume=args.resume,
+        duration=args.duration,
+        velocity_range=args.velocity_range,
+        position_range=args.position_range,
+        mass_range=args.mass_range,
+        chunk_size=args.chunk_size,
+        robot_options=robot_options(args),
+        progress=progress,
+    )

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import progress_bar, report_problems
+from .options import progress_bar, report_problems, sampling_bar
 
 
 def add_parser(verbs) -> None:
@@ -51,11 +51,12 @@ def run(args: argparse.Namespace) -> int:
     if scenario.analysis:
         table, payload = run_analysis(scenario, out)
     else:
-        result = compare(
-            scenario,
-            progress=None if args.no_progress else progress_bar,
-            duration=args.duration,
-        )
+        with sampling_bar(not args.no_progress):
+            result = compare(
+                scenario,
+                progress=None if args.no_progress else progress_bar,
+                duration=args.duration,
+            )
         result.write(out)
         table, payload = str(result), result.summary()
         status = report_problems(result.problems(), failed=not result.tracked)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
@@ -44,6 +45,37 @@ def positive(name: str, value: int | float | None) -> None:
 
     if value is not None and not value > 0:
         raise ScenarioError(f"--{name} = {value} must be > 0")
+
+
+@contextlib.contextmanager
+def sampling_bar(enabled: bool) -> Iterator[None]:
+    """A progress bar on stderr for the bounds' joint-space sampling (one per pass)."""
+    from ..bounds import reporting
+
+    if not enabled:
+        yield
+        return
+    from tqdm import tqdm
+
+    bars: dict[str, tqdm] = {}
+
+    def update(done: int, total: int, what: str) -> None:
+        bar = bars.get(what)
+        if bar is None:
+            bar = bars[what] = tqdm(
+                total=total, desc=f"bounds: {what}", unit="q", file=sys.stderr, leave=False,
+                disable=None, mininterval=0.5,
+            )  # fmt: skip
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    try:
+        with reporting(update):
+            yield
+    finally:
+        for bar in bars.values():
+            bar.close()
 
 
 def progress_bar(label: str, total: int) -> Callable[[int], None]:

@@ -7,7 +7,14 @@ import json
 import sys
 from pathlib import Path
 
-from .options import add_robot_options, positive, progress_bar, report_problems, robot_options
+from .options import (
+    add_robot_options,
+    positive,
+    progress_bar,
+    report_problems,
+    robot_options,
+    sampling_bar,
+)
 
 
 def add_parser(verbs) -> None:
@@ -70,11 +77,12 @@ def run(args: argparse.Namespace) -> int:
         viewer = LiveViewer(plan.robot)
         print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
     try:
-        result = track(
-            plan,
-            progress=None if args.no_progress else progress_bar,
-            wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
-        )
+        with sampling_bar(not args.no_progress):
+            result = track(
+                plan,
+                progress=None if args.no_progress else progress_bar,
+                wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
+            )
     finally:
         if viewer is not None:
             viewer.close()
