@@ -45,9 +45,6 @@ from .robot import Robot
 
 DEFAULT_SAMPLES = 4096
 
-#: A prismatic joint's travel above this is no physical range (a URDF's "unlimited" 1e308) [m].
-MAX_PRISMATIC_RANGE = 1e3
-
 #: lambda_min(M) / lambda_max(M) below this is a singular inertia matrix (a massless chain).
 SINGULAR_RATIO = 1e-10
 
@@ -168,12 +165,6 @@ def sampling_box(robot: Robot, include_base_joints: bool = True) -> tuple[np.nda
     """
     lower, upper = robot.lower.copy(), robot.upper.copy()
     for i, joint in enumerate(robot.joints):
-        if joint.kind == "prismatic" and not upper[i] - lower[i] <= MAX_PRISMATIC_RANGE:
-            raise BoundsError(
-                f"{robot.name}: prismatic joint '{joint.name}' has limits [{lower[i]:g}, "
-                f"{upper[i]:g}] m, too wide to sample M(q) over (at most "
-                f"{MAX_PRISMATIC_RANGE:g} m): give it its real travel, or lock it"
-            )
         if joint.kind != "prismatic" and upper[i] - lower[i] > 2 * math.pi:
             upper[i] = lower[i] + 2 * math.pi
         if joint.attached_to_base and not include_base_joints:

@@ -32,6 +32,9 @@ from .urdf_checks import CheckedUrdf, check_srdf, read_urdf
 #: Gravity when neither the scenario nor the robot folder sets one [m/s^2].
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
+#: A prismatic joint's travel above this is no physical range (a URDF's "unlimited" 1e308) [m].
+MAX_PRISMATIC_TRAVEL = 1e3
+
 #: Joints locked unless ``keep`` names them: grippers and fingers are not arm joints.
 DEFAULT_LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
 
@@ -437,6 +440,12 @@ def _reduce(
         else:
             lower = float(model.lowerPositionLimit[joint.idx_q])
             upper = float(model.upperPositionLimit[joint.idx_q])
+            if kind == "prismatic" and not upper - lower <= MAX_PRISMATIC_TRAVEL:
+                raise ModelFileError(
+                    f"{urdf}: prismatic joint '{name}' has limits [{lower:g}, {upper:g}] m, "
+                    f"no physical travel (at most {MAX_PRISMATIC_TRAVEL:g} m): its M(q) cannot "
+                    "be sampled; give its real travel, or lock it"
+                )
         effort = float(model.effortLimit[joint.idx_v])
         joints.append(
             JointInfo(

@@ -80,6 +80,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"sfsmc: error: {one_line(error)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run is over: no second traceback
             print("sfsmc: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         except _Terminated:
