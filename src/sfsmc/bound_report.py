@@ -57,6 +57,12 @@ class BoundReport:
         """What the user must be told about these numbers."""
         out = []
         inertia = self.inertia
+        if inertia.rounds > 1 and not inertia.converged:
+            out.append(
+                f"the inertia extremes did not converge within the {self.plan.sampling.budget:g} "
+                f"s budget (last change {max(inertia.last_change):.2g}): gamma1, gamma2, sigma "
+                "and T_max may be off by about as much"
+            )
         if inertia.amplification > LARGE_AMPLIFICATION:
             uses = (
                 "the design uses the inertia-shaped form (readings item 14)"
@@ -109,6 +115,15 @@ class BoundReport:
             "T_max_meaning": T_MAX_MEANING,
             "samples": ib.samples,
             "seed": ib.seed,
+            "sampling": {
+                "points": ib.samples,
+                "starts": ib.starts,
+                "rounds": ib.rounds,
+                "last_change": list(ib.last_change),
+                "converged": ib.converged,
+                "tolerance": self.plan.sampling.tolerance,
+                "seconds": ib.seconds,
+            },
             "warnings": self.warnings,
         }
         if len(self.designs) > 1:
@@ -140,8 +155,7 @@ class BoundReport:
             f"gravity      {r.gravity.tolist()} m/s^2",
             f"uncertainty  {r.uncertainty.describe()}",
             f"disturbance  {self.disturbance_text}, d_M = {ub.d_M:.4g} N m",
-            f"sampling     {ib.samples} Sobol points, seed {ib.seed}; local refinement moved "
-            f"lambda_min by {ib.refinement[0]:.2%}, lambda_max by {ib.refinement[1]:.2%}",
+            f"sampling     {_sampling_text(ib, self.plan.sampling.tolerance)}",
             "",
             "Inertia bounds (eqs 25-28)",
             f"  eig M(q) in             [{ib.lambda_min:.6g}, {ib.lambda_max:.6g}] kg m^2",
@@ -181,6 +195,22 @@ class BoundReport:
         lines += ["", T_MAX_MEANING]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def _sampling_text(ib, tolerance: float) -> str:
+    """How the inertia extremes were found, and whether they converged."""
+    text = (
+        f"{ib.samples} Sobol points, seed {ib.seed}, {ib.starts} refinements from each end; "
+        f"refinement moved lambda_min by {ib.refinement[0]:.2%}, lambda_max by "
+        f"{ib.refinement[1]:.2%}"
+    )
+    if ib.rounds == 1:
+        return text + " (one round: not checked for convergence)"
+    state = "converged" if ib.converged else f"NOT converged to {tolerance:.2g}"
+    return (
+        f"{text}; {ib.rounds} rounds, last change {max(ib.last_change):.2g} ({state}), "
+        f"{ib.seconds:.2f} s"
+    )
 
 
 def _gain_text(value: float | tuple[float, ...]) -> str:

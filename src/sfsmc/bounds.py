@@ -30,20 +30,34 @@ import contextlib
 import contextvars
 import functools
 import math
+import time
 import weakref
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, TypeVar
 
 import numpy as np
 import pinocchio as pin
 from scipy import optimize
 from scipy.stats import qmc
+from threadpoolctl import threadpool_limits
 
 from .exceptions import BoundsError
 from .robot import Robot
 
+#: Joint-space samples of the bounds that are not searched to convergence (eq 29's, C, g).
 DEFAULT_SAMPLES = 4096
+
+#: Convergence of the inertia extremes: first round's points and starts, doubled each round.
+FIRST_SAMPLES = 1024
+FIRST_STARTS = 8
+MAX_ROUNDS = 8
+#: Stop when both extremes move by less than this over a round (relative).
+DEFAULT_TOLERANCE = 1e-4
+#: Stop starting rounds after this much time [s] (each round costs about twice the last).
+DEFAULT_BUDGET = 10.0
+#: Local refinements from each end with a fixed number of samples.
+FIXED_STARTS = 4
 
 #: lambda_min(M) / lambda_max(M) below this is a singular inertia matrix (a massless chain).
 SINGULAR_RATIO = 1e-10
@@ -73,7 +87,13 @@ class InertiaBounds:
         m0: Scalar of M0 = m0 I, eq 25 [kg m^2].
         sigma: Bound on ||E|| of eq 28.
         sampled_lambda_min, sampled_lambda_max: The extremes before local refinement.
-        samples, seed: How the joint space was sampled.
+        samples, seed: How the joint space was sampled (the last round's points).
+        starts: Local refinements from each end (the last round's).
+        rounds: Rounds of sampling and refinement (points and starts doubled each round).
+        last_change: Relative change of (lambda_min, lambda_max) over the last round (NaN
+            after one round).
+        converged: The last change is below the tolerance (always False for one round).
+        seconds: Wall time of the estimate [s].
     """
 
     lambda_min: float
@@ -84,6 +104,11 @@ class InertiaBounds:
     sampled_lambda_max: float
     samples: int
     seed: int
+    starts: int = 0
+    rounds: int = 1
+    last_change: tuple[float, float] = (math.nan, math.nan)
+    converged: bool = False
+    seconds: float = 0.0
 
     @property
     def gamma1(self) -> float:
@@ -283,27 +308,90 @@ def inertia_samples(robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0)
 
 def estimate_inertia_bounds(
     robot: Robot,
-    samples: int = DEFAULT_SAMPLES,
+    samples: int | None = None,
     seed: int = 0,
     refine: bool = True,
-    starts: int = 4,
+    starts: int | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    budget: float = DEFAULT_BUDGET,
 ) -> InertiaBounds:
-    """Sample lambda_min(M(q)) and lambda_max(M(q)) over the joint space and refine the extremes.
+    """lambda_min(M(q)) and lambda_max(M(q)) over the joint space, sampled and refined.
+
+    By default (``samples`` None) the estimate converges: round r samples
+    ``FIRST_SAMPLES * 2^r`` scrambled Sobol points (each round's points contain the last's) and
+    refines the ``FIRST_STARTS * 2^r`` most extreme samples that lie apart from each other
+    (local minima of lambda_min come in basins; refining several samples of one basin finds
+    one minimum), until both extremes move by less than ``tolerance`` (relative) over a round,
+    or ``budget`` seconds pass (then ``converged`` is False and the printout says so). With
+    ``samples`` given, one round of that many points and ``starts`` (default 4) refinements.
 
     Args:
         robot: The robot; its true model is used (the paper's M of eq 26).
-        samples: Number of quasi-random joint positions.
+        samples: Quasi-random joint positions of a single round; None converges.
         seed: Seed of the scrambled Sobol sequence.
-        refine: Polish the ``starts`` most extreme samples with L-BFGS-B within the limits.
+        refine: Polish the extreme samples with L-BFGS-B within the limits.
+        tolerance, budget: Convergence (relative change per round) and its time limit [s].
 
     Raises:
         BoundsError: M(q) is singular somewhere (a chain that moves no mass or inertia).
     """
-    return _cached(
-        robot,
-        ("inertia", samples, seed, refine, starts),
-        lambda: _inertia_bounds(inertia_samples(robot, samples, seed), refine, starts),
-    )
+    if samples is not None:
+        key = ("inertia", samples, seed, refine, starts or FIXED_STARTS)
+        return _cached(
+            robot,
+            key,
+            lambda: _inertia_bounds(
+                inertia_samples(robot, samples, seed), refine, starts or FIXED_STARTS
+            ),
+        )
+    key = ("inertia", None, seed, refine, tolerance, budget)
+    return _cached(robot, key, lambda: _converge(robot, seed, refine, tolerance, budget))
+
+
+def _converge(
+    robot: Robot, seed: int, refine: bool, tolerance: float, budget: float
+) -> InertiaBounds:
+    started = time.perf_counter()
+    previous: InertiaBounds | None = None
+    for round_ in range(MAX_ROUNDS):
+        points = inertia_samples(robot, FIRST_SAMPLES * 2**round_, seed)
+        current = _inertia_bounds(points, refine, FIRST_STARTS * 2**round_)
+        change = (math.nan, math.nan)
+        if previous is not None:
+            change = (
+                abs(current.lambda_min - previous.lambda_min) / previous.lambda_min,
+                abs(current.lambda_max - previous.lambda_max) / previous.lambda_max,
+            )
+        converged = previous is not None and max(change) < tolerance
+        current = replace(
+            current,
+            rounds=round_ + 1,
+            last_change=change,
+            converged=converged,
+            seconds=time.perf_counter() - started,
+        )
+        if converged or current.seconds > budget / 3:  # the next round costs about twice
+            return current
+        previous = current
+    return current
+
+
+def _apart(order: np.ndarray, points: InertiaSamples, count: int) -> list[int]:
+    """The first ``count`` samples in ``order`` that lie apart from each other.
+
+    Apart: more than a quarter of the box along some free coordinate (normalised). When the
+    order holds fewer such samples, the remaining starts are the next in order.
+    """
+    span = np.where(points.upper > points.lower, points.upper - points.lower, 1.0)
+    unit = (points.q - points.lower) / span
+    chosen: list[int] = []
+    for index in order:
+        if all(np.max(np.abs(unit[index] - unit[j])) > 0.25 for j in chosen):
+            chosen.append(int(index))
+            if len(chosen) == count:
+                return chosen
+    rest = [int(i) for i in order if int(i) not in chosen]
+    return chosen + rest[: count - len(chosen)]
 
 
 def _inertia_bounds(points: InertiaSamples, refine: bool, starts: int) -> InertiaBounds:
@@ -317,14 +405,18 @@ def _inertia_bounds(points: InertiaSamples, refine: bool, starts: int) -> Inerti
     if refine:
         free = upper > lower
         box = list(zip(lower[free], upper[free], strict=True))
-        for index in np.argsort(eig[:, 0])[:starts]:
+        # L-BFGS-B on a few coordinates: OpenBLAS threads only contend there (4x slower on 2
+        # cores), so the refinement runs on one
+        blas = threadpool_limits(limits=1, user_api="blas")
+        for index in _apart(np.argsort(eig[:, 0]), points, starts):
             value, q = _polish(robot, qs[index], free, box, sign=1.0, which=0)
             if value < best_min:
                 best_min, q_min = value, q
-        for index in np.argsort(-eig[:, -1])[:starts]:
+        for index in _apart(np.argsort(-eig[:, -1]), points, starts):
             value, q = _polish(robot, qs[index], free, box, sign=-1.0, which=-1)
             if -value > best_max:
                 best_max, q_max = -value, q
+        blas.restore_original_limits()
         if best_min <= SINGULAR_RATIO * best_max:
             _check_not_singular(robot, q_min[None, :], _eigenvalues(robot, q_min[None, :]))
     return InertiaBounds(
@@ -336,22 +428,54 @@ def _inertia_bounds(points: InertiaSamples, refine: bool, starts: int) -> Inerti
         sampled_lambda_max=sampled_max,
         samples=len(qs),
         seed=points.seed,
+        starts=starts if refine else 0,
     )
+
+
+def eigenvalue_and_gradient(robot: Robot, which: int) -> Callable[[np.ndarray], tuple]:
+    """q -> (lambda_which(M(q)), its gradient in q) for the true model [kg m^2, kg m^2/rad].
+
+    The gradient is exact where the eigenvalue is simple: with M u = lambda u, ||u|| = 1,
+    d lambda / d q_j = u^T (dM/dq_j) u, and u^T d(M(q) u)/dq, with u held, is Pinocchio's RNEA
+    derivative d tau / dq at zero velocity and acceleration u on the model without gravity.
+    """
+    model = robot.model.copy()
+    model.gravity.linear = np.zeros(3)
+    data, zero = model.createData(), np.zeros(robot.nv)
+
+    def evaluate(q: np.ndarray) -> tuple[float, np.ndarray]:
+        config = robot.configuration(q)
+        values, vectors = np.linalg.eigh(pin.crba(model, data, config), UPLO="U")
+        u = vectors[:, which]
+        pin.computeRNEADerivatives(model, data, config, zero, u)
+        return float(values[which]), u @ data.dtau_dq
+
+    return evaluate
 
 
 def _polish(
     robot: Robot, q0: np.ndarray, free: np.ndarray, box: list, sign: float, which: int
 ) -> tuple[float, np.ndarray]:
-    """Minimise ``sign * lambda_which(M(q))`` over the free coordinates, from ``q0``."""
+    """Minimise ``sign * lambda_which(M(q))`` over the free coordinates, from ``q0``
+    (L-BFGS-B with the exact gradient of :func:`eigenvalue_and_gradient`)."""
+    evaluate = eigenvalue_and_gradient(robot, which)
     if not free.any():
-        return sign * float(_eigenvalues(robot, q0[None, :])[0, which]), q0
+        return sign * evaluate(q0)[0], q0
 
-    def objective(x: np.ndarray) -> float:
+    def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
         q = q0.copy()
         q[free] = x
-        return sign * float(_eigenvalues(robot, q[None, :])[0, which])
+        value, gradient = evaluate(q)
+        return sign * value, sign * gradient[free]
 
-    result = optimize.minimize(objective, q0[free], method="L-BFGS-B", bounds=box)
+    result = optimize.minimize(
+        objective,
+        q0[free],
+        jac=True,
+        method="L-BFGS-B",
+        bounds=box,
+        options={"ftol": 1e-14, "gtol": 1e-12, "maxiter": 200},
+    )
     q = q0.copy()
     q[free] = result.x
     return float(result.fun), q

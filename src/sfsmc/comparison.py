@@ -88,6 +88,8 @@ def compare(
         samples=plan.sampling.samples,
         seed=plan.sampling.seed,
         refine=plan.sampling.refine,
+        tolerance=plan.sampling.tolerance,
+        budget=plan.sampling.budget,
     )
     case = plan.cases[0]
     outcomes = []

@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 
 from .bounds import (
+    DEFAULT_BUDGET,
     DEFAULT_SAMPLES,
+    DEFAULT_TOLERANCE,
     InertiaBounds,
     ModelErrorBounds,
     UncertaintyBounds,
@@ -172,9 +174,11 @@ def design(
     *,
     form: str = "auto",
     disturbance_bound: float = 0.0,
-    samples: int = DEFAULT_SAMPLES,
+    samples: int | None = None,
     seed: int = 0,
     refine: bool = True,
+    tolerance: float = DEFAULT_TOLERANCE,
+    budget: float = DEFAULT_BUDGET,
     paper_literal: bool = False,
     dt: float = 1e-3,
 ) -> Design:
@@ -185,15 +189,18 @@ def design(
         gains: Table 1 gains; None entries are resolved (``"auto"``, ``"estimate"``).
         form: ``auto``, ``paper`` or ``inertia_shaped``.
         disturbance_bound: d_M of eq 1 [N m], for a0 (eq 29).
-        samples, seed, refine: Joint-space sampling of the bounds (``[bounds]``).
+        samples, seed, refine, tolerance, budget: Joint-space sampling of the bounds
+            (``[bounds]``; samples None converges, :func:`sfsmc.bounds.estimate_inertia_bounds`).
         paper_literal: Eqs 37 and 39 as printed.
         dt: Sampling period the auto gains are chosen for [s].
     """
     if form not in ("auto", *FORMS):
         raise GainError(f"controller.form = {form!r} is not one of auto, {', '.join(FORMS)}")
     gains.check_joints(robot.nv)
-    inertia = estimate_inertia_bounds(robot, samples=samples, seed=seed, refine=refine)
-    model_error = estimate_model_error_bounds(robot, samples=samples, seed=seed)
+    inertia = estimate_inertia_bounds(
+        robot, samples=samples, seed=seed, refine=refine, tolerance=tolerance, budget=budget
+    )
+    model_error = estimate_model_error_bounds(robot, samples=inertia.samples, seed=seed)
     joint_inertia = np.array(model_error.joint_inertia_min_nominal)
     gains = with_auto_reaching_gains(gains, joint_inertia, dt)
     if form == "auto":
@@ -216,7 +223,7 @@ def design(
     else:
         sigma, l_factor = model_error.sigma, model_error.l
     uncertainty = estimate_uncertainty_bounds(
-        robot, sigma, disturbance_bound, samples=samples, seed=seed
+        robot, sigma, disturbance_bound, samples=samples or DEFAULT_SAMPLES, seed=seed
     )
     a0 = uncertainty.a0 if gains.a0 is None else gains.a0
     a1 = uncertainty.a1 if gains.a1 is None else gains.a1
@@ -257,6 +264,8 @@ def design_case(plan, case) -> Design:
         samples=plan.sampling.samples,
         seed=plan.sampling.seed,
         refine=plan.sampling.refine,
+        tolerance=plan.sampling.tolerance,
+        budget=plan.sampling.budget,
         paper_literal=plan.controller.paper_literal,
         dt=plan.simulation.dt,
     )

@@ -96,21 +96,31 @@ class SamplingSettings:
     """``[bounds]``: how the joint space is sampled for the bounds (:mod:`sfsmc.bounds`).
 
     Attributes:
-        samples: Quasi-random joint positions.
+        samples: Quasi-random joint positions of one round; None (the default) samples and
+            refines in rounds of doubling size until the inertia extremes stop moving.
         seed: Seed of the scrambled Sobol sequence.
         refine: Polish the extreme samples with a local search (L-BFGS-B within the limits).
+        tolerance: Convergence: relative change of the extremes over a round.
+        budget: Convergence: time after which no new round starts [s].
     """
 
-    samples: int = 4096
+    samples: int | None = None
     seed: int = 0
     refine: bool = True
+    tolerance: float = 1e-4
+    budget: float = 10.0
 
     def __post_init__(self) -> None:
-        if isinstance(self.samples, bool) or not isinstance(self.samples, int):
-            raise ScenarioError(f"bounds.samples = {self.samples!r} must be an integer >= 1")
-        if self.samples < 1:
-            raise ScenarioError(f"bounds.samples = {self.samples} must be an integer >= 1")
+        if self.samples is not None:
+            if isinstance(self.samples, bool) or not isinstance(self.samples, int):
+                raise ScenarioError(f"bounds.samples = {self.samples!r} must be an integer >= 1")
+            if self.samples < 1:
+                raise ScenarioError(f"bounds.samples = {self.samples} must be an integer >= 1")
         _check_seed("bounds.seed", self.seed)
+        for key in ("tolerance", "budget"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0):
+                raise ScenarioError(f"bounds.{key} = {value} must be > 0")
 
 
 @dataclass(frozen=True)

@@ -91,7 +91,7 @@ def write_worst_scenario(
             "effort_limits": context.effort_limits,
         },
         metrics={k: v for k, v in asdict(plan.metrics).items() if v is not None},
-        bounds=asdict(plan.sampling),
+        bounds={k: v for k, v in asdict(plan.sampling).items() if v is not None},
     )
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))

@@ -37,16 +37,23 @@ class DesignContext:
     plant: Any
     dt: float = 1e-3
     disturbance_bound: float = 0.0
-    samples: int = 4096
+    samples: int | None = None
     seed: int = 0
     refine: bool = True
+    tolerance: float = 1e-4
+    budget: float = 10.0
 
     def inertia_bounds(self):
         """Inertia bounds of the true model (eqs 25-28)."""
         from ..bounds import estimate_inertia_bounds
 
         return estimate_inertia_bounds(
-            self.plant, samples=self.samples, seed=self.seed, refine=self.refine
+            self.plant,
+            samples=self.samples,
+            seed=self.seed,
+            refine=self.refine,
+            tolerance=self.tolerance,
+            budget=self.budget,
         )
 
 

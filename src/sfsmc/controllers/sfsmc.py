@@ -119,6 +119,8 @@ class SFSMC(Controller):
             samples=context.samples,
             seed=context.seed,
             refine=context.refine,
+            tolerance=context.tolerance,
+            budget=context.budget,
             paper_literal=literal,
             dt=context.dt,
         ).controller()
