@@ -10,6 +10,7 @@ from sfsmc.exceptions import BoundsError
 from sfsmc.robot import load_robot
 
 from .conftest import cached_robot
+from .random_arm import random_arm_urdf
 
 
 def test_paper_arm_inertia_bounds(paper_arm):
@@ -76,3 +77,23 @@ def test_massless_chain_is_singular(tmp_path):
     robot = load_robot(path)  # no rotor parameters: joint2 then moves nothing
     with pytest.raises(BoundsError, match=r"singular.*joint2"):
         estimate_inertia_bounds(robot, samples=64)
+
+
+@pytest.mark.parametrize("seed", [0, 6])
+def test_default_extremes_converge_to_a_dense_multistart_optimum(tmp_path, seed):
+    """Held-out arms: random axes, two continuous joints, a fixed flange (issue 13). Seed 0's
+    lambda_min sits on a corner the old 4096 points and 4 refinements missed by 1.1 %."""
+    path = tmp_path / f"random{seed}.urdf"
+    path.write_text(random_arm_urdf(seed))
+    robot = load_robot(path)
+    default = estimate_inertia_bounds(robot)
+    assert default.converged and default.rounds >= 2 and max(default.last_change) < 1e-4
+    dense = estimate_inertia_bounds(robot, samples=32768, seed=11, starts=48)
+    assert default.lambda_min == pytest.approx(dense.lambda_min, rel=5e-4)
+    assert default.lambda_max == pytest.approx(dense.lambda_max, rel=5e-4)
+    assert default.lambda_min <= dense.lambda_min * (1 + 1e-9)  # never worse, here
+
+
+def test_a_budget_too_short_is_reported_as_not_converged(paper_arm):
+    b = estimate_inertia_bounds(paper_arm, budget=1e-6)
+    assert b.rounds == 1 and not b.converged

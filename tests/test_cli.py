@@ -151,3 +151,18 @@ def test_bound_resolves_auto_reaching_gains(capsys, tmp_path):
     k1 = report["gains"]["k1"]
     assert len(k1) == 7 and max(k1) == 5.0 and min(k1) < 1.0  # capped on the light wrist
     assert report["T_r"] > 1.2485 * 1.5  # smallest K enters eq 47
+
+
+def test_bound_certify_bounds_encloses_the_sampled_extremes(capsys):
+    status, out, _ = run(capsys, "bound", "paper_2dof", "--certify-bounds", "5", "--json")
+    report = json.loads(out)
+    lo, hi = report["lambda_min_enclosure"]
+    assert status == 0 and lo <= report["lambda_min"] <= hi and (hi - lo) / hi < 1e-3
+    lo, hi = report["lambda_max_enclosure"]
+    assert lo <= report["lambda_max"] <= hi and (hi - lo) / hi < 1e-3
+    assert report["gamma2_certified"] >= report["gamma2"]
+    assert report["gamma1_certified"] <= report["gamma1"]
+    assert report["sigma_certified"] >= report["sigma"] > 0
+    assert 0 < report["eig_Minv_Mhat_enclosure"][0] <= report["eig_Minv_Mhat_enclosure"][1] < 2
+    status, out, _ = run(capsys, "bound", "paper_2dof", "--certify-bounds", "5")
+    assert "Certified enclosures" in out and "T_max certified" in out

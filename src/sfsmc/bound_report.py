@@ -8,12 +8,13 @@ the CLI's ``--json`` object.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .design import AUTO_AMPLIFICATION_LIMIT, Design, design_case
-from .fixed_time import T_MAX_MEANING
+from .fixed_time import T_MAX_MEANING, settling_bounds
 from .gains import SFSMCGains
 from .plan import Plan, RobotOptions, build_plan
 from .robot import Robot
@@ -30,6 +31,8 @@ class BoundReport:
     plan: Plan
     designs: tuple[Design, ...]
     gains_source: str
+    certified: Any = None  # CertifiedInertiaBounds, with --certify-bounds
+    certified_model_error: Any = None  # CertifiedModelErrorBounds
 
     @property
     def robot(self) -> Robot:
@@ -126,12 +129,63 @@ class BoundReport:
             },
             "warnings": self.warnings,
         }
+        if self.certified is not None:
+            out.update(self._certified_fields())
         if len(self.designs) > 1:
             out["cases"] = {
                 case.label: design.to_dict()
                 for case, design in zip(self.plan.cases, self.designs, strict=True)
             }
         return out
+
+    def _certified_fields(self) -> dict[str, Any]:
+        """The certified enclosures (issue 13) and the conservative constants they give."""
+        c, m, d = self.certified, self.certified_model_error, self.design
+        if d.form == "paper":
+            l_certified = c.l_certified
+            sigma_certified = c.sigma_certified
+        else:
+            l_certified = m.l_certified
+            sigma_certified = m.sigma_certified
+        settling = (
+            settling_bounds(d.gains, self.robot.nv, l_certified)
+            if math.isfinite(l_certified) and l_certified > 0
+            else None
+        )
+        return {
+            "lambda_min_enclosure": list(c.lambda_min_enclosure),
+            "lambda_max_enclosure": list(c.lambda_max_enclosure),
+            "gamma1_certified": c.gamma1_certified,
+            "gamma2_certified": c.gamma2_certified,
+            "sigma_certified": sigma_certified,
+            "sigma_paper_form_certified": c.sigma_certified,
+            "sigma_inertia_shaped_form_enclosure": list(m.sigma_enclosure),
+            "eig_Minv_Mhat_enclosure": [m.mu_min_enclosure[0], m.mu_max_enclosure[1]],
+            "T_max_certified": settling.T_max_rigorous if settling else None,
+            "T_max_tight_certified": settling.T_max_tight if settling else None,
+            "certified": {"inertia": c.to_dict(), "model_error": m.to_dict()},
+        }
+
+    def _certified_lines(self) -> list[str]:
+        """The certified block of the printout (``--certify-bounds``)."""
+        c = self.certified
+        f = self._certified_fields()
+
+        def value(x):
+            return "not certified (lower end <= 0)" if x is None or math.isinf(x) else f"{x:.6g}"
+
+        state = "" if c.converged else f" (budget {c.budget:g} s reached: width {c.width:.3g})"
+        return [
+            f"Certified enclosures (branch and bound over the whole joint box, {c.seconds:.1f} s, "
+            f"{c.boxes} boxes{state})",
+            f"  min lambda_min(M) in    {_interval(c.lambda_min_enclosure)} kg m^2",
+            f"  max lambda_max(M) in    {_interval(c.lambda_max_enclosure)} kg m^2",
+            f"  gamma1, gamma2          {value(c.gamma1_certified)}, {value(c.gamma2_certified)}",
+            f"  sigma                   {value(f['sigma_certified'])}   (the design's form)",
+            f"  eig(M^-1 M_hat) in      {_interval(f['eig_Minv_Mhat_enclosure'])}",
+            f"  T_max certified         {value(f['T_max_certified'])} s (rigorous), "
+            f"{value(f['T_max_tight_certified'])} s (tight)",
+        ]
 
     @property
     def disturbance_text(self) -> str:
@@ -186,6 +240,8 @@ class BoundReport:
             f"           {sb.T_max_tight:10.4f} s",
             f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
         ]
+        if self.certified is not None:
+            lines += self._certified_lines()
         for case, other in zip(self.plan.cases[1:], self.designs[1:], strict=True):
             s = other.settling
             lines.append(
@@ -197,10 +253,15 @@ class BoundReport:
         return "\n".join(lines)
 
 
+def _interval(pair) -> str:
+    return f"[{pair[0]:.6g}, {pair[1]:.6g}]"
+
+
 def _sampling_text(ib, tolerance: float) -> str:
     """How the inertia extremes were found, and whether they converged."""
     text = (
-        f"{ib.samples} Sobol points, seed {ib.seed}, {ib.starts} refinements from each end; "
+        f"{ib.samples} Sobol points and their corner projections, seed {ib.seed}, "
+        f"{ib.starts} refinements from each end; "
         f"refinement moved lambda_min by {ib.refinement[0]:.2%}, lambda_max by "
         f"{ib.refinement[1]:.2%}"
     )
@@ -228,6 +289,7 @@ def bound(
     samples: int | None = None,
     seed: int | None = None,
     robot_options: RobotOptions | None = None,
+    certify_budget: float | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
@@ -238,7 +300,9 @@ def bound(
             sampling (a TOML path, a bundled name or a :class:`Scenario`).
         gains: Gains to evaluate (overrides the scenario's); default those of the plan.
         samples, seed: Joint-space sampling (default: the scenario's ``[bounds]``, else
-            4096 points, seed 0).
+            converged rounds, seed 0).
+        certify_budget: Also enclose the inertia eigenvalues and the model-error bounds over
+            the whole joint box (:mod:`sfsmc.certified_bounds`) within this many seconds each.
 
     Example:
         >>> report = bound("paper_2dof")                       # doctest: +SKIP
@@ -278,4 +342,18 @@ def bound(
         source += f"; k1, k2 auto for dt = {plan.simulation.dt * 1e3:g} ms"
     if first.rho_w is None:
         source += "; rho_w auto"
-    return BoundReport(plan=plan, designs=designs, gains_source=source)
+    certified = model_error = None
+    if certify_budget is not None:
+        from .certified_bounds import certify_inertia_bounds, certify_model_error_bounds
+
+        inertia = designs[0].inertia
+        hints = [inertia.q_lambda_min, inertia.q_lambda_max]
+        certified = certify_inertia_bounds(plan.robot, budget=certify_budget, hints=hints)
+        model_error = certify_model_error_bounds(plan.robot, budget=certify_budget)
+    return BoundReport(
+        plan=plan,
+        designs=designs,
+        gains_source=source,
+        certified=certified,
+        certified_model_error=model_error,
+    )

@@ -292,16 +292,36 @@ class InertiaSamples:
         return np.linalg.eigvalsh(self.true)
 
 
+def _snapped(robot: Robot, points: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``points`` with every limited coordinate moved to its nearer limit.
+
+    The extremes of M's eigenvalues often lie on the box's faces and corners (several joints
+    at a limit), which quasi-random points never reach; a local search starting inside may
+    stay in another basin. These projections, one per point, put candidates on every corner
+    with the free (continuous) coordinates still spread.
+    """
+    limited = (upper > lower) & np.array([j.kind != "continuous" for j in robot.joints])
+    middle = 0.5 * (lower + upper)
+    snapped = points.copy()
+    snapped[:, limited] = np.where(
+        points[:, limited] < middle[limited], lower[limited], upper[limited]
+    )
+    return snapped
+
+
 def inertia_samples(robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0) -> InertiaSamples:
-    """The (cached) scrambled Sobol samples of the joint box with base joints pinned."""
+    """The (cached) joint-space samples of the box with base joints pinned: ``samples``
+    scrambled Sobol points, then each projected onto its nearest corner (:func:`_snapped`)."""
     if samples < 1:
         raise BoundsError(f"samples = {samples} must be >= 1")
 
     def sample() -> InertiaSamples:
         lower, upper = sampling_box(robot, include_base_joints=False)
+        points = _sobol(lower, upper, samples, seed)
         return InertiaSamples(
-            weakref.ref(robot), _sobol(lower, upper, samples, seed), lower, upper, seed
-        )
+            weakref.ref(robot), np.vstack([points, _snapped(robot, points, lower, upper)]),
+            lower, upper, seed,
+        )  # fmt: skip
 
     return _cached(robot, ("samples", samples, seed), sample)
 
@@ -426,7 +446,7 @@ def _inertia_bounds(points: InertiaSamples, refine: bool, starts: int) -> Inerti
         q_lambda_max=tuple(float(x) for x in q_max),
         sampled_lambda_min=sampled_min,
         sampled_lambda_max=sampled_max,
-        samples=len(qs),
+        samples=len(qs) // 2,
         seed=points.seed,
         starts=starts if refine else 0,
     )
@@ -616,6 +636,6 @@ def _model_error_bounds(points: InertiaSamples) -> ModelErrorBounds:
             float(x) for x in (1.0 / nominal_inverse_diagonal).min(axis=0)
         ),
         q_sigma=tuple(float(x) for x in points.q[worst]),
-        samples=len(points.q),
+        samples=len(points.q) // 2,
         seed=points.seed,
     )

@@ -26,6 +26,15 @@ def add_parser(verbs) -> None:
     parser.add_argument("--samples", type=int, help="joint-space samples (default 4096)")
     parser.add_argument("--seed", type=int, help="sampling seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--certify-bounds",
+        type=float,
+        nargs="?",
+        const=10.0,
+        metavar="BUDGET",
+        help="also enclose the inertia eigenvalues over the whole joint box (branch and bound), "
+        "at most BUDGET seconds a search (default 10)",
+    )
     add_robot_options(parser)
     parser.set_defaults(run=run)
 
@@ -37,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from ..serialize import jsonable
 
     positive("samples", args.samples)
+    positive("certify-bounds", args.certify_bounds)
     if args.robot is None and args.scenario is None:
         raise ScenarioError("bound needs a ROBOT or --scenario FILE")
     report = bound(
@@ -47,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         samples=args.samples,
         seed=args.seed,
         robot_options=robot_options(args),
+        certify_budget=args.certify_bounds,
     )
     print(json.dumps(jsonable(report.to_dict()), indent=2) if args.json else report)
     return 0
