@@ -156,9 +156,9 @@ def from_table(cls: type[Settings], table: Mapping[str, Any], where: str) -> Set
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ScenarioError(f"{where}: unknown key '{unknown[0]}' (accepted: {', '.join(fields)})")
+    values = {}
     for key, value in table.items():
-        default = fields[key].default
-        kind = type(default) if default is not None else float
+        kind = _kind(fields[key])
         if kind is bool and not isinstance(value, bool):
             raise ScenarioError(f"{where}.{key} = {value!r} must be true or false")
         if kind in (int, float) and (isinstance(value, bool) or not isinstance(value, int | float)):
@@ -167,8 +167,17 @@ def from_table(cls: type[Settings], table: Mapping[str, Any], where: str) -> Set
             raise ScenarioError(f"{where}.{key} = {value!r} must be an integer")
         if kind is str and not isinstance(value, str):
             raise ScenarioError(f"{where}.{key} = {value!r} must be a string")
-    floats = {k for k, f in fields.items() if f.default is None or type(f.default) is float}
-    return cls(**{k: float(v) if k in floats else v for k, v in table.items()})
+        values[key] = float(value) if kind is float else value
+    return cls(**values)
+
+
+def _kind(field: dataclasses.Field) -> type:
+    """The scalar type of a settings field, from its annotation (``int | None`` is int)."""
+    annotation = str(field.type)
+    for kind in (bool, int, float, str):
+        if annotation.split(" |")[0] == kind.__name__:
+            return kind
+    raise TypeError(f"settings field {field.name}: {annotation} is not a scalar type")
 
 
 def _check_seed(name: str, seed: Any) -> None:
