@@ -90,8 +90,7 @@ def test_output_map_gives_the_second_order_backward_difference_formula():
 @pytest.mark.parametrize("k", [1, 2, 3])
 def test_each_step_solves_the_implicit_euler_equations(k):
     # z_i+ = z_i + h z_(i+1)+ - h lt_i L^((i+1)/(k+1)) |s|^((k-i)/(k+1)) v with s = z_0+ - f,
-    # v = sign(s) off the sliding set and v in [-1, 1] on it (module docstring), to the
-    # accuracy of the tabulated root (relative 1.2e-6, compounded through s).
+    # v = sign(s) off the sliding set and v in [-1, 1] on it (module docstring).
     rng = np.random.default_rng(10 + k)
     h, n = 0.002, 6
     lipschitz = np.array([0.5, 1.0, 2.0, 10.0, 100.0, 1e4])
@@ -111,17 +110,16 @@ def test_each_step_solves_the_implicit_euler_equations(k):
         v = np.where(on, -(z_new[k] - z[k]) / (h * gains[k] * lipschitz), np.sign(s))
         assert np.all(np.abs(v) <= 1 + 1e-9)
         s = np.where(on, 0.0, s)
+        rounding = 4e-16 * (1 + np.abs(f))  # of s = z_0+ - f, recomputed here from the outputs
         for i in range(k + 1):
             chain = z[i] + (h * z_new[i + 1] if i < k else 0.0)
-            power = (i + 1) / (k + 1)
-            inject = h * gains[i] * lipschitz**power * np.abs(s) ** ((k - i) / (k + 1)) * v
-            size = (
-                h
-                * gains[i]
-                * lipschitz**power
-                * (np.abs(s) + lipschitz * h ** (k + 1)) ** ((k - i) / (k + 1))
-            )
-            np.testing.assert_array_less(np.abs(z_new[i] - (chain - inject)), 1e-4 * size + 1e-12)
+            p, scale = (k - i) / (k + 1), h * gains[i] * lipschitz ** ((i + 1) / (k + 1))
+            inject = scale * np.abs(s) ** p * v
+            size = scale * (np.abs(s) + lipschitz * h ** (k + 1)) ** p
+            # the error the rounding of s makes in |s|^p (0 on the sliding set)
+            slope = np.where(on, 0.0, p * scale * np.abs(np.where(on, 1.0, s)) ** (p - 1))
+            tolerance = 1e-9 * size + slope * rounding + 1e-12
+            np.testing.assert_array_less(np.abs(z_new[i] - (chain - inject)), tolerance)
         checked_on += on.sum()
         checked_off += (~on).sum()
     assert checked_on > 100 and checked_off > 100  # both branches exercised

@@ -12,9 +12,13 @@ import math
 import numpy as np
 import pytest
 
+from sfsmc.controllers import Controller, design
+from sfsmc.disturbances import PaperEq72
 from sfsmc.exceptions import ScenarioError, SimulationError
+from sfsmc.gains import SFSMCGains
 from sfsmc.sensing import VELOCITY_ESTIMATORS, SensingSettings, Sensor, noise_generator
-from sfsmc.trajectories import Sinusoid
+from sfsmc.simulate import simulate
+from sfsmc.trajectories import PaperExponential, Sinusoid
 
 DT = 1e-3
 ENCODER = 2 * math.pi / 2**20  # 2^20 counts per turn [rad]
@@ -89,17 +93,23 @@ def test_a_delay_of_k_samples_is_an_exact_shift_of_k_samples(velocity, delay):
     np.testing.assert_array_equal(v_late[:delay], np.repeat(v_now[:1], delay, axis=0))
 
 
-def test_delayed_values_do_not_change_when_the_caller_reuses_its_arrays():
-    sensor = Sensor(SensingSettings(delay=2), DT, 2)
-    q, v = np.zeros(2), np.zeros(2)
-    sensor.reset(q, v)
+@pytest.mark.parametrize("velocity", VELOCITY_ESTIMATORS)
+@pytest.mark.parametrize("delay", [0, 2])
+def test_results_do_not_change_when_the_caller_updates_its_arrays_in_place(velocity, delay):
+    # the loop may integrate q and v in place: the sensor must keep no reference to them
+    settings = SensingSettings(velocity=velocity, delay=delay, **ESTIMATOR_SETTINGS[velocity])
+    _, q, v = sine(0.8, 3.0, 50)
+    expected = trace(Sensor(settings, DT, 3), q, v)  # fresh arrays at every sample
+    sensor = Sensor(settings, DT, 3)
+    q_live, v_live = q[0].copy(), v[0].copy()
+    sensor.reset(q_live, v_live)
     seen = []
-    for m in range(5):
-        q[:] = m  # the caller overwrites its arrays in place
-        v[:] = -m
-        seen.append(sensor.measure(q, v))
-    assert [float(s[0][0]) for s in seen] == [0, 0, 0, 1, 2]
-    assert [float(s[1][0]) for s in seen] == [0, 0, 0, -1, -2]
+    for m in range(len(q)):
+        q_live[:], v_live[:] = q[m], v[m]  # the caller's arrays, overwritten in place
+        q_meas, v_meas = sensor.measure(q_live, v_live)
+        seen.append((q_meas.copy(), v_meas.copy()) if q_meas is q_live else (q_meas, v_meas))
+    np.testing.assert_array_equal([s[0] for s in seen], expected[0])
+    np.testing.assert_array_equal([s[1] for s in seen], expected[1])
 
 
 # --- noise -------------------------------------------------------------------------------------
@@ -335,3 +345,44 @@ def test_auto_gain_is_resolved_per_joint_from_the_robot(paper_arm):
     assert SensingSettings().resolve_gain(paper_arm, DT) == SensingSettings()
     sensor = Sensor(resolved, DT, 2)
     np.testing.assert_allclose(sensor.lipschitz, resolved.differentiator_gain)
+
+
+# --- in the loop -------------------------------------------------------------------------------
+
+
+class Sensed(Controller):
+    """A controller that sees the sensor's measurements (how a loop would plug a Sensor in)."""
+
+    def __init__(self, inner: Controller, sensor: Sensor) -> None:
+        self.inner, self.sensor, self._fresh = inner, sensor, True
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._fresh = True
+
+    def __call__(self, t, q, v, reference):
+        if self._fresh:  # the first sample: the state the run starts from
+            self.sensor.reset(q, v)
+            self._fresh = False
+        q_meas, v_meas = self.sensor.measure(q, v)
+        return self.inner(t, q_meas, v_meas, reference)
+
+    def diagnostics(self):
+        return self.inner.diagnostics()
+
+
+def test_in_the_loop_exact_sensing_reproduces_todays_run_bit_for_bit(paper_arm):
+    controller, _ = design(paper_arm, SFSMCGains(), form="paper", samples=256)
+    args = (PaperExponential(), PaperEq72(), [1.0, 1.5])
+    today = simulate(paper_arm, controller, *args, duration=1.5)
+    sensed = simulate(
+        paper_arm, Sensed(controller, Sensor(SensingSettings(), DT, 2)), *args, duration=1.5
+    )
+    for name in ("q", "v", "tau", "S"):
+        np.testing.assert_array_equal(getattr(sensed, name), getattr(today, name))
+    realistic = SensingSettings(
+        position_resolution=ENCODER, position_noise=5e-5, velocity="difference", delay=1
+    )
+    noisy = simulate(paper_arm, Sensed(controller, Sensor(realistic, DT, 2)), *args, duration=1.5)
+    assert not np.array_equal(noisy.tau, today.tau)
+    assert np.all(np.isfinite(noisy.q))

@@ -32,9 +32,9 @@ set: v = -b / (lt_k L h^(k+1))), or y > 0 is the unique positive root of
     y^(k+1) + lt_0 y^k + ... + lt_(k-1) y = |b| / (L h^(k+1)) - lt_k,
 
 a polynomial with positive coefficients, so increasing: no step-size restriction, no
-chattering, for any L and h. The root is read from a precomputed table (linear
-interpolation: relative error of y below 1.2e-6 for k <= 5, a residual below 1e-5 that acts
-as a measurement error below 1e-5 |s|; see :func:`_root_table`); on the sliding set it is 0.
+chattering, for any L and h. Newton's method from above finds the root to 1e-15 (the
+polynomial is convex, so it converges monotonically); the step is one compiled kernel,
+:func:`sfsmc.sensing_kernels.differentiator_step`.
 
 Output map. On the sliding set the implicit states are backward differences, z_j =
 nabla^j f / h^j, so using z_j as the estimates would bias them by O(h) (unboundedly, as
@@ -63,12 +63,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .exceptions import BoundsError, ScenarioError
+from .sensing_kernels import differentiator_step
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -76,7 +76,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LEVANT_2003_LAMBDAS",
-    "ROOT_TABLE_POINTS",
     "AccelerationBound",
     "Differentiator",
     "acceleration_bound",
@@ -89,9 +88,6 @@ __all__ = [
 #: lambda_4 = 8, lambda_3 = 5, lambda_2 = 3, lambda_1 = 1.5, lambda_0 = 1.1), valid up to
 #: order 5. The order-k differentiator uses lambda_k, ..., lambda_0.
 LEVANT_2003_LAMBDAS = (1.1, 1.5, 3.0, 5.0, 8.0, 12.0)
-
-#: Nodes of the table the implicit step reads its root from (y = 0 and log-spaced y).
-ROOT_TABLE_POINTS = 50001
 
 
 # --- gains and matrices ------------------------------------------------------------------------
@@ -129,26 +125,6 @@ def output_map(order: int, h: float) -> np.ndarray:
         for i in range(j + 1):
             out[i, j] = math.factorial(i) / math.factorial(j) * rising[i] * h ** (j - i)
     return out
-
-
-@lru_cache(maxsize=16)
-def _root_table(gains: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes (c, y) of y -> c = y^(k+1) + lt_0 y^k + ... + lt_(k-1) y, increasing from (0, 0).
-
-    y at 0 and log-spaced in [1e-15, 1e15] (:data:`ROOT_TABLE_POINTS`); linear interpolation
-    of y in c then gives the root of c = R(y) to a relative 1.2e-6 (residual |R(y)/c - 1| below
-    7.2e-6) for k <= 5 and 0 < c <= R(1e15) (>= 1e30), as measured against Newton's method.
-    Beyond, y is held at 1e15: a partial correction, never an overshoot. The arrays stay
-    writable: ``np.interp`` copies a read-only table on every call.
-    """
-    k = len(gains) - 1
-    y = np.concatenate(
-        [[0.0], np.exp(np.linspace(math.log(1e-15), math.log(1e15), ROOT_TABLE_POINTS - 1))]
-    )
-    c = y ** (k + 1)
-    for i in range(k):
-        c += gains[i] * y ** (k - i)
-    return c, y
 
 
 def _check_order(order: object, lambdas: Sequence[float]) -> int:
@@ -191,6 +167,7 @@ class Differentiator:
     ) -> None:
         self.order = _check_order(order, lambdas)
         self.gains = nonrecursive_gains(self.order, lambdas)
+        self._gains = self.gains.copy()  # the kernel's (numba takes writable arrays)
         self.gains.setflags(write=False)
         self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
         try:
@@ -205,8 +182,7 @@ class Differentiator:
         self.lipschitz = np.array(bound)
         self.lipschitz.setflags(write=False)
         self._size = int(np.prod(self.shape, dtype=int))
-        self._lipschitz = self.lipschitz.reshape(self._size)
-        self._table = _root_table(tuple(float(g) for g in self.gains))
+        self._lipschitz = self.lipschitz.reshape(self._size).copy()
         self._h: float | None = None
         self.reset(np.zeros(self.shape))
 
@@ -245,29 +221,31 @@ class Differentiator:
 
     # -- stepping -----------------------------------------------------------------------------
     def _set_step(self, h: float) -> None:
-        if not (isinstance(h, int | float | np.floating) and math.isfinite(h) and h > 0):
+        if (
+            isinstance(h, bool)
+            or not isinstance(h, int | float)
+            or not (math.isfinite(h) and h > 0)
+        ):
             raise ScenarioError(f"differentiator step h = {h!r} must be a finite number > 0 [s]")
         h = float(h)
         k = self.order
         if self._z is not None:  # keep the estimates across a change of h
             self._estimates = self._output @ self._z
         powers = h ** np.arange(k + 1, dtype=float)
-        psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: psi_ij = h^(j-i), j >= i
+        self._psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: h^(j-i), j >= i
         self._output = output_map(k, h)
-        # one product gives the new state, its estimates and the next step's prediction of z_0
-        self._stacked = np.vstack([psi, self._output @ psi, psi[:1] @ psi])
+        self._output_psi = self._output @ self._psi
         self._scale = 1.0 / (self._lipschitz * h ** (k + 1))  # 1 / (L h^(k+1))
-        # injection rows before psi: h^(k+1-i) lt_i y^(k-i) (i < k) and h min(lt_k, beta)
-        self._row_gains = [float(self.gains[i] * h ** (k + 1 - i)) for i in range(k)]
-        self._z = np.linalg.solve(self._output, self._estimates)
-        self._predicted = psi[0] @ self._z
+        self._row_gains = self.gains[:k] * h ** (k + 1 - np.arange(k))  # lt_i h^(k+1-i)
+        self._z = np.ascontiguousarray(np.linalg.solve(self._output, self._estimates))
+        self._predicted = powers @ self._z
         self._h = h
 
     def update(self, measurement: float | np.ndarray, h: float) -> np.ndarray:
         """Advance one sample of step ``h`` [s] with the new ``measurement``; the estimates.
 
-        Returns an array of shape ``(k + 1, *shape)``: row i estimates the i-th derivative at
-        the measurement's time.
+        Returns a new array of shape ``(k + 1, *shape)``: row i estimates the i-th derivative
+        at the measurement's time.
         """
         if h != self._h or self._z is None:
             self._set_step(h)
@@ -276,27 +254,23 @@ class Differentiator:
             raise ScenarioError(
                 f"differentiator measurement has shape {f.shape}, expected {self.shape}"
             )
-        k, lt_k = self.order, self.gains[-1]
-        residual = f.reshape(self._size) - self._predicted  # b = f_m - sum_j h^j z_j
-        beta = np.abs(residual)
-        beta *= self._scale  # |b| / (L h^(k+1))
-        excess = beta - lt_k  # <= 0 on the sliding set
-        # off the sliding set y is the positive root of the increasing polynomial; on it 0
-        root = np.interp(excess, *self._table, left=0.0)
-        inject = np.empty((k + 1, self._size))
-        np.minimum(beta, lt_k, out=inject[k])
-        inject[k] *= self._h
-        power = root
-        for i in range(k - 1, -1, -1):
-            np.multiply(power, self._row_gains[i], out=inject[i])
-            if i:
-                power = power * root
-        inject *= np.copysign(self._lipschitz, residual)
-        inject += self._z  # z - injection of the implicit step, before the integrator chain
-        out = self._stacked @ inject
-        self._z, self._estimates, self._predicted = out[: k + 1], out[k + 1 : -1], out[-1]
-        self._excess = excess
-        return self._estimates.reshape(k + 1, *self.shape)
+        estimates = np.empty((self.order + 1, self._size))
+        differentiator_step(
+            f.reshape(self._size),
+            self._z,
+            self._predicted,
+            self._lipschitz,
+            self._scale,
+            self._gains,
+            self._row_gains,
+            self._h,
+            self._psi,
+            self._output_psi,
+            estimates,
+            self._excess,
+        )
+        self._estimates = estimates
+        return estimates.reshape(self.order + 1, *self.shape)
 
     def __repr__(self) -> str:
         return f"Differentiator(order={self.order}, shape={self.shape})"

@@ -59,6 +59,7 @@ from .differentiator import (
     lipschitz_constant,
 )
 from .exceptions import ScenarioError, SimulationError
+from .sensing_kernels import DIFFERENCE, FILTERED, POSITION_ONLY, measure_sample
 from .specs import FieldError, fmt, under
 
 if TYPE_CHECKING:
@@ -82,6 +83,9 @@ DEFAULT_DIFFERENTIATOR_ORDER = 2
 NOISE_BLOCK = 512
 
 _OWNER = "sensing"
+
+#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator).
+_EXACT, _DIFFERENTIATOR = -1, -2
 
 #: Settings that only one estimator uses: key -> that estimator.
 _ESTIMATOR_KEYS = {
@@ -307,6 +311,14 @@ class Sensor:
                 )
             self.lipschitz = np.broadcast_to(gain, (n,)).copy()
         self._identity, self._delay = settings.is_identity, settings.delay
+        self._std, self._resolution = settings.position_noise, settings.position_resolution
+        self._mode = {
+            "exact": _EXACT,
+            "difference": DIFFERENCE,
+            "filtered": FILTERED,
+            "differentiator": _DIFFERENTIATOR,
+        }[settings.velocity]
+        self._unused = np.empty(0)  # the kernel's state arguments when it does not read them
         self._started = False
 
     # -- state --------------------------------------------------------------------------------
@@ -327,8 +339,8 @@ class Sensor:
         self._generators = [noise_generator(settings.seed, b) for b in self.runs]
         self._block = np.empty((0, *self.shape))
         self._row = 0
-        self._previous: np.ndarray | None = None  # last measured q
-        self._filtered: np.ndarray | None = None
+        self._first = True
+        self._previous = self._filtered = self._unused  # last measured q, filter state (flat)
         self._delay_line: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=settings.delay + 1)
         self._differentiator = (
             Differentiator(settings.differentiator_order, self.lipschitz, self.shape)
@@ -342,33 +354,56 @@ class Sensor:
         """(q_meas, v_meas) for the true state at this sample, shape (n,) or (B, n).
 
         Call once per control sample, in order, before computing the torque of that sample.
+        The arrays returned are new (or, on the identity path, the inputs): the sensor keeps
+        no reference to the caller's arrays, which the loop may then update in place.
         """
         if not self._started:
             raise SimulationError("Sensor.measure called before Sensor.reset")
         if self._identity:
             return q_true, v_true
-        q = self._position(np.asarray(q_true, dtype=float))
-        v = self._velocity(q, v_true)
+        q_true = np.asarray(q_true, dtype=float)
+        if q_true.shape != self.shape:
+            raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
+        q = np.empty(self.shape)
+        noise = self._noise() if self._std > 0 else q  # not read without noise
+        first, self._first = self._first, False
+        estimating = self._mode in (DIFFERENCE, FILTERED) and not first
+        v = np.empty(self.shape) if estimating else q  # v is written only when estimating
+        measure_sample(
+            *self._flat(q_true, noise),
+            self._std,
+            self._resolution,
+            self._mode if estimating else POSITION_ONLY,
+            self._previous if estimating else self._unused,
+            self._filtered if estimating else self._unused,
+            self._alpha,
+            self.dt,
+            *self._flat(q, v),
+        )
+        if first:  # no past yet: the estimators start from here, with the initial velocity
+            self._previous = q.reshape(-1).copy()
+            self._filtered = self._v0.reshape(-1).copy()
+            if self._differentiator is not None:
+                self._differentiator.reset(q, [self._v0])
+            v = np.array(v_true, dtype=float) if self._mode == _EXACT else self._v0.copy()
+        elif self._mode == _DIFFERENTIATOR:
+            v = self._differentiator.update(q, self.dt)[1]
+        elif self._mode == _EXACT:  # a copy when delayed, so that a held value cannot change
+            v = np.array(v_true, dtype=float) if self._delay else v_true
         if self._delay == 0:
             return q, v
         line = self._delay_line
-        entry = (q if q is not q_true else q.copy(), v if v is not v_true else v.copy())
         if not line:  # before the start: the first sample's values
-            line.extend([entry] * line.maxlen)
+            line.extend([(q, v)] * line.maxlen)
         else:
-            line.append(entry)
+            line.append((q, v))
         return line[0]
 
-    def _position(self, q_true: np.ndarray) -> np.ndarray:
-        if q_true.shape != self.shape:
-            raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
-        settings, q = self.settings, q_true
-        if settings.position_noise > 0:
-            q = q + settings.position_noise * self._noise()
-        if settings.position_resolution > 0:
-            resolution = settings.position_resolution
-            q = np.rint(q / resolution) * resolution
-        return q
+    def _flat(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Two arrays of ``shape`` as flat views (the kernels' layout)."""
+        if len(self.shape) == 1:
+            return a, b
+        return a.reshape(-1), b.reshape(-1)
 
     def _noise(self) -> np.ndarray:
         """The next standard-normal sample of every run's stream, shape ``shape``."""
@@ -379,21 +414,3 @@ class Sensor:
         row = self._block[self._row]
         self._row += 1
         return row
-
-    def _velocity(self, q: np.ndarray, v_true: np.ndarray) -> np.ndarray:
-        kind = self.settings.velocity
-        if kind == "exact":
-            return v_true
-        previous, self._previous = self._previous, q
-        if previous is None:  # the first sample has no past: the initial velocity
-            if kind == "differentiator":
-                self._differentiator.reset(q, [self._v0])
-            self._filtered = self._v0
-            return self._v0.copy()
-        if kind == "differentiator":
-            return self._differentiator.update(q, self.dt)[1]
-        difference = (q - previous) / self.dt
-        if kind == "difference":
-            return difference
-        self._filtered = self._filtered + self._alpha * (difference - self._filtered)
-        return self._filtered

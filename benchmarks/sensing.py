@@ -1,0 +1,95 @@
+"""Cost of the sensing chain per control sample, against the closed-loop step it adds to.
+
+For each velocity estimator, the microseconds of one ``Sensor.measure`` call under the
+issue's realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), for one
+Panda run (n = 7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the
+same shape (SFSMC + 4 RK4 substeps on ABA, :func:`sfsmc.simulate.simulate` and
+:func:`sfsmc.batch.simulate_batch`), measured in the same process so that the ratio holds on a
+loaded machine. The issue's budget: sensing at most 10 % of a step.
+
+Run: ``python benchmarks/sensing.py`` (``--quick`` for fewer calls).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from _common import best_of, table
+
+from sfsmc.batch import simulate_batch
+from sfsmc.controllers import design
+from sfsmc.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
+from sfsmc.simulate import simulate
+from sfsmc.track import plan_for_robot
+
+RUNS = 100
+REALISTIC = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}
+EXTRA = {"filtered": {"filter_cutoff": 50.0}, "differentiator": {"differentiator_gain": 1e6}}
+
+
+def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) -> float:
+    """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset."""
+    runs = None if len(shape) == 1 else shape[0]
+    sensor = Sensor(settings, 1e-3, shape[-1], runs=runs)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1, 1, size=(calls, *shape))
+    v = rng.uniform(-1, 1, size=(calls, *shape))
+    best = math.inf
+    for _ in range(5):
+        sensor.reset(q[0], v[0])  # builds the generators: once per run, not per sample
+        start = time.perf_counter()
+        for k in range(calls):
+            sensor.measure(q[k], v[k])
+        best = min(best, time.perf_counter() - start)
+    return best / calls * 1e6
+
+
+def step_us(batch: bool, duration: float) -> float:
+    plan = plan_for_robot("panda", samples=512)
+    robot, case = plan.robot, plan.cases[0]
+    controller, _ = design(robot, case.gains, form="paper", samples=512)
+    steps = round(duration / 1e-3) + 1
+    if batch:
+        q0 = np.repeat(case.q0[None], RUNS, axis=0)
+
+        def run():
+            simulate_batch(
+                robot, controller, plan.reference, plan.disturbance, q0, duration=duration
+            )
+    else:
+
+        def run():
+            simulate(
+                robot, controller, plan.reference, plan.disturbance, case.q0, duration=duration
+            )
+
+    return best_of(run, repeat=3) / steps * 1e6
+
+
+def cost_table(quick: bool) -> str:
+    calls = NOISE_BLOCK if quick else 4 * NOISE_BLOCK  # whole noise blocks: refills amortized
+    duration = 0.2 if quick else 0.5
+    rows = []
+    for shape, batch in (((7,), False), ((RUNS, 7), True)):
+        first = step_us(batch, duration)
+        costs = [measure_us(SensingSettings(), shape, calls)]  # the true state, today's path
+        for velocity in VELOCITY_ESTIMATORS:
+            settings = SensingSettings(velocity=velocity, **REALISTIC, **EXTRA.get(velocity, {}))
+            costs.append(measure_us(settings, shape, calls))
+        step = min(first, step_us(batch, duration))  # again: the load may have changed
+        cells = [f"{c:.2f} ({100 * c / step:.1f} %)" for c in costs]
+        rows.append([f"{shape}", f"{step:.0f}", *cells])
+    headers = ["shape", "step us", "true state us", *[f"{v} us" for v in VELOCITY_ESTIMATORS]]
+    return table(headers, rows)
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    print(
+        "Sensor.measure per call, microseconds (share of a closed-loop step); realistic sensor:"
+        " 2^20 counts/turn, 5e-5 rad noise, 1 sample delay; Panda, best of 5"
+    )
+    print(cost_table(quick))
