@@ -86,6 +86,12 @@ def cost_table(quick: bool) -> str:
     return table(headers, rows)
 
 
+def numpy_add_us() -> float:
+    """One ``a + a`` on 7 floats [us]: how loaded the machine is (about 0.4 us when idle)."""
+    a = np.ones(7)
+    return best_of(lambda: [a + a for _ in range(20000)], repeat=5) / 20000 * 1e6
+
+
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     print(
@@ -93,3 +99,4 @@ if __name__ == "__main__":
         " 2^20 counts/turn, 5e-5 rad noise, 1 sample delay; Panda, best of 5"
     )
     print(cost_table(quick))
+    print(f"(load gauge: a numpy add of 7 floats took {numpy_add_us():.2f} us)")

@@ -195,6 +195,20 @@ def test_a_joint_without_urdf_velocity_limit_needs_one_in_the_spec(ur5):
     assert np.all(reference.max_velocity == 1.0)
 
 
+def test_a_plan_ruckig_cannot_compute_is_refused_with_one_line():
+    # 1 rad at 1e-9 rad/s: a duration far beyond ruckig's range
+    with pytest.raises(ScenarioError, match="ruckig could not plan segment 0") as info:
+        OnlineReference(
+            waypoints=[[1.0, 1.0]],
+            q0=[0.0, 0.0],
+            v0=[0.0, 0.0],
+            max_velocity=1e-9,
+            max_acceleration=1.0,
+            max_jerk=1.0,
+        )
+    assert "\n" not in str(info.value)
+
+
 def test_direct_construction_checks_its_limits():
     with pytest.raises(ScenarioError, match=r"OnlineReference.max_jerk\[1\] = 0 must be finite"):
         OnlineReference(

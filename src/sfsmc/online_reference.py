@@ -132,11 +132,17 @@ class OnlineReference(Reference):
             trajectory = ruckig.Trajectory(n)
             try:
                 result = generator.calculate(segment, trajectory)
-            except RuntimeError as error:  # RuckigError: invalid input
+            except (ruckig.RuckigError, RuntimeError, ValueError) as error:
+                # invalid input, or a result code the binding's enum lacks (-101: a duration
+                # beyond ruckig's range)
                 reason = " ".join(str(error).replace("[ruckig]", "").split())
-                raise ScenarioError(f"OnlineReference: ruckig refused the plan: {reason}") from None
+                raise ScenarioError(
+                    f"OnlineReference: ruckig could not plan segment {len(segments)}: {reason}"
+                ) from None
             if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-                raise ScenarioError(f"OnlineReference: ruckig could not plan a segment ({result})")
+                raise ScenarioError(
+                    f"OnlineReference: ruckig could not plan segment {len(segments)} ({result})"
+                )
             self._check_limits(trajectory, len(segments))
             elapsed += trajectory.duration
             segments.append(trajectory)

@@ -24,6 +24,9 @@ initial velocity given to reset (what the controller knows at the start) and sta
 first measured position. A delay of d samples hands out the values measured d samples earlier;
 before the start, the first sample's values.
 
+The per-sample work is one compiled kernel (:mod:`sfsmc.sensing_kernels`), plus one for the
+differentiator.
+
 Noise streams: run b of a batch draws from ``numpy.random.Generator(PCG64(SeedSequence(seed,
 spawn_key=(b,))))``, the b-th child of ``SeedSequence(seed).spawn``, so a batch and the same
 runs simulated one by one see the same noise (:func:`noise_generator`).
@@ -240,6 +243,11 @@ def _gain(value: Any) -> str | float | tuple[float, ...]:
         raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(value)} {rule}") from None
 
 
+def _count(name: str, value: Any, low: int, note: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ScenarioError(f"sensing: {name} = {value!r} must be an integer >= {low} {note}")
+
+
 def noise_generator(seed: int, run: int) -> np.random.Generator:
     """The noise stream of run ``run``: the run-th child of ``SeedSequence(seed)``."""
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(run,))))
@@ -272,18 +280,12 @@ class Sensor:
     ) -> None:
         if not isinstance(settings, SensingSettings):
             raise ScenarioError(f"settings = {settings!r} must be a SensingSettings")
-        if (
-            isinstance(dt, bool)
-            or not isinstance(dt, int | float)
-            or not (math.isfinite(dt) and dt > 0)
-        ):
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < dt < math.inf:
             raise ScenarioError(f"sensing: dt = {dt!r} must be a finite number > 0 [s]")
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ScenarioError(f"sensing: n = {n!r} must be an integer >= 1 (joints)")
-        if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
-            raise ScenarioError(f"sensing: runs = {runs!r} must be None or an integer >= 1")
-        if isinstance(first_run, bool) or not isinstance(first_run, int) or first_run < 0:
-            raise ScenarioError(f"sensing: first_run = {first_run!r} must be an integer >= 0")
+        _count("n", n, 1, "(joints)")
+        if runs is not None:
+            _count("runs", runs, 1, "or None (one run)")
+        _count("first_run", first_run, 0, "(a noise stream index)")
         self.settings, self.dt, self.n = settings, float(dt), n
         self.shape = (n,) if runs is None else (runs, n)
         self.runs = tuple(range(first_run, first_run + (1 if runs is None else runs)))
