@@ -167,7 +167,6 @@ class Differentiator:
     ) -> None:
         self.order = _check_order(order, lambdas)
         self.gains = nonrecursive_gains(self.order, lambdas)
-        self._gains = self.gains.copy()  # the kernel's (numba takes writable arrays)
         self.gains.setflags(write=False)
         self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
         try:
@@ -183,6 +182,7 @@ class Differentiator:
         self.lipschitz.setflags(write=False)
         self._size = int(np.prod(self.shape, dtype=int))
         self._lipschitz = self.lipschitz.reshape(self._size).copy()
+        self._fresh = True
         self._h: float | None = None
         self.reset(np.zeros(self.shape))
 
@@ -206,8 +206,7 @@ class Differentiator:
         for i, item in enumerate((value, *derivatives)):
             estimates[i] = np.broadcast_to(np.asarray(item, dtype=float), self.shape).reshape(-1)
         self._estimates = estimates
-        self._z: np.ndarray | None = None  # implicit state, set from the estimates at update
-        self._excess = np.ones(self._size)  # |b| / (L h^(k+1)) - lt_k of the last step
+        self._fresh = True  # the implicit state is set from the estimates at the next update
 
     @property
     def estimates(self) -> np.ndarray:
@@ -217,29 +216,30 @@ class Differentiator:
     @property
     def sliding(self) -> np.ndarray:
         """Elements whose last step ended on the sliding set (z_0 = f up to rounding)."""
-        return (self._excess <= 0.0).reshape(self.shape)
+        if self._fresh:
+            return np.zeros(self.shape, dtype=bool)
+        return (self._state[self.order + 2] <= 0.0).reshape(self.shape)
 
     # -- stepping -----------------------------------------------------------------------------
     def _set_step(self, h: float) -> None:
-        if (
-            isinstance(h, bool)
-            or not isinstance(h, int | float)
-            or not (math.isfinite(h) and h > 0)
-        ):
+        if isinstance(h, bool) or not isinstance(h, int | float) or not 0 < h < math.inf:
             raise ScenarioError(f"differentiator step h = {h!r} must be a finite number > 0 [s]")
         h = float(h)
         k = self.order
-        if self._z is not None:  # keep the estimates across a change of h
-            self._estimates = self._output @ self._z
+        if not self._fresh:  # keep the estimates across a change of h
+            self._estimates = self._output @ self._state[: k + 1]
         powers = h ** np.arange(k + 1, dtype=float)
-        self._psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: h^(j-i), j >= i
+        psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: h^(j-i), j >= i
         self._output = output_map(k, h)
-        self._output_psi = self._output @ self._psi
-        self._scale = 1.0 / (self._lipschitz * h ** (k + 1))  # 1 / (L h^(k+1))
-        self._row_gains = self.gains[:k] * h ** (k + 1 - np.arange(k))  # lt_i h^(k+1-i)
-        self._z = np.ascontiguousarray(np.linalg.solve(self._output, self._estimates))
-        self._predicted = powers @ self._z
+        self._matrices = np.stack([psi, self._output @ psi])
+        scale = 1.0 / (self._lipschitz * h ** (k + 1))  # 1 / (L h^(k+1))
+        self._per_element = np.stack([self._lipschitz, scale])
+        row_gains = self.gains[:k] * h ** (k + 1 - np.arange(k))  # lt_i h^(k+1-i)
+        self._coefficients = np.concatenate([self.gains, row_gains])
+        z = np.linalg.solve(self._output, self._estimates)
+        self._state = np.concatenate([z, (powers @ z)[None], np.ones((1, self._size))])
         self._h = h
+        self._fresh = False
 
     def update(self, measurement: float | np.ndarray, h: float) -> np.ndarray:
         """Advance one sample of step ``h`` [s] with the new ``measurement``; the estimates.
@@ -247,29 +247,28 @@ class Differentiator:
         Returns a new array of shape ``(k + 1, *shape)``: row i estimates the i-th derivative
         at the measurement's time.
         """
-        if h != self._h or self._z is None:
+        if h != self._h or self._fresh:
             self._set_step(h)
-        f = np.asarray(measurement, dtype=float)
-        if f.shape != self.shape:
-            raise ScenarioError(
-                f"differentiator measurement has shape {f.shape}, expected {self.shape}"
-            )
+        f = measurement if type(measurement) is np.ndarray else np.asarray(measurement, float)
+        if f.shape != self.shape or f.dtype != np.float64:
+            f = np.asarray(f, dtype=float)
+            if f.shape != self.shape:
+                raise ScenarioError(
+                    f"differentiator measurement has shape {f.shape}, expected {self.shape}"
+                )
         estimates = np.empty((self.order + 1, self._size))
         differentiator_step(
-            f.reshape(self._size),
-            self._z,
-            self._predicted,
-            self._lipschitz,
-            self._scale,
-            self._gains,
-            self._row_gains,
+            f.reshape(self._size) if len(self.shape) != 1 else f,
+            self._state,
+            self._per_element,
+            self._coefficients,
             self._h,
-            self._psi,
-            self._output_psi,
+            self._matrices,
             estimates,
-            self._excess,
         )
         self._estimates = estimates
+        if len(self.shape) == 1:
+            return estimates
         return estimates.reshape(self.order + 1, *self.shape)
 
     def __repr__(self) -> str:

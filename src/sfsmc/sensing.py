@@ -320,7 +320,10 @@ class Sensor:
             "filtered": FILTERED,
             "differentiator": _DIFFERENTIATOR,
         }[settings.velocity]
-        self._unused = np.empty(0)  # the kernel's state arguments when it does not read them
+        self._estimating = self._mode in (DIFFERENCE, FILTERED)
+        self._batch = runs is not None
+        dt, alpha = self.dt, self._alpha
+        self._kernel_settings = np.array([self._std, self._resolution, alpha, dt])
         self._started = False
 
     # -- state --------------------------------------------------------------------------------
@@ -339,10 +342,9 @@ class Sensor:
         settings = self.settings
         self._v0 = v0.copy()
         self._generators = [noise_generator(settings.seed, b) for b in self.runs]
-        self._block = np.empty((0, *self.shape))
-        self._row = 0
+        self._row = NOISE_BLOCK  # draw at the first sample
         self._first = True
-        self._previous = self._filtered = self._unused  # last measured q, filter state (flat)
+        self._state = np.zeros((2, int(np.prod(self.shape))))  # last q_meas, filter output
         self._delay_line: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=settings.delay + 1)
         self._differentiator = (
             Differentiator(settings.differentiator_order, self.lipschitz, self.shape)
@@ -363,28 +365,44 @@ class Sensor:
             raise SimulationError("Sensor.measure called before Sensor.reset")
         if self._identity:
             return q_true, v_true
-        q_true = np.asarray(q_true, dtype=float)
+        if type(q_true) is not np.ndarray or q_true.dtype != np.float64:
+            q_true = np.asarray(q_true, dtype=float)
         if q_true.shape != self.shape:
             raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
         q = np.empty(self.shape)
-        noise = self._noise() if self._std > 0 else q  # not read without noise
+        if self._std > 0:  # the next row of every run's noise stream
+            if self._row == NOISE_BLOCK:
+                self._draw_noise()
+            noise = self._block[self._row]
+            self._row += 1
+        else:
+            noise = q  # not read
         first, self._first = self._first, False
-        estimating = self._mode in (DIFFERENCE, FILTERED) and not first
+        estimating = self._estimating and not first
         v = np.empty(self.shape) if estimating else q  # v is written only when estimating
-        measure_sample(
-            *self._flat(q_true, noise),
-            self._std,
-            self._resolution,
-            self._mode if estimating else POSITION_ONLY,
-            self._previous if estimating else self._unused,
-            self._filtered if estimating else self._unused,
-            self._alpha,
-            self.dt,
-            *self._flat(q, v),
-        )
+        if self._batch:
+            measure_sample(
+                q_true.reshape(-1),
+                noise.reshape(-1),
+                self._kernel_settings,
+                self._mode if estimating else POSITION_ONLY,
+                self._state,
+                q.reshape(-1),
+                v.reshape(-1),
+            )
+        else:
+            measure_sample(
+                q_true,
+                noise,
+                self._kernel_settings,
+                self._mode if estimating else POSITION_ONLY,
+                self._state,
+                q,
+                v,
+            )
         if first:  # no past yet: the estimators start from here, with the initial velocity
-            self._previous = q.reshape(-1).copy()
-            self._filtered = self._v0.reshape(-1).copy()
+            self._state[0] = q.reshape(-1)
+            self._state[1] = self._v0.reshape(-1)
             if self._differentiator is not None:
                 self._differentiator.reset(q, [self._v0])
             v = np.array(v_true, dtype=float) if self._mode == _EXACT else self._v0.copy()
@@ -401,18 +419,8 @@ class Sensor:
             line.append((q, v))
         return line[0]
 
-    def _flat(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Two arrays of ``shape`` as flat views (the kernels' layout)."""
-        if len(self.shape) == 1:
-            return a, b
-        return a.reshape(-1), b.reshape(-1)
-
-    def _noise(self) -> np.ndarray:
-        """The next standard-normal sample of every run's stream, shape ``shape``."""
-        if self._row == len(self._block):
-            draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
-            self._block = draws[0] if len(self.shape) == 1 else np.stack(draws, axis=1)
-            self._row = 0
-        row = self._block[self._row]
-        self._row += 1
-        return row
+    def _draw_noise(self) -> None:
+        """The next NOISE_BLOCK standard-normal samples of every run's stream."""
+        draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
+        self._block = draws[0] if len(self.shape) == 1 else np.stack(draws, axis=1)
+        self._row = 0

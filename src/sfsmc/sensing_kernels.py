@@ -23,23 +23,21 @@ POSITION_ONLY, DIFFERENCE, FILTERED = 0, 1, 2
 def measure_sample(
     q_true: np.ndarray,
     noise: np.ndarray,
-    std: float,
-    resolution: float,
+    settings: np.ndarray,
     mode: int,
-    previous: np.ndarray,
-    filtered: np.ndarray,
-    alpha: float,
-    dt: float,
+    state: np.ndarray,
     q_out: np.ndarray,
     v_out: np.ndarray,
 ) -> None:
     """q_out = rint((q + std w) / r) r; then, by ``mode``, the velocity estimate in v_out.
 
-    ``POSITION_ONLY``: v_out untouched. ``DIFFERENCE``: v_out = (q_out - previous) / dt.
-    ``FILTERED``: that difference d through filtered += alpha (d - filtered), v_out = filtered.
-    Both update ``previous`` to q_out (and ``filtered``) in place. std = 0 or r = 0 skip the
-    noise or the rounding (``noise`` is then not read).
+    settings = (std, r, alpha, dt); state (2, N) = (previous q_meas, filter output), updated
+    in place. ``POSITION_ONLY``: v_out and state untouched. ``DIFFERENCE``: v_out = (q_out -
+    previous) / dt. ``FILTERED``: that difference d through filtered += alpha (d - filtered),
+    v_out = filtered. std = 0 or r = 0 skip the noise (``noise`` is then not read) or the
+    rounding.
     """
+    std, resolution, alpha, dt = settings[0], settings[1], settings[2], settings[3]
     for i in range(q_true.shape[0]):
         x = q_true[i]
         if std > 0.0:
@@ -48,11 +46,11 @@ def measure_sample(
             x = np.rint(x / resolution) * resolution
         q_out[i] = x
         if mode != POSITION_ONLY:
-            difference = (x - previous[i]) / dt
-            previous[i] = x
+            difference = (x - state[0, i]) / dt
+            state[0, i] = x
             if mode == FILTERED:
-                filtered[i] = filtered[i] + alpha * (difference - filtered[i])
-                v_out[i] = filtered[i]
+                state[1, i] = state[1, i] + alpha * (difference - state[1, i])
+                v_out[i] = state[1, i]
             else:
                 v_out[i] = difference
 
@@ -81,49 +79,47 @@ def _root(c: float, gains: np.ndarray, k: int) -> float:
 @njit(cache=True)
 def differentiator_step(
     f: np.ndarray,
-    z: np.ndarray,
-    predicted: np.ndarray,
-    lipschitz: np.ndarray,
-    scale: np.ndarray,
-    gains: np.ndarray,
-    row_gains: np.ndarray,
+    state: np.ndarray,
+    per_element: np.ndarray,
+    coefficients: np.ndarray,
     h: float,
-    psi: np.ndarray,
-    output: np.ndarray,
+    matrices: np.ndarray,
     estimates: np.ndarray,
-    excess: np.ndarray,
 ) -> None:
     """One implicit Euler step of every element (module docstring of sfsmc.differentiator).
 
-    f: measurements (N,); z: implicit states (k+1, N), updated in place; predicted: sum_j h^j
-    z_j (N,), updated to the next step's; lipschitz: L (N,); scale: 1 / (L h^(k+1)) (N,);
-    gains: lt_0..lt_k; row_gains: lt_i h^(k+1-i), i < k; psi: (I - h N)^-1; output: W psi
-    (estimates of the new state from u = z - injection); estimates (k+1, N) and excess (N,):
-    written (excess = |b| / (L h^(k+1)) - lt_k, <= 0 on the sliding set).
+    Arguments packed so that the call stays cheap (numba's dispatch cost grows with them):
+    f: measurements (N,); state (k+3, N), updated in place: the implicit states z_0..z_k, then
+    the prediction sum_j h^j z_j of the next step, then excess = |b| / (L h^(k+1)) - lt_k of
+    this one (<= 0 on the sliding set); per_element (2, N): L and 1 / (L h^(k+1));
+    coefficients (2k+1,): lt_0..lt_k, then lt_i h^(k+1-i) for i < k; matrices (2, k+1, k+1):
+    psi = (I - h N)^-1 and W psi (the estimates of the new state from u = z - injection);
+    estimates (k+1, N): written.
     """
-    k = gains.shape[0] - 1
+    k = (coefficients.shape[0] - 1) // 2
+    gains = coefficients[: k + 1]
     lt_k = gains[k]
     u = np.empty(k + 1)
     for e in range(f.shape[0]):
-        b = f[e] - predicted[e]
-        beta = abs(b) * scale[e]
+        b = f[e] - state[k + 1, e]
+        beta = abs(b) * per_element[1, e]
         c = beta - lt_k
         y = _root(c, gains, k) if c > 0.0 else 0.0
-        sign_l = math.copysign(lipschitz[e], b)
+        sign_l = math.copysign(per_element[0, e], b)
         power = 1.0
         for i in range(k - 1, -1, -1):  # u = z + sign(b) L h^(k+1-i) lt_i y^(k-i)
             power *= y
-            u[i] = z[i, e] + sign_l * (row_gains[i] * power)
-        u[k] = z[k, e] + sign_l * (h * min(beta, lt_k))
+            u[i] = state[i, e] + sign_l * (coefficients[k + 1 + i] * power)
+        u[k] = state[k, e] + sign_l * (h * min(beta, lt_k))
         total, h_r = 0.0, 1.0
         for r in range(k + 1):  # z+ = psi u, estimates = W psi u, next prediction sum h^r z_r+
             s, w = 0.0, 0.0
             for j in range(r, k + 1):
-                s += psi[r, j] * u[j]
-                w += output[r, j] * u[j]
-            z[r, e] = s
+                s += matrices[0, r, j] * u[j]
+                w += matrices[1, r, j] * u[j]
+            state[r, e] = s
             estimates[r, e] = w
             total += h_r * s
             h_r *= h
-        predicted[e] = total
-        excess[e] = c
+        state[k + 1, e] = total
+        state[k + 2, e] = c
