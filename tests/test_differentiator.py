@@ -263,7 +263,7 @@ def test_reset_derivatives_survive_a_change_of_step():
         (lambda: Differentiator(0, 1.0), "order = 0 must be an integer from 1 to 5"),
         (lambda: Differentiator(6, 1.0), "order = 6 must be an integer from 1 to 5"),
         (lambda: Differentiator(2.0, 1.0), "order = 2.0 must be an integer"),
-        (lambda: Differentiator(2, -1.0), "lipschitz = -1.0 must be finite and > 0"),
+        (lambda: Differentiator(2, -1.0), "lipschitz = -1 must be finite and > 0"),
         (lambda: Differentiator(2, math.nan), "must be finite and > 0"),
         (lambda: Differentiator(2, [1.0, 2.0], (3,)), "broadcasts to shape \\(3,\\)"),
         (lambda: Differentiator(2, 1.0, (3,)).update(np.zeros(2), 1e-3), "shape \\(2,\\)"),

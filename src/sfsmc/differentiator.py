@@ -69,6 +69,7 @@ import numpy as np
 
 from .exceptions import BoundsError, ScenarioError
 from .sensing_kernels import differentiator_step
+from .specs import fmt
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -173,11 +174,13 @@ class Differentiator:
             bound = np.broadcast_to(np.asarray(lipschitz, dtype=float), self.shape)
         except (TypeError, ValueError):
             raise ScenarioError(
-                f"differentiator lipschitz = {lipschitz!r} must be a number or an array that "
+                f"differentiator lipschitz = {fmt(lipschitz)} must be a number or an array that "
                 f"broadcasts to shape {self.shape}"
             ) from None
         if not np.all(np.isfinite(bound) & (bound > 0)):
-            raise ScenarioError(f"differentiator lipschitz = {lipschitz!r} must be finite and > 0")
+            raise ScenarioError(
+                f"differentiator lipschitz = {fmt(lipschitz)} must be finite and > 0"
+            )
         self.lipschitz = np.array(bound)
         self.lipschitz.setflags(write=False)
         self._size = int(np.prod(self.shape, dtype=int))
