@@ -3,7 +3,7 @@
 For each velocity estimator, the microseconds of one ``Sensor.measure`` call under the
 issue's realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), for one
 Panda run (n = 7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the
-same shape (SFSMC + 4 RK4 substeps on ABA, :func:`sfsmc.simulate.simulate` and
+same shape (SFSMC + 4 RK4 substeps on ABA, :func:`sfsmc.loop.simulate` and
 :func:`sfsmc.batch.simulate_batch`), measured in the same process so that the ratio holds on a
 loaded machine. The issue's budget: sensing at most 10 % of a step.
 
@@ -20,10 +20,10 @@ import numpy as np
 from _common import best_of, table
 
 from sfsmc.batch import simulate_batch
-from sfsmc.controllers import design
+from sfsmc.design import design
+from sfsmc.loop import simulate
+from sfsmc.plan import build_plan
 from sfsmc.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
-from sfsmc.simulate import simulate
-from sfsmc.track import plan_for_robot
 
 RUNS = 100
 REALISTIC = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}
@@ -48,9 +48,9 @@ def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) ->
 
 
 def step_us(batch: bool, duration: float) -> float:
-    plan = plan_for_robot("panda", samples=512)
+    plan = build_plan("panda", samples=512)
     robot, case = plan.robot, plan.cases[0]
-    controller, _ = design(robot, case.gains, form="paper", samples=512)
+    controller = design(robot, case.gains, form="paper", samples=512).controller()
     steps = round(duration / 1e-3) + 1
     if batch:
         q0 = np.repeat(case.q0[None], RUNS, axis=0)

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sfsmc.controllers import design
+from sfsmc.design import design
 from sfsmc.disturbances import NoDisturbance
 from sfsmc.exceptions import ScenarioError
 from sfsmc.gains import SFSMCGains
+from sfsmc.loop import simulate
 from sfsmc.online_reference import OnlineReference, online_reference
-from sfsmc.simulate import simulate
 
 from .conftest import cached_robot
 
@@ -124,7 +124,7 @@ def test_the_loop_uses_it_like_any_reference():
     reference = online_reference(spec, q0, v0, arm)
     q, v, a = reference.evaluate(0.5)  # a scalar time: arrays of shape (n,)
     assert q.shape == v.shape == a.shape == (2,)
-    controller, _ = design(arm, SFSMCGains(), form="paper", samples=256)
+    controller = design(arm, SFSMCGains(), form="paper", samples=256).controller()
     result = simulate(arm, controller, reference, NoDisturbance(2), q0, v0, duration=3.0)
     np.testing.assert_array_equal(result.e[0], 0.0)  # the reference starts where the robot is
     assert np.abs(result.e[-1]).max() < 1e-2

@@ -12,12 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from sfsmc.controllers import Controller, design
+from sfsmc.controllers import Controller
+from sfsmc.design import design
 from sfsmc.disturbances import PaperEq72
 from sfsmc.exceptions import ScenarioError, SimulationError
 from sfsmc.gains import SFSMCGains
+from sfsmc.loop import simulate
 from sfsmc.sensing import VELOCITY_ESTIMATORS, SensingSettings, Sensor, noise_generator
-from sfsmc.simulate import simulate
 from sfsmc.trajectories import PaperExponential, Sinusoid
 
 DT = 1e-3
@@ -372,7 +373,7 @@ class Sensed(Controller):
 
 
 def test_in_the_loop_exact_sensing_reproduces_todays_run_bit_for_bit(paper_arm):
-    controller, _ = design(paper_arm, SFSMCGains(), form="paper", samples=256)
+    controller = design(paper_arm, SFSMCGains(), form="paper", samples=256).controller()
     args = (PaperExponential(), PaperEq72(), [1.0, 1.5])
     today = simulate(paper_arm, controller, *args, duration=1.5)
     sensed = simulate(
