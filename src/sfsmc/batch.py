@@ -239,7 +239,7 @@ def simulate_batch(
         for b, reason in zip(rows, why, strict=True):
             if not failed[b]:
                 failed[b], failed_at[b], reasons[b] = True, time, reason
-        q[rows], v[rows] = grid.q_d[min(k + 1, steps)], grid.v_d[min(k + 1, steps)]
+        q[rows], v[rows] = grid.references[min(k + 1, steps), :2]
 
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(steps + 1):
@@ -253,7 +253,7 @@ def simulate_batch(
                 fail(rows, time, why * len(rows), k)
                 command[rows] = 0.0
             tau = np.clip(command, -limit, limit)
-            e = q - grid.q_d[k]
+            e = q - grid.references[k, 0]
             abs_e = np.abs(e)
             live = ~failed
             last_out_delta[live & np.any(abs_e > delta, axis=1)] = k
@@ -270,12 +270,17 @@ def simulate_batch(
                 final_e = abs_e
                 break
             integrator.advance(k, q, v, tau)
-            bad = diverged(q, v, grid.q_d[k + 1], error_limit, unstable)
+            bad = diverged(q, v, grid.references[k + 1, 0], error_limit, unstable)
             if bad.any():
                 rows = np.flatnonzero(bad)
                 why = [
                     divergence_reason(
-                        robot.joint_names, time + dt, q[b], v[b], grid.q_d[k + 1], error_limit
+                        robot.joint_names,
+                        time + dt,
+                        q[b],
+                        v[b],
+                        grid.references[k + 1, 0],
+                        error_limit,
                     )
                     for b in rows
                 ]

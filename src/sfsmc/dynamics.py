@@ -55,7 +55,7 @@ class Dynamics:
             return pin.aba(self.model, self.data, config, v, tau)
         if self.backend == "parallel":
             out = pin.abaInParallel(self.threads, self.pool, config.T, v.T, tau.T)
-            return out.reshape(self.model.nv, len(v)).T  # a (B,) vector when nv = 1
+            return np.ascontiguousarray(out.reshape(self.model.nv, len(v)).T)  # (B,) if nv = 1
         return np.array(
             [pin.aba(self.model, self.data, *row) for row in zip(config, v, tau, strict=True)]
         )
@@ -66,18 +66,18 @@ class Dynamics:
             return pin.rnea(self.model, self.data, config, v, a)
         if self.backend == "parallel":
             out = pin.rneaInParallel(self.threads, self.pool, config.T, v.T, a.T)
-            return out.reshape(self.model.nv, len(v)).T
+            return np.ascontiguousarray(out.reshape(self.model.nv, len(v)).T)
         return np.array(
             [pin.rnea(self.model, self.data, *row) for row in zip(config, v, a, strict=True)]
         )
 
-    def coriolis_times(self, config: np.ndarray, v: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """C(q, v) s with Pinocchio's Coriolis matrix (M_dot - 2C skew) [N m]."""
+    def coriolis(self, config: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Pinocchio's Coriolis matrix C(q, v) (M_dot - 2C skew): (n, n), or (B, n, n)."""
         if v.ndim == 1:
-            return pin.computeCoriolisMatrix(self.model, self.data, config, v) @ s
-        out = np.empty_like(s)
-        for b in range(len(s)):
-            out[b] = pin.computeCoriolisMatrix(self.model, self.data, config[b], v[b]) @ s[b]
+            return pin.computeCoriolisMatrix(self.model, self.data, config, v)
+        out = np.empty((len(v), self.model.nv, self.model.nv))
+        for b in range(len(v)):
+            out[b] = pin.computeCoriolisMatrix(self.model, self.data, config[b], v[b])
         return out
 
     @property

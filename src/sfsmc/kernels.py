@@ -36,32 +36,37 @@ def _sig(x: float, r: float) -> float:
     return 0.0
 
 
+#: Indices of the scalars of :func:`sfsmc_torque`'s ``params``.
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM = range(8)
+#: Forms of :func:`sfsmc_torque`: eta of eq 39 (paper) or of the Slotine-Li form (shaped).
+PAPER, SHAPED = 0, 1
+
+
 @njit(cache=True)
 def surface(
     q: np.ndarray,
     v: np.ndarray,
-    q_d: np.ndarray,
-    v_d: np.ndarray,
-    c1: np.ndarray,
-    c2: np.ndarray,
-    switching: np.ndarray,
-    beta: float,
-    beta_factor: float,
-    S: np.ndarray,
-    rate: np.ndarray,
+    reference: np.ndarray,
+    gains: np.ndarray,
+    constants: np.ndarray,
+    out: np.ndarray,
 ) -> None:
-    """S of eq 36 and (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot of eq 37, element-wise.
+    """S of eq 36, the e-part of S_dot and a_r = a_d minus it (eq 37), element-wise.
 
-    e = q - q_d and e_dot = v - v_d (eq 9), with q_d, v_d of length n for every row;
-    ``switching`` = (K_a, K_b, delta, alpha, r) of eqs 30-31 (:class:`SwitchingConstants`).
+    q, v: one state (n,) or states (B, n); reference: (q_d, v_d, a_d) rows (3, n); gains:
+    (C1, C2) diagonals (2, n); constants: (K_a, K_b, delta, alpha, r, beta, beta_factor) of
+    eqs 30-31, 36 and readings item 3; out (3, B n): S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot
+    and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
     """
-    n = c1.shape[0]
-    K_a, K_b, delta, alpha, r = switching[0], switching[1], switching[2], switching[3], switching[4]
+    qf, vf = q.reshape(-1), v.reshape(-1)
+    n = gains.shape[1]
+    K_a, K_b, delta, alpha, r = constants[0], constants[1], constants[2], constants[3], constants[4]
+    beta, beta_factor = constants[5], constants[6]
     log_delta = math.log(delta)
-    for i in range(q.shape[0]):
+    for i in range(qf.shape[0]):
         j = i % n
-        x = q[i] - q_d[j]
-        x_dot = v[i] - v_d[j]
+        x = qf[i] - reference[0, j]
+        x_dot = vf[i] - reference[1, j]
         a = abs(x)
         if a < delta:  # eq 30, inner branch, and its derivative h of eq 32
             power = a ** (r - 1.0)
@@ -73,88 +78,110 @@ def surface(
             f = power * x
             h = alpha * power
         d_beta = a ** (beta - 1.0)
-        S[i] = x_dot + c1[j] * f + c2[j] * d_beta * x
-        rate[i] = (c1[j] * h + beta_factor * c2[j] * d_beta) * x_dot
+        c1, c2 = gains[0, j], gains[1, j]
+        rate = (c1 * h + beta_factor * c2 * d_beta) * x_dot
+        out[0, i] = x_dot + c1 * f + c2 * d_beta * x
+        out[1, i] = rate
+        out[2, i] = reference[2, j] - rate
 
 
 @njit(cache=True)
 def sfsmc_torque(
-    S: np.ndarray,
-    eta: np.ndarray,
+    surface_out: np.ndarray,
+    a_d: np.ndarray,
+    pinocchio_out: np.ndarray,
+    coriolis: np.ndarray,
     v: np.ndarray,
-    k1: np.ndarray,
-    k2: np.ndarray,
-    rho_w: np.ndarray,
-    nu1: float,
-    nu2: float,
-    a0: float,
-    a1: float,
-    sigma: float,
-    switching: int,
+    joint: np.ndarray,
+    params: np.ndarray,
     tau: np.ndarray,
 ) -> None:
     """tau = -eta + tau0 + tau1 of eq 40, one row (state) at a time.
 
-    tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41); w = (a0 + a1 ||v||^2 + sigma ||tau0 -
-    eta||) / (1 - sigma) (eq 44); tau1 = -b(S) w (eqs 42-43, ``switching = UNIT``) or
-    -tanh(rho_w S / 2) w (eqs 66-67, ``TANH``).
+    surface_out: :func:`surface`'s (S, rate, a_r); pinocchio_out: C0 v + g0 by RNEA (paper
+    form) or rnea(q, v, a_r) of the nominal model (shaped); coriolis: C_hat(q, v), (n, n) or
+    (B, n, n) (shaped; ignored by the paper form); joint: (K1, K2, rho_w) (3, n); params: see
+    ``NU1 ...``. eta = M0 (rate - a_d) - (C0 v + g0) (eq 39, paper) or C_hat S - rnea(a_r)
+    (readings item 14); tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41); w = (a0 + a1 ||v||^2 +
+    sigma ||tau0 - eta||) / (1 - sigma) (eq 44); tau1 = -b(S) w (eqs 42-43) or
+    -tanh(rho_w S / 2) w (eqs 66-67, readings item 7).
     """
-    n = k1.shape[0]
+    S, rate = surface_out[0], surface_out[1]
+    p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
+    n = joint.shape[1]
+    nu1, nu2, sigma, m0 = params[NU1], params[NU2], params[SIGMA], params[M0]
+    shaped = params[FORM] == SHAPED
+    C = coriolis.reshape(-1)
     for row in range(S.shape[0] // n):
         base = row * n
         speed2, gap2, scale = 0.0, 0.0, 0.0
         for j in range(n):
             i = base + j
             s = S[i]
-            tau0 = -k1[j] * _sig(s, nu1) - k2[j] * _sig(s, nu2)
-            tau[i] = tau0 - eta[i]  # -eta + tau0, tau1 added below
-            speed2 += v[i] * v[i]
-            gap2 += (tau0 - eta[i]) ** 2
+            if shaped:
+                cs = 0.0
+                for k in range(n):
+                    cs += C[row * n * n + j * n + k] * S[base + k]
+                eta = cs - p[i]
+            else:
+                eta = m0 * (rate[i] - a_d[j]) - p[i]
+            tau0 = -joint[0, j] * _sig(s, nu1) - joint[1, j] * _sig(s, nu2)
+            out[i] = tau0 - eta  # -eta + tau0, tau1 added below
+            speed2 += vf[i] * vf[i]
+            gap2 += (tau0 - eta) ** 2
             scale = max(scale, abs(s))
-        w = (a0 + a1 * speed2 + sigma * math.sqrt(gap2)) / (1.0 - sigma)
-        if switching == TANH:
+        w = (params[A0] + params[A1] * speed2 + sigma * math.sqrt(gap2)) / (1.0 - sigma)
+        if params[SWITCHING] == TANH:
             for j in range(n):
-                tau[base + j] -= math.tanh(0.5 * rho_w[j] * S[base + j]) * w
+                out[base + j] -= math.tanh(0.5 * joint[2, j] * S[base + j]) * w
         elif scale > 0.0 and math.isfinite(scale):  # b(S) = S / ||S||, scaled against overflow
             norm2 = 0.0
             for j in range(n):
                 norm2 += (S[base + j] / scale) ** 2
             norm = math.sqrt(norm2)
             for j in range(n):
-                tau[base + j] -= (S[base + j] / scale) / norm * w
+                out[base + j] -= (S[base + j] / scale) / norm * w
         elif not math.isfinite(scale):
             for j in range(n):
-                tau[base + j] = math.nan
+                out[base + j] = math.nan
 
 
 @njit(cache=True)
-def rk4_stage(
-    q: np.ndarray, v: np.ndarray, kq: np.ndarray, kv: np.ndarray, c: float, q_out, v_out
-) -> None:
-    """The state of an RK4 stage: q + c kq, v + c kv."""
-    for i in range(q.shape[0]):
-        q_out[i] = q[i] + c * kq[i]
-        v_out[i] = v[i] + c * kv[i]
+def rk4_stage(state: np.ndarray, a: np.ndarray, c: float, stage: int) -> None:
+    """The state of RK4 stage ``stage`` (2, 3 or 4) from the step's start and the last stage.
+
+    ``state`` rows are q, v (the start), then q, v of stages 2, 3 and 4, flat over the runs;
+    ``a`` the last stage's acceleration: q_s = q + c v_(s-1), v_s = v + c a (v_1 = v).
+    """
+    src = 1 if stage == 2 else 2 * stage - 3  # the velocity of the previous stage
+    dst = 2 * stage - 2
+    af = a.reshape(-1)
+    for i in range(state.shape[1]):
+        state[dst, i] = state[0, i] + c * state[src, i]
+        state[dst + 1, i] = state[1, i] + c * af[i]
 
 
 @njit(cache=True)
 def rk4_combine(
-    q: np.ndarray,
-    v: np.ndarray,
-    v2: np.ndarray,
-    v3: np.ndarray,
-    v4: np.ndarray,
-    a1: np.ndarray,
-    a2: np.ndarray,
-    a3: np.ndarray,
-    a4: np.ndarray,
-    h: float,
+    state: np.ndarray, a1: np.ndarray, a2: np.ndarray, a3: np.ndarray, a4: np.ndarray, h: float
 ) -> None:
-    """The RK4 update in place: q += h/6 (v + 2 v2 + 2 v3 + v4), v += h/6 (a1 + 2 a2 + ...)."""
+    """The RK4 update of rows 0, 1 (q, v) in place: q += h/6 (v + 2 v2 + 2 v3 + v4),
+    v += h/6 (a1 + 2 a2 + 2 a3 + a4)."""
     sixth = h / 6.0
-    for i in range(q.shape[0]):
-        q[i] += sixth * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])
-        v[i] += sixth * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+    b1, b2, b3, b4 = a1.reshape(-1), a2.reshape(-1), a3.reshape(-1), a4.reshape(-1)
+    for i in range(state.shape[1]):
+        v = state[1, i]
+        state[0, i] += sixth * (v + 2.0 * state[3, i] + 2.0 * state[5, i] + state[7, i])
+        state[1, i] = v + sixth * (b1[i] + 2.0 * b2[i] + 2.0 * b3[i] + b4[i])
+
+
+@njit(cache=True)
+def all_finite(x: np.ndarray) -> bool:
+    """Every entry finite (a cheaper np.all(np.isfinite(x)) for small arrays)."""
+    for value in x.reshape(-1):  # noqa: SIM110 - a plain loop compiles in numba
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 @njit(cache=True)

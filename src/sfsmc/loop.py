@@ -52,7 +52,7 @@ class LoopGrid:
 
     Attributes:
         t: Sample times (K+1,) [s].
-        q_d, v_d, a_d: The reference at the samples (K+1, n) [rad, rad/s, rad/s^2].
+        references: (q_d, v_d, a_d) at every sample, (K+1, 3, n) [rad, rad/s, rad/s^2].
         d: The disturbance at every half RK4 substep (2 K substeps + 1, n) [N m]: d(t) is a
             function of time alone, so it is evaluated once, vectorised, instead of 4 substeps
             calls a sample.
@@ -60,12 +60,22 @@ class LoopGrid:
     """
 
     t: np.ndarray
-    q_d: np.ndarray
-    v_d: np.ndarray
-    a_d: np.ndarray
+    references: np.ndarray
     d: np.ndarray
     dt: float
     substeps: int
+
+    @property
+    def q_d(self) -> np.ndarray:
+        return self.references[:, 0]
+
+    @property
+    def v_d(self) -> np.ndarray:
+        return self.references[:, 1]
+
+    @property
+    def a_d(self) -> np.ndarray:
+        return self.references[:, 2]
 
     @property
     def steps(self) -> int:
@@ -82,9 +92,9 @@ class LoopGrid:
         """d(t_k) (K+1, n) [N m]."""
         return self.d[:: 2 * self.substeps]
 
-    def reference(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_d, v_d, a_d) at sample k."""
-        return self.q_d[k], self.v_d[k], self.a_d[k]
+    def reference(self, k: int) -> np.ndarray:
+        """(q_d, v_d, a_d) at sample k, the rows of a (3, n) array (unpacks like a tuple)."""
+        return self.references[k]
 
 
 def prepare_loop(
@@ -128,7 +138,8 @@ def prepare_loop(
         raise ScenarioError(f"the reference is not finite at t = {t[np.argmax(bad)]:.4g} s")
     h = dt / substeps
     d = np.asarray(disturbance(np.arange(2 * substeps * steps + 1) * (h / 2)), dtype=float)
-    return LoopGrid(t, q_d, v_d, a_d, d.reshape(-1, n), dt, substeps)
+    references = np.ascontiguousarray(np.stack([q_d, v_d, a_d], axis=1))
+    return LoopGrid(t, references, d.reshape(-1, n), dt, substeps)
 
 
 def effort_box(plant: Robot | Plant, effort_limits: bool) -> np.ndarray:
@@ -153,48 +164,34 @@ class Integrator:
     torque, on states of one shape, (n,) or (B, n), advanced in place.
 
     Each step is the textbook RK4 of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))), with d at
-    the step's start, middle and end; the stage arithmetic is :mod:`sfsmc.kernels`' (compiled),
-    around one ABA call per stage.
+    the step's start, middle and end; the stage arithmetic is :mod:`sfsmc.kernels`' (compiled)
+    on one buffer holding the state and the three stages, around one ABA call per stage.
     """
 
     def __init__(self, acceleration: Acceleration, grid: LoopGrid, shape: tuple[int, ...]):
         self.acceleration, self.grid = acceleration, grid
-        self._buffers = tuple(np.empty(shape) for _ in range(6))
+        self._state = np.empty((8, int(np.prod(shape))))
+        self._rows = tuple(row.reshape(shape) for row in self._state)  # views, made once
 
     def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
         grid, acceleration, h = self.grid, self.acceleration, self.grid.h
-        q2, v2, q3, v3, q4, v4 = self._buffers
+        state, stage, combine = self._state, kernels.rk4_stage, kernels.rk4_combine
+        q1, v1, q2, v2, q3, v3, q4, v4 = self._rows
+        q1[...], v1[...] = q, v
         rows = 2 * grid.substeps
         d = grid.d[rows * k : rows * (k + 1) + 1]  # at every half step of this sample
-        if q.ndim == 1:  # one run: the hot path, no reshaping
-            torque = tau + d
-            for i in range(0, rows, 2):
-                a1 = acceleration(q, v, torque[i])
-                kernels.rk4_stage(q, v, v, a1, 0.5 * h, q2, v2)
-                a2 = acceleration(q2, v2, torque[i + 1])
-                kernels.rk4_stage(q, v, v2, a2, 0.5 * h, q3, v3)
-                a3 = acceleration(q3, v3, torque[i + 1])
-                kernels.rk4_stage(q, v, v3, a3, h, q4, v4)
-                a4 = acceleration(q4, v4, torque[i + 2])
-                kernels.rk4_combine(q, v, v2, v3, v4, a1, a2, a3, a4, h)
-            return
-        torque = tau[None] + d[:, None]
-        fq, fv, fq2, fv2, fq3, fv3, fq4, fv4 = map(_flat, (q, v, q2, v2, q3, v3, q4, v4))
+        torque = tau + d if q.ndim == 1 else tau[None] + d[:, None]
         for i in range(0, rows, 2):
-            a1 = _flat(acceleration(q, v, torque[i]))
-            kernels.rk4_stage(fq, fv, fv, a1, 0.5 * h, fq2, fv2)
-            a2 = _flat(acceleration(q2, v2, torque[i + 1]))
-            kernels.rk4_stage(fq, fv, fv2, a2, 0.5 * h, fq3, fv3)
-            a3 = _flat(acceleration(q3, v3, torque[i + 1]))
-            kernels.rk4_stage(fq, fv, fv3, a3, h, fq4, fv4)
-            a4 = _flat(acceleration(q4, v4, torque[i + 2]))
-            kernels.rk4_combine(fq, fv, fv2, fv3, fv4, a1, a2, a3, a4, h)
-
-
-def _flat(array: np.ndarray) -> np.ndarray:
-    """A C-ordered flat view of ``array`` (a copy if it is not C-contiguous)."""
-    return np.ascontiguousarray(array).reshape(-1)
+            a1 = acceleration(q1, v1, torque[i])
+            stage(state, a1, 0.5 * h, 2)
+            a2 = acceleration(q2, v2, torque[i + 1])
+            stage(state, a2, 0.5 * h, 3)
+            a3 = acceleration(q3, v3, torque[i + 1])
+            stage(state, a3, h, 4)
+            a4 = acceleration(q4, v4, torque[i + 2])
+            combine(state, a1, a2, a3, a4, h)
+        q[...], v[...] = q1, v1
 
 
 def error_limits(plant: Robot | Plant) -> np.ndarray:
@@ -316,7 +313,7 @@ def simulate(
     for k in range(steps + 1):
         time = grid.t[k]
         command = np.asarray(controller(time, q, v, grid.reference(k)), dtype=float)
-        if command.shape != (n,) or not np.all(np.isfinite(command)):
+        if command.shape != (n,) or not kernels.all_finite(command):
             raise SimulationError(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
                 f" (shape {command.shape})"
@@ -329,9 +326,11 @@ def simulate(
         if k == steps:
             break
         integrator.advance(k, q, v, tau)
-        if diverged(q, v, grid.q_d[k + 1], error_limit, unstable)[0]:
+        if diverged(q, v, grid.references[k + 1, 0], error_limit, unstable)[0]:
             raise SimulationError(
-                divergence_reason(robot.joint_names, time + dt, q, v, grid.q_d[k + 1], error_limit)
+                divergence_reason(
+                    robot.joint_names, time + dt, q, v, grid.references[k + 1, 0], error_limit
+                )
             )
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)

@@ -38,7 +38,7 @@ from ..exceptions import BoundsError, GainError
 from ..gains import SFSMCGains
 from ..robot import Robot
 from ..switching import switching_constants
-from .controller import Controller, DesignContext, ReferenceSample, check_gains, register
+from .controller import Controller, DesignContext, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")
 
@@ -85,14 +85,28 @@ class SFSMC(Controller):
         gains.check_joints(n)
         self.robot, self.gains, self.form = robot, gains, form
         self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
-        self._constants = switching_constants(gains.delta, gains.alpha, gains.r)
-        c = self._constants
-        self._switching = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r])
-        self._c1, self._c2 = gains.vector("c1", n), gains.vector("c2", n)
-        self._k1, self._k2 = gains.vector("k1", n), gains.vector("k2", n)
-        self._rho_w = gains.vector("rho_w", n)
-        self._beta_factor = 1.0 if paper_literal else gains.beta
-        self._switching_code = kernels.UNIT if gains.switching == "unit" else kernels.TANH
+        c = switching_constants(gains.delta, gains.alpha, gains.r)
+        beta_factor = 1.0 if paper_literal else gains.beta  # readings item 3
+        # the kernels' packed parameters (sfsmc.kernels.surface, sfsmc_torque)
+        self._surface_gains = np.array([gains.vector("c1", n), gains.vector("c2", n)])
+        self._constants = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r, gains.beta, beta_factor])
+        self._joint = np.array(
+            [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n)]
+        )
+        self._params = np.zeros(8)
+        self._params[[kernels.NU1, kernels.NU2, kernels.A0, kernels.A1]] = (
+            gains.nu1,
+            gains.nu2,
+            gains.a0,
+            gains.a1,
+        )
+        self._params[kernels.SIGMA] = self.sigma
+        self._params[kernels.M0] = m0 if form == "paper" else 0.0
+        self._params[kernels.SWITCHING] = (
+            kernels.UNIT if gains.switching == "unit" else kernels.TANH
+        )
+        self._params[kernels.FORM] = kernels.PAPER if form == "paper" else kernels.SHAPED
+        self._no_coriolis = np.zeros((n, n))
         self._nominal = Dynamics(robot.nominal_model)
         self.reset()
 
@@ -144,61 +158,35 @@ class SFSMC(Controller):
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {"S": self._S}
 
-    def surface(
-        self, q: np.ndarray, v: np.ndarray, q_d: np.ndarray, v_d: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """S of eq 36 and the e-part of S_dot, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot (eq 37,
-        readings item 3), for states (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9)."""
-        S, rate = np.empty(v.shape), np.empty(v.shape)  # C order: the kernel fills them flat
-        kernels.surface(
-            q.reshape(-1),
-            v.reshape(-1),
-            np.asarray(q_d, dtype=float),
-            np.asarray(v_d, dtype=float),
-            self._c1,
-            self._c2,
-            self._switching,
-            self.gains.beta,
-            self._beta_factor,
-            S.reshape(-1),
-            rate.reshape(-1),
-        )
-        return S, rate
+    def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
+        """(S, rate, a_r), a (3, B n) array: S of eq 36, the e-part of S_dot, (C1 B(e) + beta
+        C2 D^(beta-1)(e)) e_dot (eq 37, readings item 3), and a_r = a_d - rate, for states
+        (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9)."""
+        out = np.empty((3, v.size))
+        kernels.surface(q, v, reference, self._surface_gains, self._constants, out)
+        return out
 
-    def __call__(
-        self, t: float, q: np.ndarray, v: np.ndarray, reference: ReferenceSample
-    ) -> np.ndarray:
-        """tau of eq 40 for states q, v of shape (n,) or (B, n) and one reference sample."""
-        q_d, v_d, a_d = reference
-        S, rate = self.surface(q, v, q_d, v_d)
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
+        """tau of eq 40 for states q, v of shape (n,) or (B, n) and one reference sample
+        (q_d, v_d, a_d): a tuple, or the rows of a (3, n) array."""
+        if not isinstance(reference, np.ndarray) or reference.dtype != np.float64:
+            reference = np.array(reference, dtype=float)
+        surface = self.surface(q, v, reference)
         config = self.robot.configuration(q)
         if self.form == "paper":
-            # eta of eq 39: C0 q_dot + g0 by one RNEA call with zero acceleration
+            # eta of eq 39 uses C0 q_dot + g0: one RNEA call with zero acceleration
             zero = self._zero if v.ndim == 1 else np.zeros_like(v)
-            eta = self.m0 * (rate - a_d) - self._nominal.rnea(config, v, zero)
+            pinocchio_out, coriolis = self._nominal.rnea(config, v, zero), self._no_coriolis
         else:
             # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), v_r - v = -S
-            eta = self._nominal.coriolis_times(config, v, S) - self._nominal.rnea(
-                config, v, a_d - rate
-            )
-        g = self.gains
-        tau = np.empty(S.shape)
-        kernels.sfsmc_torque(  # eqs 40-44, 66-67
-            S.reshape(-1),
-            np.ascontiguousarray(eta).reshape(-1),
-            v.reshape(-1),
-            self._k1,
-            self._k2,
-            self._rho_w,
-            g.nu1,
-            g.nu2,
-            g.a0,
-            g.a1,
-            self.sigma,
-            self._switching_code,
-            tau.reshape(-1),
+            a_r = surface[2].reshape(v.shape)
+            pinocchio_out = self._nominal.rnea(config, v, a_r)
+            coriolis = self._nominal.coriolis(config, v)
+        tau = np.empty(v.shape)
+        kernels.sfsmc_torque(  # eqs 39-44, 66-67
+            surface, reference[2], pinocchio_out, coriolis, v, self._joint, self._params, tau
         )
-        self._S = S
+        self._S = surface[0].reshape(v.shape)
         return tau
 
     def __repr__(self) -> str:
