@@ -3,7 +3,8 @@
 For each robot's default case (a bare robot name; the paper's arm in the paper's form, UR5 and
 Panda in the inertia-shaped form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls
 of the same steps made bare from a Python loop at the run's own states: one ABA per RK4 stage
-(4 per substep), the RNEA and, for the inertia-shaped form, the Coriolis matrix. The ratio
+(4 per substep, 2 substeps by default), the RNEA and, for the inertia-shaped form, the
+Coriolis matrix. The ratio
 ``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
 loop's bookkeeping). Each timing is the best of 3, the two interleaved.
 
@@ -25,18 +26,19 @@ from _common import table
 from sfsmc.design import design_case
 from sfsmc.loop import simulate
 from sfsmc.plan import build_plan
+from sfsmc.settings import DEFAULT_SUBSTEPS
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 
 
-def _case(name: str, duration: float, substeps: int = 4):
+def _case(name: str, duration: float):
     plan = build_plan(name, duration=duration, samples=1024)
     case = plan.cases[0]
     design = design_case(plan, case)
     return plan, case, design
 
 
-def _run(plan, case, design, substeps: int = 4):
+def _run(plan, case, design, substeps: int | None = None):
     sim = plan.simulation
     return simulate(
         plan.robot,
@@ -46,7 +48,7 @@ def _run(plan, case, design, substeps: int = 4):
         case.q0,
         case.v0,
         dt=sim.dt,
-        substeps=substeps,
+        substeps=substeps or sim.substeps,
         duration=sim.duration,
     )
 
@@ -79,10 +81,12 @@ def step_table(duration: float) -> str:
             start = time.perf_counter()
             result = _run(plan, case, design)
             walls.append(time.perf_counter() - start)
-            bares.append(_bare_calls(plan, design, result, 4))
+            bares.append(_bare_calls(plan, design, result, plan.simulation.substeps))
         steps = len(result.t)
         wall, bare = min(walls) / steps * 1e6, min(bares) / steps * 1e6
-        calls = "16 ABA + RNEA" + (" + Coriolis" if design.form == "inertia_shaped" else "")
+        calls = f"{4 * plan.simulation.substeps} ABA + RNEA" + (
+            " + Coriolis" if design.form == "inertia_shaped" else ""
+        )
         rows.append(
             [
                 name,
@@ -128,7 +132,7 @@ if __name__ == "__main__":
     duration = 0.5 if quick else 2.0
     print(
         f"One closed-loop step of a bare robot name's default case, {duration:g} s at 1 kHz, "
-        f"4 RK4 substeps (best of 3; pinocchio {pin.__version__})"
+        f"{DEFAULT_SUBSTEPS} RK4 substeps (best of 3; pinocchio {pin.__version__})"
     )
     print(step_table(duration))
     if not quick:

@@ -42,6 +42,7 @@ from .loop import (
 )
 from .results import SimulationResult
 from .robot import Robot
+from .settings import DEFAULT_SUBSTEPS
 from .trajectories import Reference
 
 
@@ -156,7 +157,7 @@ def simulate_batch(
     *,
     plants: pin.Model | Sequence[pin.Model] | None = None,
     dt: float = 1e-3,
-    substeps: int = 4,
+    substeps: int = DEFAULT_SUBSTEPS,
     duration: float = 10.0,
     effort_limits: bool = False,
     delta: float | None = None,

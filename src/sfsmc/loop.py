@@ -31,7 +31,7 @@ from .exceptions import ScenarioError, SimulationError
 from .plants import Plant
 from .results import SimulationResult
 from .robot import Robot
-from .settings import SimulationSettings
+from .settings import DEFAULT_SUBSTEPS, SimulationSettings
 from .trajectories import Reference
 
 #: A joint velocity above this is divergence [rad/s or m/s].
@@ -274,7 +274,7 @@ def simulate(
     v0: np.ndarray | None = None,
     *,
     dt: float = 1e-3,
-    substeps: int = 4,
+    substeps: int = DEFAULT_SUBSTEPS,
     duration: float = 10.0,
     effort_limits: bool = False,
     progress: Callable[[int], None] | None = None,

@@ -23,7 +23,7 @@ Layout (every key optional but ``robot``)::
     [initial_state] q = [...], v = [...]
     [controller]    kind = "sfsmc", form = "paper" | "inertia_shaped", ...
     [gains]         delta = 0.3, beta = 1.9, c1 = 3.0, ... (Table 1 fields)
-    [simulation]    dt = 0.001, substeps = 4, duration = 10.0, effort_limits = false
+    [simulation]    dt = 0.001, substeps = 2, duration = 10.0, effort_limits = false
     [metrics]       start = 2.0, tolerance = 1e-3
     [bounds]        samples = 4096
     [paper]         published numbers to print beside ours (iae, eci, ...)

@@ -25,6 +25,12 @@ DEFAULT_VELOCITY_RANGE = 1.0
 #: certify: plant draws 1..K-1 scale the true link masses and inertias by a factor in this range.
 DEFAULT_MASS_RANGE = (0.9, 1.1)
 
+#: RK4 steps of the plant per control sample. Measured (benchmarks/track.py, 10 s of each bare
+#: name's default case against 16 substeps): 1 substep 3.5e-10 (paper_2dof), 2.5e-8 (UR5),
+#: 4.9e-8 rad (Panda); 2 substeps 2.1e-11, 1.5e-9, 3.0e-9 rad: a thousandth of the smallest
+#: tracking error, at half the cost of 4. The paper's scenarios keep 4, as their figures do.
+DEFAULT_SUBSTEPS = 2
+
 #: The forms of SFSMC (:mod:`sfsmc.controllers.sfsmc`); ``auto`` lets the design choose.
 FORMS = ("auto", "paper", "inertia_shaped")
 
@@ -41,7 +47,7 @@ class SimulationSettings:
     """
 
     dt: float = 1e-3
-    substeps: int = 4
+    substeps: int = DEFAULT_SUBSTEPS
     duration: float = 10.0
     effort_limits: bool = False
 
