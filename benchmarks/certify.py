@@ -59,9 +59,14 @@ def one_at_a_time(name: str, count: int, duration: float) -> float:
     start = time.perf_counter()
     for b in range(count):
         simulate(
-            plan.robot, controller, plan.reference, plan.disturbance, q0[b], v0[b],
+            plan.robot,
+            controller,
+            plan.reference,
+            plan.disturbance,
+            q0[b],
+            v0[b],
             duration=duration,
-        )  # fmt: skip
+        )
     return time.perf_counter() - start
 
 
@@ -72,9 +77,16 @@ def batched(name: str, duration: float, backend: str = "auto", threads: int = 1)
     plan, controller, _, q0, v0 = _cached(name)
     start = time.perf_counter()
     simulate_batch(
-        plan.robot, controller, plan.reference, plan.disturbance, q0, v0,
-        duration=duration, backend=backend, threads=threads,
-    )  # fmt: skip
+        plan.robot,
+        controller,
+        plan.reference,
+        plan.disturbance,
+        q0,
+        v0,
+        duration=duration,
+        backend=backend,
+        threads=threads,
+    )
     return time.perf_counter() - start
 
 

@@ -22,13 +22,15 @@ from sfsmc.uncertainty import scale_link_inertias
 BACKENDS = ["loop", "parallel"] if has_parallel_dynamics() else ["loop"]
 
 
-def _loop(name: str, form: str = "auto", **gains):
+def _loop(name: str, form: str = "auto", discretization: str = "implicit", effort=None, **gains):
     plan = build_plan(name)
     case = plan.cases[0]
     controller = design(
         plan.robot,
         dataclasses.replace(case.gains, **gains),
         form=form,
+        discretization=discretization,
+        effort=effort,
         disturbance_bound=plan.disturbance.bound,
         samples=256,
     ).controller()
@@ -88,7 +90,10 @@ def test_batch_equals_simulate_paper_form(backend):
 
 
 def test_batch_equals_simulate_inertia_shaped_unit_switching_with_effort_limits():
-    plan, controller = _loop("paper_2dof", form="inertia_shaped", switching="unit")
+    robot = load_robot("paper_2dof")  # the law knows the box the loop clips to (no windup)
+    plan, controller = _loop(
+        "paper_2dof", form="inertia_shaped", effort=robot.effort_limit, switching="unit"
+    )
     robot = plan.robot
     q0, v0 = _states(robot, 2, seed=1)
     q0[0] = [-3.0, 2.5]  # far away: the command exceeds the 200 N m effort limit
@@ -103,7 +108,9 @@ def test_batch_equals_simulate_inertia_shaped_unit_switching_with_effort_limits(
         effort_limits=True,
         record=True,
     )
-    assert batch.over_effort[0] and batch.saturated_fraction[0] > 0
+    # the law saturates its own correction: the command stays in the box, the law says so
+    assert not batch.over_effort.any() and batch.saturated_fraction[0] > 0
+    assert np.all(np.abs(batch.trajectories["tau_commanded"]) <= robot.effort_limit + 1e-9)
     for b in range(2):
         single = simulate(
             robot,
@@ -131,7 +138,7 @@ def test_batch_equals_simulate_on_ur5_inertia_shaped():
 
 
 def test_a_diverging_run_is_recorded_and_the_others_go_on():
-    plan, controller = _loop("paper_2dof", form="paper", k1=1e5)
+    plan, controller = _loop("paper_2dof", form="paper", discretization="explicit", k1=1e5)
     robot = plan.robot
     args = (robot, controller, plan.reference, plan.disturbance)
     # on the reference S stays small and the huge K1 harmless; far from it the sampled loop blows up

@@ -6,6 +6,7 @@ import argparse
 import concurrent.futures
 import functools
 import json
+import math
 import os
 import signal
 
@@ -68,20 +69,24 @@ def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
     for key in ("runs", "worst_settling_time", "worst_initial_state", "T_max", "T_max_tight"):
         assert key in s
     assert s["runs"] == 12 and s["diverged"] == 0
-    assert s["T_max"] == pytest.approx(4.2114, abs=1e-4)
-    assert set(s["fraction_within"]) == {"paper", "rigorous", "tight"}
+    assert s["T_max_paper"] == pytest.approx(4.2114, abs=1e-4)  # eqs 46-48, the paper's case
+    assert s["T_max"] == s["T_max_readings"]["implicit"]  # the bound of the law that ran
+    assert set(s["fraction_within"]) == {"paper", "rigorous", "tight", "implicit"}
     assert "delta" in s["settling_time_meaning"] and "ideal sliding" in s["settling_time_meaning"]
     assert (reference.out / "histogram.png").read_bytes()[:4] == b"\x89PNG"
     assert json.loads((reference.out / "summary.json").read_text()) == s
     worst = s["worst_run"]
-    assert s["worst_settling_time"] == max(reference.runs["settling_time_delta"])
+    never = s["worst_settling_time"] is None  # JSON null: never within the run
+    worst_time = math.inf if never else s["worst_settling_time"]
+    assert worst_time == max(reference.runs["settling_time_delta"])
     assert s["worst_initial_state"]["q"] == reference.runs["q0"][worst].tolist()
-    if s["worst_replay_exact"]:
-        replay = track(s["worst_scenario"]).cases[0]
-        assert replay.metrics.settling_time_delta == pytest.approx(s["worst_settling_time"])
-        np.testing.assert_allclose(
-            np.abs(replay.result.e[-1]), reference.runs["final_abs_error"][worst], atol=1e-9
-        )
+    # the replay is the same law on the same plant: exact on draw 0, to rounding on a drawn one
+    replay = track(s["worst_scenario"]).cases[0]
+    assert replay.design.discretization == "implicit"
+    assert replay.metrics.settling_time_delta == pytest.approx(worst_time, abs=1e-3)
+    np.testing.assert_allclose(
+        np.abs(replay.result.e[-1]), reference.runs["final_abs_error"][worst], atol=1e-9
+    )
 
 
 def test_local_pools_and_a_dask_local_cluster_give_identical_results(reference, tmp_path):
@@ -177,7 +182,11 @@ def test_cli_prints_the_report_and_json(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["runs"] == 3 and summary["worst_scenario"].endswith("worst_case.toml")
     anywhere = ["certify", "paper_1dof", "--initial-states", "3", "--duration", "0.2"]
-    assert _cli([*anywhere, "--out", str(tmp_path / "c"), "--no-progress"]) == 1
+    explicit = [*anywhere, "--discretization", "explicit"]
+    assert _cli([*explicit, "--out", str(tmp_path / "c"), "--no-progress"]) == 1
     assert "runs diverged" in capsys.readouterr().err
+    assert _cli([*anywhere, "--out", str(tmp_path / "d"), "--no-progress"]) == 0  # implicit
+    captured = capsys.readouterr()
+    assert "diverged 0," in captured.out and "claim is not checked" in captured.err
     with pytest.raises(SfsmcError, match="initial-states"):
         _cli(["certify", "paper_1dof", "--initial-states", "0"])

@@ -144,7 +144,16 @@ def test_bound_resolves_auto_reaching_gains(capsys, tmp_path):
     gains = tmp_path / "auto.toml"
     gains.write_text('k1 = "auto"\nk2 = "auto"\n')
     status, out, _ = run(
-        capsys, "bound", "panda", "--gains", str(gains), "--json", "--samples", "256"
+        capsys,
+        "bound",
+        "panda",
+        "--gains",
+        str(gains),
+        "--json",
+        "--samples",
+        "256",
+        "--discretization",
+        "explicit",  # the caps are the explicit law's
     )
     report = json.loads(out)
     assert status == 0 and "auto for dt = 1 ms" in report["gains_source"]

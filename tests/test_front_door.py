@@ -50,9 +50,17 @@ def test_track_a_urdf_file_and_view_the_run(capsys, tmp_path, copied_arm):
     urdf_file = copied_arm / "paper_2dof.urdf"
     out = tmp_path / "run"
     status, _, err = run(
-        capsys, "track", str(urdf_file), "--duration", "0.2", "--samples", "64", "--out",
-        str(out), "--no-progress",
-    )  # fmt: skip
+        capsys,
+        "track",
+        str(urdf_file),
+        "--duration",
+        "0.2",
+        "--samples",
+        "64",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
     assert status == 0, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["robot_source"]["urdf"] == str(urdf_file.resolve())
@@ -64,15 +72,34 @@ def test_track_a_urdf_file_and_view_the_run(capsys, tmp_path, copied_arm):
 
 def test_track_and_certify_a_robot_folder(capsys, tmp_path, copied_arm):
     status, _, err = run(
-        capsys, "track", str(copied_arm), "--duration", "0.1", "--samples", "64", "--out",
-        str(tmp_path / "run"), "--no-progress",
-    )  # fmt: skip
+        capsys,
+        "track",
+        str(copied_arm),
+        "--duration",
+        "0.1",
+        "--samples",
+        "64",
+        "--out",
+        str(tmp_path / "run"),
+        "--no-progress",
+    )
     assert status == 0, err
     status, _, err = run(
-        capsys, "certify", str(copied_arm / "paper_2dof.urdf"), "--initial-states", "2",
-        "--duration", "0.1", "--position-range", "0.1", "--workers", "1", "--out",
-        str(tmp_path / "campaign"), "--no-progress",
-    )  # fmt: skip
+        capsys,
+        "certify",
+        str(copied_arm / "paper_2dof.urdf"),
+        "--initial-states",
+        "2",
+        "--duration",
+        "0.1",
+        "--position-range",
+        "0.1",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path / "campaign"),
+        "--no-progress",
+    )
     assert status == 0, err
     assert (tmp_path / "campaign" / "worst_case.toml").is_file()
 
@@ -80,16 +107,27 @@ def test_track_and_certify_a_robot_folder(capsys, tmp_path, copied_arm):
 def test_a_urdf_is_never_read_as_toml(capsys, tmp_path):
     path = tmp_path / "arm.urdf"
     path.write_text(urdf())
-    status, _, err = run(capsys, "track", str(path), "--duration", "0.05", "--out",
-                         str(tmp_path / "run"), "--samples", "64", "--no-progress")  # fmt: skip
+    status, _, err = run(
+        capsys,
+        "track",
+        str(path),
+        "--duration",
+        "0.05",
+        "--out",
+        str(tmp_path / "run"),
+        "--samples",
+        "64",
+        "--no-progress",
+    )
     assert status == 0 and "TOML" not in err, err
 
 
 # -- bad input: one line, before the work, nothing left behind ------------------------------------
 def test_a_duration_that_cannot_fit_in_memory_is_refused_up_front(capsys, tmp_path):
     started = time.monotonic()
-    status, _, err = run(capsys, "track", "paper_2dof", "--duration", "1e9", "--out",
-                         str(tmp_path / "run"))  # fmt: skip
+    status, _, err = run(
+        capsys, "track", "paper_2dof", "--duration", "1e9", "--out", str(tmp_path / "run")
+    )
     assert status == 2 and "GiB" in one_line_error(err)
     assert time.monotonic() - started < 30 and not (tmp_path / "run").exists()
 
@@ -108,8 +146,9 @@ def test_an_unwritable_out_is_refused_before_the_simulation(capsys, tmp_path, wh
 
 def test_html_into_a_missing_folder_is_refused_first(capsys, tmp_path):
     html = tmp_path / "missing" / "run.html"
-    status, _, err = run(capsys, "track", "paper_2dof", "--out", str(tmp_path / "run"),
-                         "--html", str(html))  # fmt: skip
+    status, _, err = run(
+        capsys, "track", "paper_2dof", "--out", str(tmp_path / "run"), "--html", str(html)
+    )
     assert status == 2 and "does not exist" in one_line_error(err)
     assert not (tmp_path / "run").exists()
 
@@ -225,8 +264,7 @@ def test_resume_of_nothing_garbage_and_a_changed_setting(capsys, tmp_path):
     status, stdout, err = run(capsys, *CERTIFY, "--out", str(out), "--resume", "--json")
     assert status == 0, err
     assert json.loads(stdout)["throughput"]["chunks_this_session"] == 1
-    status, _, err = run(capsys, *CERTIFY[:-1], "--duration", "0.2", "--out", str(out),
-                         "--resume")  # fmt: skip
+    status, _, err = run(capsys, *CERTIFY[:-1], "--duration", "0.2", "--out", str(out), "--resume")
     assert status == 2 and "context.duration differs" in one_line_error(err)
     (out / "campaign.json").write_text("{ not json")
     status, _, err = run(capsys, *CERTIFY, "--out", str(out), "--resume")
@@ -249,9 +287,19 @@ def test_the_cheap_commands_import_neither_pinocchio_nor_matplotlib(argv):
 
 
 def test_a_run_shorter_than_the_metrics_window_says_so(capsys, tmp_path):
-    status, stdout, err = run(capsys, "track", "paper_table2", "--duration", "1", "--out",
-                              str(tmp_path / "run"), "--samples", "64", "--no-progress",
-                              "--json")  # fmt: skip
+    status, stdout, err = run(
+        capsys,
+        "track",
+        "paper_table2",
+        "--duration",
+        "1",
+        "--out",
+        str(tmp_path / "run"),
+        "--samples",
+        "64",
+        "--no-progress",
+        "--json",
+    )
     metrics = json.loads(stdout)["metrics"]
     assert metrics["window"] == [0.0, 1.0] and "ends before metrics.start" in metrics["window_note"]
     assert "ends before metrics.start = 2 s" in err and status == 0
@@ -259,8 +307,18 @@ def test_a_run_shorter_than_the_metrics_window_says_so(capsys, tmp_path):
 
 def test_never_is_null_in_summary_json(capsys, tmp_path):
     out = tmp_path / "run"
-    run(capsys, "track", "paper_1dof", "--duration", "0.05", "--samples", "16", "--out",
-        str(out), "--no-progress")  # fmt: skip
+    run(
+        capsys,
+        "track",
+        "paper_1dof",
+        "--duration",
+        "0.05",
+        "--samples",
+        "16",
+        "--out",
+        str(out),
+        "--no-progress",
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["metrics"]["settling_time_tolerance"] is None
     assert "never" in summary["null"]
@@ -273,3 +331,12 @@ def test_never_is_null_in_summary_json(capsys, tmp_path):
         return [value] if isinstance(value, str) else []
 
     assert not {"inf", "-inf", "Infinity", "NaN"} & set(strings(summary))
+
+
+def test_the_scenarios_initial_velocity_reaches_the_run(tmp_path):
+    from sfsmc.plan import build_plan
+
+    scenario = tmp_path / "moving.toml"
+    scenario.write_text('robot = "paper_2dof"\n[initial_state]\nq = [0.1, 0.2]\nv = [0.5, -0.5]\n')
+    case = build_plan(scenario).cases[0]
+    assert case.q0.tolist() == [0.1, 0.2] and case.v0.tolist() == [0.5, -0.5]

@@ -373,7 +373,9 @@ class Sensed(Controller):
 
 
 def test_in_the_loop_exact_sensing_reproduces_todays_run_bit_for_bit(paper_arm):
-    controller = design(paper_arm, SFSMCGains(), form="paper", samples=256).controller()
+    controller = design(
+        paper_arm, SFSMCGains(), form="paper", samples=256, discretization="explicit"
+    ).controller()
     args = (PaperExponential(), PaperEq72(), [1.0, 1.5])
     today = simulate(paper_arm, controller, *args, duration=1.5)
     sensed = simulate(

@@ -106,14 +106,21 @@ def test_sigma_at_least_one_is_refused(paper_arm):
         SFSMC(paper_arm, SFSMCGains(), sigma=0.3, form="magic", m0=1.0)
 
 
-def test_auto_form_follows_sigma(paper_arm):
-    arm = design(paper_arm, SFSMCGains(), samples=256)
-    ur5 = design(cached_robot("ur5"), SFSMCGains(a0=None, a1=None), samples=256)
+def test_auto_form_follows_sigma_for_the_explicit_law(paper_arm):
+    arm = design(paper_arm, SFSMCGains(), samples=256, discretization="explicit")
+    ur5 = design(
+        cached_robot("ur5"), SFSMCGains(a0=None, a1=None), samples=256, discretization="explicit"
+    )
     assert arm.form == "paper" and ur5.form == "inertia_shaped"
     # uniform 0.8 mass scale and no armature: E = I - 0.8 I, sigma = 0.2 exactly
     assert ur5.sigma == pytest.approx(0.2, abs=1e-9)
     assert ur5.a0_source.startswith("estimated") and ur5.a0 > 0
     assert "inertia-shaped" in ur5.reason
+
+
+def test_the_implicit_law_is_inertia_shaped_by_default(paper_arm):
+    implicit = design(paper_arm, SFSMCGains(), samples=256)
+    assert implicit.form == "inertia_shaped" and "implicit" in implicit.reason
 
 
 def test_inertia_shaped_sigma_of_the_paper_arm_is_below_its_paper_sigma(paper_arm):

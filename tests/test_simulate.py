@@ -135,7 +135,7 @@ def test_effort_limits_clip_and_are_counted():
 
 def test_paper_table2_case_settles_before_t_max(paper_arm):
     """Section IV.A: the errors settle well before T_max = 4.21 s; IAE near Table 2's."""
-    sfsmc_design = design(paper_arm, SFSMCGains(), form="paper")
+    sfsmc_design = design(paper_arm, SFSMCGains(), form="paper", discretization="explicit")
     controller = sfsmc_design.controller()
     result = simulate(
         paper_arm, controller, PaperExponential(), PaperEq72(), [1.0, 1.5], duration=10.0

@@ -36,7 +36,7 @@ def test_track_bare_robot_writes_a_complete_run(capsys, tmp_path):
     assert json.loads(stdout)["out"] == str(out)
     for key in ("scenario", "seed", "cases", "T_max", "metrics", "versions", "form", "form_reason"):
         assert key in summary
-    assert summary["form"] == "paper" and "auto" in summary["form_reason"]
+    assert summary["form"] == "inertia_shaped" and "auto" in summary["form_reason"]
     with np.load(out / "trajectory.npz") as data:
         for key in ("t", "q", "v", "q_d", "v_d", "a_d", "tau", "e", "S", "disturbance"):
             assert data[key].shape[0] == 501
@@ -84,6 +84,7 @@ def test_a_diverging_run_is_reported_and_leaves_nothing(capsys, tmp_path):
     scenario = tmp_path / "wild.toml"
     scenario.write_text(
         'robot = "paper_1dof"\n[gains]\na0 = 1e4\nrho_w = 100.0\n'
+        '[controller]\ndiscretization = "explicit"\n'
         "[simulation]\ndt = 0.01\nduration = 2.0\n"
     )
     out = tmp_path / "runs" / "wild"
@@ -91,6 +92,11 @@ def test_a_diverging_run_is_reported_and_leaves_nothing(capsys, tmp_path):
     assert status == 2 and "diverged at t =" in err and "joint1" in err
     assert not out.exists()
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    # the same gains and 10 ms sample with the implicit law: no divergence, it settles
+    status, _, err = track(
+        capsys, str(scenario), "--discretization", "implicit", "--out", str(tmp_path / "calm")
+    )
+    assert status == 0 and "diverged" not in err, err
 
 
 def short(name: str, duration: float = 3.0):

@@ -39,6 +39,7 @@ from .loop import (
     effort_box,
     error_limits,
     prepare_loop,
+    warn_if_the_law_ignores_the_box,
 )
 from .results import SimulationResult
 from .robot import Robot
@@ -138,6 +139,7 @@ class BatchResult:
             dt=self.dt,
             substeps=self.substeps,
             controller=self.controller,
+            law_saturated=tr["law_saturated"][b] if tr["law_saturated"].any() else None,
         )
 
 
@@ -209,6 +211,7 @@ def simulate_batch(
         delta = controller.gains.delta
     effort = np.asarray(robot.effort_limit, dtype=float)
     limit = effort_box(robot, effort_limits)
+    warn_if_the_law_ignores_the_box(controller, limit)
     groups = _plant_groups(robot, plants, count, backend, threads)
     law = controller.batched(backend, threads)
 
@@ -234,6 +237,8 @@ def simulate_batch(
     trajectories = (
         {name: np.full((count, steps + 1, n), np.nan) for name in record_names} if record else None
     )
+    if trajectories is not None:
+        trajectories["law_saturated"] = np.zeros((count, steps + 1), dtype=bool)
 
     def fail(rows: np.ndarray, time: float, why: list[str], k: int) -> None:
         """Record the first divergence of ``rows``; park their state on the reference."""
@@ -246,7 +251,9 @@ def simulate_batch(
         for k in range(steps + 1):
             time = t[k]
             command = np.asarray(law(time, q, v, grid.reference(k)), dtype=float)
-            S = law.diagnostics().get("S", np.full((count, n), np.nan))
+            diagnostics = law.diagnostics()
+            S = diagnostics.get("S", np.full((count, n), np.nan))
+            law_saturated = diagnostics.get("saturated", np.zeros(count, dtype=bool))
             bad = ~np.all(np.isfinite(command), axis=1) & ~failed
             if bad.any():
                 rows = np.flatnonzero(bad)
@@ -262,11 +269,12 @@ def simulate_batch(
             last_out_s[live & ~(np.linalg.norm(S, axis=1) <= s_tolerance)] = k
             np.maximum(max_e, np.where(live[:, None], abs_e, 0.0), out=max_e)
             np.maximum(max_tau, np.where(live[:, None], np.abs(tau), 0.0), out=max_tau)
-            clipped += live & np.any(tau != command, axis=1)
+            clipped += live & (np.any(tau != command, axis=1) | law_saturated)
             over |= live & np.any(np.abs(command) > effort, axis=1)
             if trajectories is not None:
                 for name, value in zip(record_names, (q, v, tau, command, e, S), strict=True):
                     trajectories[name][live, k] = value[live]
+                trajectories["law_saturated"][live, k] = law_saturated[live]
             if k == steps:
                 final_e = abs_e
                 break

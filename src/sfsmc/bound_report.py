@@ -116,6 +116,10 @@ class BoundReport:
             "gains_source": self.gains_source,
             **sb.to_dict(),
             "T_max_meaning": T_MAX_MEANING,
+            "discretization": d.discretization,
+            "T_max_law": d.t_max,
+            "implicit": d.implicit.to_dict() if d.implicit else None,
+            "spectrum_Minv_Mn": list(d.spectrum),
             "samples": ib.samples,
             "seed": ib.seed,
             "sampling": {
@@ -221,8 +225,10 @@ class BoundReport:
             "Inertia-shaped form (readings item 14; sampled, nominal vs true model)",
             f"  sigma = max ||I - M_hat M^-1||   {d.model_error.sigma:.6g}",
             "",
-            f"Design: form {d.form} ({d.reason})",
+            f"Design: form {d.form} ({d.reason}); {d.discretization} law",
             f"  sigma used              {d.sigma:.6g}",
+            f"  eig(M^-1 M_n) in        [{d.spectrum[0]:.4g}, {d.spectrum[1]:.4g}]   "
+            "(the implicit law's estimate contracts within (0, 2); readings item 27)",
             "Uncertainty bounds (eq 29, readings item 9; sampled, true vs nominal model)",
             f"  G_M, G_m                {ub.G_M:.4g}, {ub.G_m:.4g} N m   (eqs 2, 4)",
             f"  C_M, C_m                {ub.C_M:.4g}, {ub.C_m:.4g}   (eqs 2, 4)",
@@ -240,6 +246,16 @@ class BoundReport:
             f"           {sb.T_max_tight:10.4f} s",
             f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
         ]
+        if d.implicit is not None:
+            b = d.implicit
+            cap = "with the velocity cap" if b.capped else "no cap"
+            lines += [
+                f"The implicit law as shipped (readings item 28), {cap}:",
+                f"  T_r  reaching, per joint   {b.T_r:10.4f} s   (<= {b.reaching_samples} samples "
+                "from |S| = 100 rad/s)",
+                f"  T_s  sliding               {b.T_s:10.4f} s",
+                f"  T_max                      {b.T_max:10.4f} s",
+            ]
         if self.certified is not None:
             lines += self._certified_lines()
         for case, other in zip(self.plan.cases[1:], self.designs[1:], strict=True):
@@ -290,6 +306,7 @@ def bound(
     seed: int | None = None,
     robot_options: RobotOptions | None = None,
     certify_budget: float | None = None,
+    discretization: str | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
@@ -328,6 +345,7 @@ def bound(
         gains=gains,
         seed=seed,
         samples=samples,
+        discretization=discretization,
     )
     designs = tuple(design_case(plan, case) for case in plan.cases)
     source = gains_source or (

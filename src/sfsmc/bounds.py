@@ -319,9 +319,12 @@ def inertia_samples(robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0)
         lower, upper = sampling_box(robot, include_base_joints=False)
         points = _sobol(lower, upper, samples, seed)
         return InertiaSamples(
-            weakref.ref(robot), np.vstack([points, _snapped(robot, points, lower, upper)]),
-            lower, upper, seed,
-        )  # fmt: skip
+            weakref.ref(robot),
+            np.vstack([points, _snapped(robot, points, lower, upper)]),
+            lower,
+            upper,
+            seed,
+        )
 
     return _cached(robot, ("samples", samples, seed), sample)
 
@@ -587,11 +590,16 @@ class ModelErrorBounds:
             the V-to-||S||^2 factor of the reaching bound with V = S^T M_hat S / 2.
         joint_inertia_min_nominal: min over q of 1 / (M_hat^-1(q))_ii [kg m^2]: the smallest
             inertia joint i presents to its own torque while the other joints move freely.
+        mu_min, mu_max: The extreme eigenvalues of M^-1(q) M_hat(q) over the samples: the
+            implicit law's time-delay estimate contracts while they lie in (0, 2) (readings
+            item 26).
     """
 
     sigma: float
     lambda_max_nominal: float
     joint_inertia_min_nominal: tuple[float, ...]
+    mu_min: float
+    mu_max: float
     q_sigma: tuple[float, ...]
     samples: int
     seed: int
@@ -604,6 +612,14 @@ class ModelErrorBounds:
         out = asdict(self)
         out["l"] = self.l
         return out
+
+
+def _generalised_eigenvalues(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Eigenvalues of b^-1 a for stacks of symmetric a and positive definite b: those of
+    L^-1 a L^-T with b = L L^T (real, as b^-1 a is self-adjoint in b's inner product)."""
+    lower = np.linalg.cholesky(b)
+    left = np.linalg.solve(lower, a)  # L^-1 a
+    return np.linalg.eigvalsh(np.linalg.solve(lower, np.swapaxes(left, 1, 2)))
 
 
 def estimate_model_error_bounds(
@@ -629,12 +645,15 @@ def _model_error_bounds(points: InertiaSamples) -> ModelErrorBounds:
     nominal_inverse_diagonal = np.diagonal(np.linalg.inv(nominal_stack), axis1=1, axis2=2)
     norms = np.linalg.norm(error, ord=2, axis=(1, 2))
     worst = int(np.argmax(norms))
+    mu = _generalised_eigenvalues(nominal_stack, true_stack)
     return ModelErrorBounds(
         sigma=float(norms[worst]),
         lambda_max_nominal=float(np.linalg.eigvalsh(nominal_stack)[:, -1].max()),
         joint_inertia_min_nominal=tuple(
             float(x) for x in (1.0 / nominal_inverse_diagonal).min(axis=0)
         ),
+        mu_min=float(mu.min()),
+        mu_max=float(mu.max()),
         q_sigma=tuple(float(x) for x in points.q[worst]),
         samples=len(points.q) // 2,
         seed=points.seed,

@@ -16,6 +16,8 @@ fixed-time bounds (:mod:`sfsmc.fixed_time`).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -31,10 +33,11 @@ from .bounds import (
     estimate_inertia_bounds,
     estimate_model_error_bounds,
     estimate_uncertainty_bounds,
+    sampling_box,
 )
-from .controllers.sfsmc import FORMS, SFSMC
-from .exceptions import GainError
-from .fixed_time import SettlingBounds, settling_bounds
+from .controllers.sfsmc import DISCRETIZATIONS, FORMS, SFSMC
+from .exceptions import BoundsError, GainError
+from .fixed_time import ImplicitBounds, SettlingBounds, implicit_bounds, settling_bounds
 from .gains import SFSMCGains
 from .robot import Robot
 
@@ -131,6 +134,18 @@ class Design:
     dt: float
     paper_literal: bool
     robot: Robot = field(repr=False, compare=False)
+    discretization: str = "explicit"
+    velocity_cap: tuple[float, ...] | None = None
+    tde: int = 0
+    effort: tuple[float, ...] | None = None
+    spectrum: tuple[float, float] = (math.nan, math.nan)
+    implicit: ImplicitBounds | None = None
+
+    @property
+    def t_max(self) -> float:
+        """T_max of the law that runs: eqs 46-48 for the explicit law (the paper's), the bound
+        as shipped for the implicit one (readings item 28) [s]."""
+        return self.settling.T_max if self.implicit is None else self.implicit.T_max
 
     @property
     def amplification(self) -> float:
@@ -146,7 +161,27 @@ class Design:
             form=self.form,
             m0=self.m0,
             paper_literal=self.paper_literal,
+            discretization=self.discretization,
+            dt=self.dt,
+            velocity_cap=self.velocity_cap,
+            tde=self.tde,
+            effort=self.effort,
         )
+
+    def law_values(self) -> dict[str, Any]:
+        """The controller's constructor values as plain JSON (certify ships them to workers)."""
+        return {
+            "gains": self.gains.to_dict(),
+            "sigma": self.sigma,
+            "form": self.form,
+            "m0": self.m0,
+            "paper_literal": self.paper_literal,
+            "discretization": self.discretization,
+            "dt": self.dt,
+            "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
+            "tde": self.tde,
+            "effort": list(self.effort) if self.effort else None,
+        }
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -165,6 +200,13 @@ class Design:
             "settling": self.settling.to_dict(),
             "dt": self.dt,
             "paper_literal": self.paper_literal,
+            "discretization": self.discretization,
+            "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
+            "tde": self.tde,
+            "effort": list(self.effort) if self.effort else None,
+            "spectrum_Minv_Mn": list(self.spectrum),
+            "T_max_law": self.t_max,
+            "implicit": self.implicit.to_dict() if self.implicit else None,
         }
 
 
@@ -181,6 +223,13 @@ def design(
     budget: float = DEFAULT_BUDGET,
     paper_literal: bool = False,
     dt: float = 1e-3,
+    discretization: str = "implicit",
+    velocity_cap: bool | Sequence[float] = True,
+    tde: int = 1,
+    effort: Sequence[float] | None = None,
+    reference_speed: Sequence[float] | None = None,
+    sigma: float | None = None,
+    m0: float | None = None,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -193,18 +242,52 @@ def design(
             (``[bounds]``; samples None converges, :func:`sfsmc.bounds.estimate_inertia_bounds`).
         paper_literal: Eqs 37 and 39 as printed.
         dt: Sampling period the auto gains are chosen for [s].
+        discretization: ``implicit`` (default) or ``explicit`` (the paper's sampled law).
+        velocity_cap, tde, effort: The implicit law's (:mod:`sfsmc.controllers.sfsmc`): cap the
+            surface's e-part at the URDF velocity limits (or at the given P_i [rad/s]), the
+            time-delay estimate's order, the torque box [N m] its correction saturates into
+            (None: none).
+        reference_speed: max_t |qd_d,i(t)| [rad/s], which the cap leaves room for.
+        sigma, m0: Pinned values of eq 28's sigma and eq 25's m0 (paper form) instead of the
+            sampled ones (a replay of a law designed on another plant).
+
+    Raises:
+        BoundsError: The implicit law's estimate would not contract (the eigenvalues of
+            M^-1 M_n outside (0, 2), or (0, 4/3) for ``tde = 2``), or sigma >= 1.
     """
     if form not in ("auto", *FORMS):
         raise GainError(f"controller.form = {form!r} is not one of auto, {', '.join(FORMS)}")
+    if discretization not in DISCRETIZATIONS:
+        raise GainError(
+            f"controller.discretization = {discretization!r} is not one of "
+            f"{', '.join(DISCRETIZATIONS)}"
+        )
+    implicit = discretization == "implicit"
+    pinned_sigma, pinned_m0 = sigma, m0
     gains.check_joints(robot.nv)
     inertia = estimate_inertia_bounds(
         robot, samples=samples, seed=seed, refine=refine, tolerance=tolerance, budget=budget
     )
     model_error = estimate_model_error_bounds(robot, samples=inertia.samples, seed=seed)
     joint_inertia = np.array(model_error.joint_inertia_min_nominal)
-    gains = with_auto_reaching_gains(gains, joint_inertia, dt)
+    if implicit:  # stable for any gain size: Table 1's, uncapped (readings item 25)
+        gains = replace(
+            gains,
+            k1=K_TABLE1 if gains.k1 is None else gains.k1,
+            k2=K_TABLE1 if gains.k2 is None else gains.k2,
+            rho_w=RHO_W_MAX if gains.rho_w is None else gains.rho_w,
+        )
+    else:
+        gains = with_auto_reaching_gains(gains, joint_inertia, dt)
     if form == "auto":
-        if inertia.amplification <= AUTO_AMPLIFICATION_LIMIT:
+        if implicit:
+            form = "inertia_shaped"
+            reason = (
+                "auto: the inertia-shaped form for the implicit law (readings item 27): its "
+                "time-delay estimate works on Lambda = M^-1 M_hat, close to I, where M0 = m0 I "
+                f"spreads it over [{1 - inertia.sigma:.3g}, {1 + inertia.sigma:.3g}]"
+            )
+        elif inertia.amplification <= AUTO_AMPLIFICATION_LIMIT:
             form = "paper"
             reason = (
                 f"auto: the paper's constant-M0 form, as its sigma = {inertia.sigma:.3f} keeps "
@@ -220,8 +303,18 @@ def design(
         reason = f"form = {form} chosen by the scenario"
     if form == "paper":
         sigma, l_factor = inertia.sigma, inertia.gamma1 + inertia.gamma2
+        m0 = inertia.m0 if pinned_m0 is None else pinned_m0
+        spectrum = (m0 / inertia.lambda_max, m0 / inertia.lambda_min)  # eqs 25-28
     else:
         sigma, l_factor = model_error.sigma, model_error.l
+        if pinned_m0 is not None:
+            raise GainError("m0 is the paper form's M0 = m0 I (eq 25); this law is inertia-shaped")
+        m0 = None
+        spectrum = (model_error.mu_min, model_error.mu_max)
+    if pinned_sigma is not None:
+        sigma = pinned_sigma
+    if implicit and tde:
+        _check_contraction(robot, form, spectrum, tde)
     uncertainty = estimate_uncertainty_bounds(
         robot, sigma, disturbance_bound, samples=samples or DEFAULT_SAMPLES, seed=seed
     )
@@ -232,12 +325,33 @@ def design(
     if rho_w is None:
         w_typical = (a0 + sigma * uncertainty.G_M) / (1.0 - sigma)
         rho_w = tuple(auto_switching_slope(joint_inertia, w_typical, dt))
-    gains = replace(gains, a0=a0, a1=a1, rho_w=rho_w)
+    gains = replace(gains, a0=a0, a1=a1, rho_w=rho_w, switching=_switching(gains, form, implicit))
+    if not implicit or velocity_cap is False:
+        cap = None
+    elif velocity_cap is True:
+        cap = _velocity_cap(robot, reference_speed)
+    else:
+        cap = tuple(float(x) for x in velocity_cap)
+        if len(cap) != robot.nv:
+            raise GainError(
+                f"velocity_cap has {len(cap)} entries; {robot.name} has {robot.nv} joints"
+            )
+    bounds = None
+    if implicit:
+        span = sampling_box(robot)
+        bounds = implicit_bounds(
+            gains,
+            robot.nv,
+            inertia_scale=1.0 if m0 is None else m0,
+            cap=cap,
+            ranges=tuple(span[1] - span[0]),
+            dt=dt,
+        )
     result = Design(
         form=form,
         reason=reason,
         sigma=sigma,
-        m0=inertia.m0 if form == "paper" else None,
+        m0=m0,
         a0=a0,
         a1=a1,
         a0_source=source,
@@ -249,13 +363,74 @@ def design(
         dt=dt,
         paper_literal=paper_literal,
         robot=robot,
+        discretization=discretization,
+        velocity_cap=cap,
+        tde=tde if implicit else 0,
+        effort=None if effort is None else tuple(float(x) for x in effort),
+        spectrum=spectrum,
+        implicit=bounds,
     )
     result.controller()  # refuse a bad design now (sigma >= 1, say), not when it first runs
     return result
 
 
+def _switching(gains: SFSMCGains, form: str, implicit: bool) -> str:
+    """``switching = "auto"``: the set-valued sign for the implicit inertia-shaped law, tanh
+    (Remark 3) otherwise.
+
+    The sign makes the implicit step deadbeat inside its band (S+ = 0 exactly), which needs the
+    law's nominal inertia close to the true one (Lambda = M^-1 M_hat = 0.8 I for the default
+    nominal model); with M0 = m0 I, Lambda = m0 M^-1 is far from I and the deadbeat corrections
+    alternate (168 N m of chattering on the paper's arm, against 0.29 with tanh).
+    """
+    if gains.switching != "auto":
+        return gains.switching
+    return "unit" if implicit and form == "inertia_shaped" else "tanh"
+
+
+#: The cap leaves this share of the velocity limit to the reference and the reaching transient.
+CAP_SHARE = 0.8
+
+
+def _velocity_cap(robot: Robot, reference_speed: Sequence[float] | None) -> tuple[float, ...]:
+    """P_i = max(0.8 v_lim,i - max |qd_d,i|, 0.1 v_lim,i) [rad/s]; inf where no limit is given.
+
+    On S = 0 the joint is then asked for at most |qd_d,i| + P_i <= 0.8 of its URDF velocity
+    limit: a feasible speed with headroom for the reaching transient (readings item 26).
+    """
+    limit = np.asarray(robot.velocity_limit, dtype=float)
+    speed = np.zeros(robot.nv) if reference_speed is None else np.abs(reference_speed)
+    cap = np.maximum(CAP_SHARE * limit - speed, 0.1 * limit)
+    return tuple(float(x) for x in np.where(np.isfinite(limit), cap, np.inf))
+
+
+def _check_contraction(robot: Robot, form: str, spectrum: tuple[float, float], tde: int) -> None:
+    """Refuse an implicit law whose time-delay estimate would not contract (readings item 27).
+
+    The estimate's error follows z+ = (I - Lambda)(z - delta), Lambda = M^-1 M_n: it
+    contracts while Lambda's eigenvalues lie in (0, 2) (first order) or (0, 4/3) (second).
+    """
+    top = 2.0 if tde == 1 else 4.0 / 3.0
+    low, high = spectrum
+    if not (low > 0 and high < top):
+        nominal = "M0 = m0 I (eq 25)" if form == "paper" else "M_hat, the nominal model"
+        raise BoundsError(
+            f"{robot.name}: the eigenvalues of M^-1 M_n lie in [{low:.4g}, {high:.4g}], M_n = "
+            f"{nominal}: the implicit law's time-delay estimate (tde = {tde}) contracts only "
+            f"within (0, {top:.4g}); use a closer nominal model, tde = 1, or the explicit law"
+        )
+
+
 def design_case(plan, case) -> Design:
     """The design of one case of a :class:`sfsmc.plan.Plan` (its settings and disturbance)."""
+    from .loop import check_memory
+
+    controller, sim = plan.controller, plan.simulation
+    # a run that cannot fit is refused before the design's sampling and the reference's grid
+    check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
+    steps = np.arange(sim.steps + 1) * sim.dt
+    speed = np.abs(plan.reference.evaluate(steps)[1]).max(axis=0)
+    effort = plan.robot.effort_limit if sim.effort_limits else None
     return design(
         plan.robot,
         case.gains,
@@ -266,6 +441,13 @@ def design_case(plan, case) -> Design:
         refine=plan.sampling.refine,
         tolerance=plan.sampling.tolerance,
         budget=plan.sampling.budget,
-        paper_literal=plan.controller.paper_literal,
-        dt=plan.simulation.dt,
+        paper_literal=controller.paper_literal,
+        dt=sim.dt,
+        discretization=controller.discretization,
+        velocity_cap=True if controller.velocity_cap is None else controller.velocity_cap,
+        tde=1 if controller.tde is None else controller.tde,
+        effort=effort,
+        sigma=controller.sigma,
+        m0=controller.m0,
+        reference_speed=speed,
     )

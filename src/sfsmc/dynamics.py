@@ -71,6 +71,15 @@ class Dynamics:
             [pin.rnea(self.model, self.data, *row) for row in zip(config, v, a, strict=True)]
         )
 
+    def crba(self, config: np.ndarray) -> np.ndarray:
+        """M(q) by CRBA, upper triangle filled (the lower is not): (n, n), or (B, n, n)."""
+        if config.ndim == 1:
+            return pin.crba(self.model, self.data, config)
+        out = np.empty((len(config), self.model.nv, self.model.nv))
+        for b in range(len(config)):
+            out[b] = pin.crba(self.model, self.data, config[b])
+        return out
+
     def coriolis(self, config: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Pinocchio's Coriolis matrix C(q, v) (M_dot - 2C skew): (n, n), or (B, n, n)."""
         if v.ndim == 1:

@@ -23,7 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from scipy import integrate, special
+import numpy as np
+from scipy import integrate, optimize, special
 
 from .gains import SFSMCGains
 
@@ -143,4 +144,133 @@ def settling_bounds(gains: SFSMCGains, n: int, l: float) -> SettlingBounds:
         T_s_tight=t_s_tight,
         T_max_tight=t_r_tight + t_s_tight,
         l=l,
+    )
+
+
+# -- the implicit law as shipped (readings items 25-28) -----------------------------------------
+@dataclass(frozen=True)
+class ImplicitBounds:
+    """The settling bound of the implicit law as shipped (:mod:`sfsmc.controllers.sfsmc`) [s].
+
+    Attributes:
+        T_r: Reaching time, the least upper bound of the scalar system
+            |S_i|' = -k1 |S_i|^nu1 - k2 |S_i|^nu2 of the worst joint (k the law's gains as
+            accelerations: K / m0 in the paper's form): with an element-wise F each S_i is a
+            scalar system, so no n or V-to-||S|| factor enters (readings item 28).
+        T_s: Sliding time of the worst joint: with the velocity cap P_i, the error is traversed
+            at the speed P_i down to e_P,i (where C1 f + C2 sig^beta = P_i), then eq 59's
+            sliding from e_P,i (not from infinity) to delta.
+        T_max: T_r + T_s.
+        I_S: sup of int |S| dt over the reaching phase [rad] (bounds the drift of e then).
+        reaching_samples: Samples to S = 0 (unit switching) from |S| = 100 rad/s with the band
+            h w = 1e-2 rad/s: ceil(T_r / h) + 1 + ln(F(100) / w) (the implicit sequence lags
+            the flow by at most a log term: practically fixed-time, readings item 28).
+        capped: The velocity cap is on.
+    """
+
+    T_r: float
+    T_s: float
+    T_max: float
+    I_S: float
+    reaching_samples: int
+    capped: bool
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def capped_sliding_time(
+    c1: float,
+    c2: float,
+    alpha: float,
+    beta: float,
+    delta: float,
+    cap: float,
+    farthest: float,
+    t_r: float,
+    i_s: float,
+) -> float:
+    """Worst time for one joint on S = 0 to bring |e| down to delta with the velocity cap [s].
+
+    On S = 0, e_dot = -sat_P(C1 f(e) + C2 sig^beta(e)). The error at the end of the reaching
+    phase is at most ``farthest`` + P T_r + I_S (it starts within the joint range and drifts
+    by |S| + P during reaching); it is traversed at the speed P down to e_P, where the e-part
+    equals P (delta if it does there already), then eq 59 brings it from e_P to delta. Without
+    a cap (P = inf) this is the exact worst-case time of eq 59 from anywhere (readings item 15).
+    """
+    if not math.isfinite(cap):
+        return sliding_time_tight(c1, c2, alpha, beta, delta)
+
+    def part(e: float) -> float:  # C1 f(e) + C2 sig^beta(e) on the outer branch, e >= delta
+        return c1 * e**alpha + c2 * e**beta
+
+    e_p = delta if part(delta) >= cap else optimize.brentq(lambda e: part(e) - cap, delta, 1e6)
+    traverse = max(0.0, farthest + cap * t_r + i_s - e_p) / cap
+    rest = integrate.quad(lambda e: 1.0 / part(e), delta, e_p)[0] if e_p > delta else 0.0
+    return traverse + rest
+
+
+#: The reaching bound in samples is stated from this |S(0)| [rad/s] down to this band [rad/s].
+SAMPLES_FROM = 100.0
+SAMPLES_BAND = 1e-2
+
+
+def implicit_bounds(
+    gains: SFSMCGains,
+    n: int,
+    *,
+    inertia_scale: float,
+    cap: tuple[float, ...] | None,
+    ranges: tuple[float, ...],
+    dt: float,
+) -> ImplicitBounds:
+    """T_max of the implicit law as shipped (:class:`ImplicitBounds`).
+
+    Args:
+        gains: Every gain set; K1, K2 in [N m] for the paper's form, [rad/s^2] for the
+            inertia-shaped one.
+        n: Joints.
+        inertia_scale: m0 for the paper's form (the law's accelerations are its torques over
+            m0), 1 for the inertia-shaped form.
+        cap: P_i [rad/s] per joint (inf where none), or None without the cap.
+        ranges: E_i, the largest |e_i(0)| per joint [rad] (the joint range, at most a turn).
+        dt: Sampling period [s].
+    """
+    gains.check_joints(n)
+    k1 = gains.vector("k1", n) / inertia_scale
+    k2 = gains.vector("k2", n) / inertia_scale
+    reach = [worst_case_time(b, a, gains.nu2, gains.nu1) for a, b in zip(k1, k2, strict=True)]
+    t_r = float(max(reach))
+    worst = int(np.argmax(reach))
+    # int_0^inf s ds / (k1 s^nu1 + k2 s^nu2): the same closed form, exponents less one
+    i_s = (
+        float(worst_case_time(k2[worst], k1[worst], gains.nu2 - 1.0, gains.nu1 - 1.0))
+        if gains.nu1 > 2.0
+        else math.inf
+    )
+    c1, c2 = gains.vector("c1", n), gains.vector("c2", n)
+    sliding = [
+        capped_sliding_time(
+            c1[i],
+            c2[i],
+            gains.alpha,
+            gains.beta,
+            gains.delta,
+            math.inf if cap is None else cap[i],
+            ranges[i],
+            t_r,
+            i_s,
+        )
+        for i in range(n)
+    ]
+    t_s = float(max(sliding))
+    f0 = float(k1[worst] * SAMPLES_FROM**gains.nu1 + k2[worst] * SAMPLES_FROM**gains.nu2)
+    samples = math.ceil(t_r / dt) + 1 + math.ceil(math.log(f0 * dt / SAMPLES_BAND))
+    return ImplicitBounds(
+        T_r=t_r,
+        T_s=t_s,
+        T_max=t_r + t_s,
+        I_S=i_s,
+        reaching_samples=samples,
+        capped=cap is not None,
     )

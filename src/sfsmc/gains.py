@@ -19,7 +19,7 @@ from .exceptions import GainError, ScenarioError
 
 Diagonal = float | tuple[float, ...]
 
-SWITCHING_KINDS = ("unit", "tanh")
+SWITCHING_KINDS = ("unit", "tanh", "auto")
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,9 @@ class SFSMCGains:
         a0, a1: Bound of the lumped uncertainty (eq 29) [N m], [N m s^2]; None (``"estimate"``
             in TOML): estimated from the models by
             :func:`sfsmc.bounds.estimate_uncertainty_bounds` (readings item 9).
-        switching: ``unit`` for b(S) = S/||S|| (eq 43), ``tanh`` for psi(rho_w, S) (eq 66-67).
+        switching: ``unit`` for b(S) = S/||S|| (eq 43; element-wise set-valued sign in the
+            implicit law), ``tanh`` for psi(rho_w, S) (eq 66-67), ``auto``: chosen by
+            :func:`sfsmc.design.design` (unit for the implicit inertia-shaped law, tanh else).
         rho_w: Slope of psi (eq 67), one number or one per joint; the paper does not give it
             for the manipulator, our default 100 is FFSMC's rho (Table 3, readings item 12).
             None (``"auto"`` in TOML): chosen per joint by :func:`sfsmc.controllers.design` so

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .discretization import implicit_root
+
 #: Switching codes of :func:`sfsmc_torque`.
 UNIT, TANH = 0, 1
 
@@ -36,8 +38,21 @@ def _sig(x: float, r: float) -> float:
     return 0.0
 
 
-#: Indices of the scalars of :func:`sfsmc_torque`'s ``params``.
-NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM = range(8)
+#: Indices of the scalars of :func:`sfsmc_torque`'s and :func:`sfsmc_implicit_torque`'s
+#: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (step, order of the
+#: time-delay estimate, whether a previous sample exists, how w is found).
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE = range(12)
+PARAMS = 12
+#: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
+#: time-delay estimate (:func:`sfsmc_implicit_torque`).
+W_EQ44, W_RESIDUAL = 0, 1
+#: Rows of the implicit law's state: the S expected at this sample, the last estimate of the
+#: lumped uncertainty, the robust gain, the estimate the last command used, and whether the
+#: last command was saturated.
+EXPECTED, ESTIMATE, GAIN, USED, SATURATED = range(5)
+STATE_ROWS = 5
+#: Per sample, the residual's envelope keeps this share of its last value (peak hold).
+W_DECAY = 0.99
 #: Forms of :func:`sfsmc_torque`: eta of eq 39 (paper) or of the Slotine-Li form (shaped).
 PAPER, SHAPED = 0, 1
 
@@ -78,9 +93,14 @@ def surface(
             f = power * x
             h = alpha * power
         d_beta = a ** (beta - 1.0)
-        c1, c2 = gains[0, j], gains[1, j]
-        rate = (c1 * h + beta_factor * c2 * d_beta) * x_dot
-        out[0, i] = x_dot + c1 * f + c2 * d_beta * x
+        c1, c2, cap = gains[0, j], gains[1, j], gains[2, j]
+        part = c1 * f + c2 * d_beta * x
+        if abs(part) < cap:
+            rate = (c1 * h + beta_factor * c2 * d_beta) * x_dot
+        else:  # capped: the surface asks for the feasible speed P
+            part = math.copysign(cap, part)
+            rate = 0.0
+        out[0, i] = x_dot + part
         out[1, i] = rate
         out[2, i] = reference[2, j] - rate
 
@@ -144,6 +164,134 @@ def sfsmc_torque(
         elif not math.isfinite(scale):
             for j in range(n):
                 out[base + j] = math.nan
+
+
+@njit(cache=True)
+def sfsmc_implicit_torque(
+    surface_out: np.ndarray,
+    pinocchio_out: np.ndarray,
+    inertia: np.ndarray,
+    v: np.ndarray,
+    joint: np.ndarray,
+    effort: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """The implicit SFSMC law (:mod:`sfsmc.controllers.sfsmc`), one row (state) at a time.
+
+    Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
+    estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
+    the peak-held residual |d_hat - d_used| / h; the implicit root S+ of S+ + h F(S+) = S with
+    F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (:func:`sfsmc.discretization.implicit_root`;
+    m_n = m0 for the paper's form, 1 for the inertia-shaped one, whose gains are accelerations);
+    the correction u = (S+ - S)/h - d_hat/h, boxed so that tau = base + M_n u stays within the
+    efforts (exact for M_n = m0 I; one Jacobi pass over M_hat's coupling otherwise); the S
+    expected next, S + h u_applied.
+
+    pinocchio_out: C0 v + g0 (paper: base = m0 a_r + it) or rnea_hat(q, v, a_r) (shaped: base);
+    inertia: M_hat(q) (n, n) or (B, n, n), upper triangle (CRBA), unused by the paper form;
+    state: (STATE_ROWS, B n), rows ``EXPECTED ...``, updated in place.
+    """
+    S, a_r = surface_out[0], surface_out[2]
+    p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
+    Mf = inertia.reshape(-1)
+    n = joint.shape[1]
+    nu1, nu2, sigma, m0, h = params[NU1], params[NU2], params[SIGMA], params[M0], params[H]
+    shaped = params[FORM] == SHAPED
+    tanh = params[SWITCHING] == TANH
+    order = int(params[TDE])
+    started = params[STARTED] > 0
+    residual = params[W_MODE] == W_RESIDUAL
+    scale = 1.0 if shaped else m0  # F is an acceleration: the paper's torques over m0
+    base = np.empty(n)
+    diag = np.empty(n)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    u_free = np.empty(n)
+    u = np.empty(n)
+    shift = np.empty(n)
+    for row in range(S.shape[0] // n):
+        first = row * n
+        speed2, gap2 = 0.0, 0.0
+        for j in range(n):
+            i = first + j
+            base[j] = p[i] if shaped else m0 * a_r[i] + p[i]
+            diag[j] = Mf[row * n * n + j * n + j] if shaped else m0
+            speed2 += vf[i] * vf[i]
+            s = S[i]
+            tau0 = -joint[0, j] * _sig(s, nu1) - joint[1, j] * _sig(s, nu2)
+            gap2 += (tau0 + base[j]) ** 2  # tau0 - eta, -eta = base (eq 39)
+        w_eq44 = (params[A0] + params[A1] * speed2 + sigma * math.sqrt(gap2)) / (1.0 - sigma)
+        for j in range(n):
+            i = first + j
+            estimate = 0.0
+            if order > 0 and started:
+                d_hat = S[i] - state[EXPECTED, i]
+                estimate = d_hat if order == 1 else 2.0 * d_hat - state[ESTIMATE, i]
+                state[ESTIMATE, i] = d_hat
+            if residual:
+                change = abs(state[ESTIMATE, i] - state[USED, i]) / h if started else 0.0
+                w = max(W_DECAY * state[GAIN, i], change)
+            else:
+                w = w_eq44 / scale
+            state[GAIN, i] = w
+            state[USED, i] = estimate
+            shift[j] = estimate / h
+            s_plus = implicit_root(
+                S[i],
+                h,
+                h * w,
+                joint[0, j] / scale,
+                nu1,
+                joint[1, j] / scale,
+                nu2,
+                joint[2, j],
+                tanh,
+            )
+            u_free[j] = (s_plus - S[i]) / h - shift[j]
+            lo[j] = (-effort[j] - base[j]) / diag[j]
+            hi[j] = (effort[j] - base[j]) / diag[j]
+        if shaped:  # the other joints' share of tau_j, at the free correction clipped
+            for j in range(n):
+                coupling = 0.0
+                for k in range(n):
+                    if k != j:
+                        a, b = min(j, k), max(j, k)
+                        coupling += Mf[row * n * n + a * n + b] * min(max(u_free[k], lo[k]), hi[k])
+                lo[j] -= coupling / diag[j]
+                hi[j] -= coupling / diag[j]
+        clipped = False
+        for j in range(n):
+            u[j] = min(max(u_free[j], lo[j]), hi[j])
+            state[SATURATED, first + j] = 1.0 if u[j] != u_free[j] else 0.0
+        for j in range(n):
+            total = base[j]
+            if shaped:
+                for k in range(n):
+                    a, b = min(j, k), max(j, k)
+                    total += Mf[row * n * n + a * n + b] * u[k]
+            else:
+                total += m0 * u[j]
+            if abs(total) > effort[j]:  # left over by the Jacobi pass: clip, and say so
+                total = math.copysign(effort[j], total)
+                clipped = True
+                state[SATURATED, first + j] = 1.0
+            out[first + j] = total
+        if clipped and not shaped:  # the correction actually applied: M_n^-1 (tau - base)
+            for j in range(n):
+                u[j] = (out[first + j] - base[j]) / m0
+        elif clipped:
+            full = np.empty((n, n))
+            for j in range(n):
+                for k in range(n):
+                    full[j, k] = Mf[row * n * n + min(j, k) * n + max(j, k)]
+            applied = np.linalg.solve(full, out[first : first + n] - base)
+            for j in range(n):
+                u[j] = applied[j]
+        for j in range(n):
+            i = first + j
+            state[EXPECTED, i] = S[i] + h * u[j]  # the nominal model's S next (Lambda = I)
 
 
 @njit(cache=True)

@@ -17,6 +17,7 @@ advances (n,) and (B, n) states alike.
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,7 @@ import pinocchio as pin
 from . import kernels
 from .controllers.controller import Controller
 from .disturbances import Disturbance
-from .exceptions import ScenarioError, SimulationError
+from .exceptions import ScenarioError, SfsmcWarning, SimulationError
 from .plants import Plant
 from .results import SimulationResult
 from .robot import Robot
@@ -97,6 +98,25 @@ class LoopGrid:
         return self.references[k]
 
 
+def check_memory(
+    n: int, *, dt: float, substeps: int, duration: float, recorded_runs: int = 1
+) -> None:
+    """Refuse a run whose arrays would need more than :data:`MEMORY_LIMIT` bytes.
+
+    Raises:
+        ScenarioError: Naming the duration, dt and the memory the run would need.
+    """
+    steps = SimulationSettings(dt=dt, substeps=substeps, duration=duration).steps
+    kept = max(recorded_runs, 1)
+    needed = 8 * n * ((steps + 1) * (_ARRAYS_PER_RUN * kept + 3) + 2 * substeps * steps)
+    if needed > MEMORY_LIMIT:
+        raise ScenarioError(
+            f"simulation.duration = {duration:g} s at dt = {dt:g} s is {steps + 1} samples: the "
+            f"run needs {needed / 2**30:.1f} GiB, above the {MEMORY_LIMIT / 2**30:.0f} GiB "
+            "sfsmc allows; shorten the duration or lengthen dt"
+        )
+
+
 def prepare_loop(
     plant: Robot | Plant,
     reference: Reference,
@@ -123,14 +143,13 @@ def prepare_loop(
         raise ScenarioError(
             f"reference has {reference.n} joints and disturbance {disturbance.n}; the robot has {n}"
         )
-    kept = runs if recorded_runs is None else recorded_runs
-    needed = 8 * n * ((steps + 1) * (_ARRAYS_PER_RUN * max(kept, 1) + 3) + 2 * substeps * steps)
-    if needed > MEMORY_LIMIT:
-        raise ScenarioError(
-            f"simulation.duration = {duration:g} s at dt = {dt:g} s is {steps + 1} samples: the "
-            f"run needs {needed / 2**30:.1f} GiB, above the {MEMORY_LIMIT / 2**30:.0f} GiB "
-            "sfsmc allows; shorten the duration or lengthen dt"
-        )
+    check_memory(
+        n,
+        dt=dt,
+        substeps=substeps,
+        duration=duration,
+        recorded_runs=(runs if recorded_runs is None else recorded_runs),
+    )
     t = np.arange(steps + 1) * dt
     q_d, v_d, a_d = (np.asarray(x, dtype=float) for x in reference.evaluate(t))
     bad = ~np.all(np.isfinite(q_d) & np.isfinite(v_d) & np.isfinite(a_d), axis=1)
@@ -147,6 +166,25 @@ def effort_box(plant: Robot | Plant, effort_limits: bool) -> np.ndarray:
     return (
         np.asarray(plant.effort_limit, dtype=float) if effort_limits else np.full(plant.nv, np.inf)
     )
+
+
+def warn_if_the_law_ignores_the_box(controller, limit: np.ndarray) -> None:
+    """Warn when the loop clips torques the implicit law does not know are limited.
+
+    The law's time-delay estimate then reads the clipped part as uncertainty and adds it back
+    each sample: the command winds up (readings item 27). The law must saturate into the box
+    itself (``design(..., effort=...)``, which ``track`` and ``certify`` do).
+    """
+    if getattr(controller, "discretization", None) != "implicit":
+        return
+    known = np.asarray(getattr(controller, "effort", np.inf), dtype=float)
+    if np.any(np.isfinite(limit) & (known > limit)):
+        warnings.warn(
+            "the loop clips the torque to the effort limits but the implicit law's effort box "
+            "is wider: its time-delay estimate winds up; design it with effort=the limits",
+            SfsmcWarning,
+            stacklevel=3,
+        )
 
 
 def plant_acceleration(plant: Robot | Plant) -> Acceleration:
@@ -303,12 +341,14 @@ def simulate(
     q = state_vector("initial_state.q", q0, n)
     v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
     limit = effort_box(robot, effort_limits)
+    warn_if_the_law_ignores_the_box(controller, limit)
     clipped = bool(np.isfinite(limit).any())
     integrator = Integrator(plant_acceleration(robot), grid, (n,))
     unstable, error_limit = np.zeros(1, dtype=bool), error_limits(robot)
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
+    law_saturated = None
     controller.reset()
     for k in range(steps + 1):
         time = grid.t[k]
@@ -320,9 +360,15 @@ def simulate(
             )
         tau = np.clip(command, -limit, limit) if clipped else command
         qs[k], vs[k], taus[k], commanded[k] = q, v, tau, command
-        S = controller.diagnostics().get("S")
+        diagnostics = controller.diagnostics()
+        S = diagnostics.get("S")
         if S is not None:
             sliding[k] = S
+        saturated = diagnostics.get("saturated")
+        if saturated is not None:
+            if law_saturated is None:
+                law_saturated = np.zeros(steps + 1, dtype=bool)
+            law_saturated[k] = saturated
         if k == steps:
             break
         integrator.advance(k, q, v, tau)
@@ -350,4 +396,5 @@ def simulate(
         dt=dt,
         substeps=substeps,
         controller=repr(controller),
+        law_saturated=law_saturated,
     )

@@ -169,6 +169,7 @@ def build_plan(
     seed: int | None = None,
     samples: int | None = None,
     rho_w: float | None = None,
+    discretization: str | None = None,
 ) -> Plan:
     """Resolve ``target`` into a :class:`Plan` for ``purpose`` (``track``, ``bound``, ``compare``).
 
@@ -179,8 +180,9 @@ def build_plan(
             refuse one (and a closed-form plant), pointing at ``sfsmc compare``.
         robot_options: ``--srdf``, ``--lock``, ``--keep`` (over the scenario's).
         gains: Replace the base gains (``--gains FILE``); variants still apply theirs on top.
-        duration, form, seed, samples, rho_w: Overrides of ``[simulation].duration``,
-            ``[controller].form``, the seed, ``[bounds].samples`` and every case's rho_w.
+        duration, form, seed, samples, rho_w, discretization: Overrides of
+            ``[simulation].duration``, ``[controller].form``, the seed, ``[bounds].samples``,
+            every case's rho_w and ``[controller].discretization``.
 
     Raises:
         ScenarioError, MissingFileError, RobotNotFoundError, ModelFileError: Bad input, one line.
@@ -197,6 +199,7 @@ def build_plan(
         "seed": seed,
         "samples": samples,
         "rho_w": rho_w,
+        "discretization": discretization,
     }
     rebuild: dict[str, Any] = {
         "purpose": purpose,
@@ -251,6 +254,25 @@ def rebuild_plan(spec: Mapping[str, Any]) -> Plan:
 
 def _tuples(values: Mapping[str, Any]) -> dict[str, Any]:
     return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+
+
+def default_effort_limits(plant: Robot | Plant) -> bool:
+    """Whether the command is clipped at the efforts when the scenario does not say.
+
+    The robot folder's ``robot.toml`` decides (``effort_limits = false`` for the paper's robots:
+    its laws exceed their URDF's 200 N m, and its figures need them to); otherwise the limits
+    are on when the URDF declares any (every example-robot-data arm).
+    """
+    if not isinstance(plant, Robot):
+        return False
+    chosen = plant.source.defaults.get("effort_limits")
+    return bool(np.isfinite(plant.effort_limit).any()) if chosen is None else chosen
+
+
+def _with_effort_limits(simulation: SimulationSettings, plant: Robot | Plant) -> SimulationSettings:
+    if simulation.effort_limits is not None:
+        return simulation
+    return dataclasses.replace(simulation, effort_limits=default_effort_limits(plant))
 
 
 def _rebuild_target(target: str) -> str:
@@ -313,18 +335,24 @@ def _plan_for_robot(
 
     A quintic move of 0.5 rad per joint in 3 s from the (clipped) neutral pose, the arm starting
     0.1 rad off it at rest; Table 1 gains with a0, a1 estimated by eq 29 from the robot's own
-    models, and K1, K2 and rho_w chosen per joint for the sampling period (``"auto"``); the
-    robot's default uncertainty; the eq-72 disturbance generalised to n joints; 10 s at 1 kHz,
-    4 RK4 substeps; ``form = auto``.
+    models, K1, K2 and rho_w ``"auto"`` (Table 1's for the implicit law, capped per joint for
+    the sampling period for the explicit one), ``switching = "auto"`` (the set-valued sign for
+    the implicit inertia-shaped law, tanh else); the robot's default uncertainty; eq 72
+    generalised to n joints and scaled to the efforts; 10 s at 1 kHz, 2 RK4 substeps;
+    ``form = auto``, the implicit law.
     """
     start, goal, initial = default_move(robot)
     reference = Quintic(start=start, goal=goal, duration=DEFAULT_MOVE_TIME)
-    base = gains or SFSMCGains(a0=None, a1=None, rho_w=None, k1=None, k2=None)
+    controller = ControllerSettings(
+        **_present({"form": overrides["form"], "discretization": overrides["discretization"]})
+    )
+    base = gains or SFSMCGains(a0=None, a1=None, rho_w=None, k1=None, k2=None, switching="auto")
     base = _with_rho_w(base, overrides["rho_w"])
     seed = overrides["seed"] if overrides["seed"] is not None else 0
-    simulation = SimulationSettings(**_present({"duration": overrides["duration"]}))
+    simulation = _with_effort_limits(
+        SimulationSettings(**_present({"duration": overrides["duration"]})), robot
+    )
     sampling = SamplingSettings(seed=seed, **_present({"samples": overrides["samples"]}))
-    controller = ControllerSettings(**_present({"form": overrides["form"]}))
     base.check_joints(robot.nv)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
     resolved = {
@@ -387,6 +415,7 @@ def _plan_from_scenario(
     simulation = from_table(SimulationSettings, scenario.simulation, f"{where}: simulation")
     if overrides["duration"] is not None:
         simulation = dataclasses.replace(simulation, duration=float(overrides["duration"]))
+    simulation = _with_effort_limits(simulation, plant)
     metrics = from_table(MetricsSettings, scenario.metrics, f"{where}: metrics")
     if purpose == "compare" and metrics.delta is None:
         metrics = dataclasses.replace(metrics, delta=0.3)  # the paper's delta for every row
@@ -396,8 +425,9 @@ def _plan_from_scenario(
     if overrides["samples"] is not None:
         sampling = dataclasses.replace(sampling, samples=overrides["samples"])
     controller_table = dict(scenario.controller)
-    if overrides["form"] is not None:
-        controller_table["form"] = overrides["form"]
+    for key in ("form", "discretization"):
+        if overrides[key] is not None:
+            controller_table[key] = overrides[key]
     controller = from_table(ControllerSettings, controller_table, f"{where}: controller")
     if scenario.reference:
         reference = reference_from_spec(scenario.reference, n, scenario.base_dir)
@@ -503,8 +533,9 @@ def _cases(
             merged = {**_gain_fields(base), **variant["gains"]}
             gains = _with_rho_w(SFSMCGains.from_mapping(merged, where=f"{vwhere}.gains"), rho_w)
         gains.check_joints(n)
-        vq0, vv0 = _initial_state(variant.get("initial_state", {}), n, vwhere, q0)
-        if "initial_state" in variant and "v" not in variant["initial_state"]:
+        initial = variant.get("initial_state", {})
+        vq0, vv0 = _initial_state(initial, n, vwhere, q0)
+        if "v" not in initial:  # the scenario's [initial_state] v, not zero
             vv0 = v0
         label = str(variant.get("label", "sfsmc" if not scenario.variants else f"case{i + 1}"))
         cases.append(Case(label, gains, vq0, vv0))

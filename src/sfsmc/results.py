@@ -28,6 +28,8 @@ class SimulationResult:
     commanded at each sample (after the effort limits, when applied) and held until the next;
     its last row is the command at the final state, never applied. ``S`` is the sliding
     variable (eq 36) when the controller reports one, else NaN. ``disturbance`` is d(t_k).
+    ``law_saturated`` (K+1,) marks the samples where the law itself saturated its correction
+    at the efforts (the implicit law does, inside; None when the controller does not say).
     """
 
     t: np.ndarray
@@ -45,6 +47,7 @@ class SimulationResult:
     dt: float
     substeps: int
     controller: str
+    law_saturated: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -53,8 +56,10 @@ class SimulationResult:
 
     @property
     def saturated(self) -> np.ndarray:
-        """Samples where the effort limit clipped at least one joint's command."""
-        return np.any(self.tau != self.tau_commanded, axis=1)
+        """Samples where the effort limit clipped at least one joint's command, or the law
+        saturated its correction at the efforts."""
+        clipped = np.any(self.tau != self.tau_commanded, axis=1)
+        return clipped if self.law_saturated is None else clipped | self.law_saturated
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The per-sample arrays by name (what trajectory.npz holds)."""
@@ -63,9 +68,11 @@ class SimulationResult:
     def save(self, path: str | Path) -> Path:
         """Write ``trajectory.npz`` (all arrays plus joint names, dt, substeps) to ``path``."""
         path = Path(path)
+        extra = {} if self.law_saturated is None else {"law_saturated": self.law_saturated}
         np.savez_compressed(
             path,
             **self.arrays(),
+            **extra,
             joint_names=np.array(self.joint_names),
             dt=self.dt,
             substeps=self.substeps,
@@ -83,4 +90,5 @@ class SimulationResult:
             dt=float(arrays["dt"]),
             substeps=int(arrays["substeps"]),
             controller=str(arrays["controller"]),
+            law_saturated=arrays.get("law_saturated"),
         )

@@ -48,6 +48,7 @@ class JointInfo:
         kind: ``revolute``, ``continuous`` or ``prismatic``.
         lower, upper: Position limits [rad or m]; a continuous joint spans one turn.
         effort: Effort limit [N m or N]; ``inf`` when the URDF gives 0 ("no limit given").
+        velocity: Velocity limit [rad/s or m/s]; ``inf`` when the URDF gives 0.
         attached_to_base: The joint's parent is the fixed base, so it cannot change M(q).
     """
 
@@ -56,6 +57,7 @@ class JointInfo:
     lower: float
     upper: float
     effort: float
+    velocity: float
     attached_to_base: bool
 
 
@@ -93,6 +95,7 @@ class Robot:
         self.lower = np.array([j.lower for j in self.joints])
         self.upper = np.array([j.upper for j in self.joints])
         self.effort_limit = np.array([j.effort for j in self.joints])
+        self.velocity_limit = np.array([j.velocity for j in self.joints])
         self._build_coordinate_maps()
 
     # -- coordinates -------------------------------------------------------------------------
@@ -447,6 +450,7 @@ def _reduce(
                     "be sampled; give its real travel, or lock it"
                 )
         effort = float(model.effortLimit[joint.idx_v])
+        velocity = float(model.velocityLimit[joint.idx_v])
         joints.append(
             JointInfo(
                 name=name,
@@ -454,6 +458,7 @@ def _reduce(
                 lower=lower,
                 upper=upper,
                 effort=effort if effort > 0 else math.inf,
+                velocity=velocity if velocity > 0 else math.inf,
                 attached_to_base=model.parents[jid] == 0,
             )
         )

@@ -98,6 +98,10 @@ EXAMPLE_ROBOTS: dict[str, ExampleRobot] = {
 }
 
 
+#: The keys of a robot folder's ``robot.toml``.
+FOLDER_KEYS = ("description", "urdf", "srdf", "gravity", "uncertainty", "effort_limits")
+
+
 @functools.cache
 def example_robot_data_share() -> Path:
     """The ``share/example-robot-data`` folder (its ``robots/`` lives inside).
@@ -221,6 +225,13 @@ def _from_folder(folder: Path) -> RobotSource:
             defaults = tomllib.loads(config_path.read_text())
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
             raise ScenarioError(f"{config_path}: not valid TOML: {error}") from None
+    unknown = sorted(set(defaults) - set(FOLDER_KEYS))
+    if unknown:
+        raise ScenarioError(
+            f"{config_path}: unknown key '{unknown[0]}' (accepted: {', '.join(FOLDER_KEYS)})"
+        )
+    if not isinstance(defaults.get("effort_limits", False), bool):
+        raise ScenarioError(f"{config_path}: effort_limits must be true or false")
     urdf_name = defaults.pop("urdf", None)
     urdf = folder / urdf_name if urdf_name else _folder_urdf(folder)
     if not urdf.is_file():

@@ -36,12 +36,13 @@ Layout (every key optional but ``robot``)::
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from .exceptions import MissingFileError, ScenarioError
 from .gains import SFSMCGains
+from .settings import SamplingSettings
 from .uncertainty import Uncertainty
 
 _TOP_LEVEL = {
@@ -69,7 +70,7 @@ _TOP_LEVEL = {
     "analysis": str,
 }
 
-_BOUNDS_KEYS = ("samples", "seed", "refine")
+_BOUNDS_KEYS = tuple(f.name for f in fields(SamplingSettings))
 
 
 @dataclass(frozen=True)

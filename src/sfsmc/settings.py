@@ -31,6 +31,9 @@ DEFAULT_MASS_RANGE = (0.9, 1.1)
 #: tracking error, at half the cost of 4. The paper's scenarios keep 4, as their figures do.
 DEFAULT_SUBSTEPS = 2
 
+#: How the law is sampled (:mod:`sfsmc.discretization`).
+DISCRETIZATIONS = ("implicit", "explicit")
+
 #: The forms of SFSMC (:mod:`sfsmc.controllers.sfsmc`); ``auto`` lets the design choose.
 FORMS = ("auto", "paper", "inertia_shaped")
 
@@ -43,13 +46,16 @@ class SimulationSettings:
         dt: Sampling period of the controller (zero-order hold) [s].
         substeps: RK4 steps of the plant per sample.
         duration: Length of a run [s], a whole number of samples.
-        effort_limits: Clip the command at the URDF's effort limits.
+        effort_limits: Clip the command at the URDF's effort limits (and, for the implicit law,
+            saturate its correction there); None: the robot's choice (its folder's
+            ``robot.toml`` says, as the paper's robots do: off), else on when the URDF declares
+            efforts.
     """
 
     dt: float = 1e-3
     substeps: int = DEFAULT_SUBSTEPS
     duration: float = 10.0
-    effort_limits: bool = False
+    effort_limits: bool | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -137,13 +143,50 @@ class ControllerSettings:
         kind: ``sfsmc`` (``track`` runs SFSMC; other controllers are for ``compare``).
         form: ``auto``, ``paper`` or ``inertia_shaped`` (:func:`sfsmc.design.design`).
         paper_literal: Drop the factor beta of eqs 37 and 39, as printed (readings item 3).
+        discretization: ``implicit`` (the consistent discretization of the reaching law,
+            :mod:`sfsmc.discretization`) or ``explicit`` (the paper's law held over a sample).
+        velocity_cap: Implicit law: cap the e-part of the surface at the joint's URDF velocity
+            limit (readings item 26); default on; or the caps P_i themselves [rad/s], one per
+            joint (``certify``'s worst_case.toml pins them).
+        tde: Implicit law: order of the time-delay estimate of the lumped uncertainty
+            (0 none, 1 the last sample's, 2 extrapolated; readings item 27); default 1.
+        sigma, m0: Pin the law's sigma (eq 28) and, in the paper's form, m0 (eq 25) instead of
+            estimating them on the plant; ``certify``'s worst_case.toml pins them so that a drawn
+            plant replays the very law that ran on it.
     """
 
     kind: str = "sfsmc"
     form: str = "auto"
     paper_literal: bool = False
+    discretization: str = "implicit"
+    velocity_cap: bool | tuple[float, ...] | None = None
+    tde: int | None = None
+    sigma: float | None = None
+    m0: float | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.velocity_cap, tuple) and not all(p > 0 for p in self.velocity_cap):
+            raise ScenarioError(
+                f"controller.velocity_cap = {list(self.velocity_cap)} must be > 0 [rad/s]"
+            )
+        if self.sigma is not None and not 0 <= self.sigma < 1:
+            raise ScenarioError(f"controller.sigma = {self.sigma!r} must lie in [0, 1) (eq 28)")
+        if self.m0 is not None and not self.m0 > 0:
+            raise ScenarioError(f"controller.m0 = {self.m0!r} must be > 0 [kg m^2] (eq 25)")
+        if self.discretization not in DISCRETIZATIONS:
+            raise ScenarioError(
+                f"controller.discretization = {self.discretization!r} is not one of "
+                f"{', '.join(DISCRETIZATIONS)}"
+            )
+        if self.discretization == "explicit":
+            for key in ("velocity_cap", "tde"):
+                if getattr(self, key) is not None:
+                    raise ScenarioError(
+                        f"controller.{key} is a setting of the implicit law; the explicit law "
+                        'is the paper\'s (controller.discretization = "explicit")'
+                    )
+        if self.tde is not None and self.tde not in (0, 1, 2):
+            raise ScenarioError(f"controller.tde = {self.tde!r} must be 0, 1 or 2")
         if self.kind != "sfsmc":
             raise ScenarioError(
                 f"controller.kind = {self.kind!r}: track runs sfsmc; use `sfsmc compare` for "
@@ -165,6 +208,11 @@ def from_table(cls: type[Settings], table: Mapping[str, Any], where: str) -> Set
     values = {}
     for key, value in table.items():
         kind = _kind(fields[key])
+        if isinstance(value, list) and "tuple[float" in str(fields[key].type):
+            if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value):
+                raise ScenarioError(f"{where}.{key} = {value!r} must be a list of numbers")
+            values[key] = tuple(float(x) for x in value)
+            continue
         if kind is bool and not isinstance(value, bool):
             raise ScenarioError(f"{where}.{key} = {value!r} must be true or false")
         if kind in (int, float) and (isinstance(value, bool) or not isinstance(value, int | float)):

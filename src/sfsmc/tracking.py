@@ -160,7 +160,8 @@ class TrackRun:
                 "gains": d.gains.to_dict(),
                 "initial_state": {"q": o.case.q0.tolist(), "v": o.case.v0.tolist()},
                 "design": d.to_dict(),
-                "T_max": d.settling.T_max,
+                "T_max": d.t_max,
+                "T_max_paper": d.settling.T_max,
                 "T_max_rigorous": d.settling.T_max_rigorous,
                 "T_max_tight": d.settling.T_max_tight,
                 "metrics": o.metrics.to_dict(),
@@ -186,7 +187,8 @@ class TrackRun:
             "controller": _fields(plan.controller),
             "form": first.design.form,
             "form_reason": first.design.reason,
-            "T_max": first.design.settling.T_max,
+            "T_max": first.design.t_max,
+            "discretization": first.design.discretization,
             "T_max_meaning": T_MAX_MEANING,
             "metrics": first.metrics.to_dict(),
             "tracked": self.tracked,
@@ -226,11 +228,18 @@ class TrackRun:
             d, s = o.design, o.design.settling
             lines += [
                 "",
-                f"[{o.case.label}]  sigma = {d.sigma:.4g} (1/(1 - sigma) = "
-                f"{d.amplification:.3g}), a0 = {d.a0:.4g}, a1 = {d.a1:.4g} ({d.a0_source})",
+                f"[{o.case.label}]  {d.discretization} law, sigma = {d.sigma:.4g} (1/(1 - sigma) "
+                f"= {d.amplification:.3g}), a0 = {d.a0:.4g}, a1 = {d.a1:.4g} ({d.a0_source})",
                 f"  T_max = {s.T_max:.3f} s (paper eqs 46-48), {s.T_max_rigorous:.3f} s "
                 f"(rigorous), {s.T_max_tight:.3f} s (tight); T_s = {s.T_s:.3f} s",
             ]
+            if d.implicit is not None:
+                b = d.implicit
+                lines.append(
+                    f"  T_max = {b.T_max:.3f} s for the implicit law as shipped (T_r {b.T_r:.3f} s "
+                    f"per joint, T_s {b.T_s:.3f} s{' with the velocity cap' if b.capped else ''}"
+                    f"; reaching in at most {b.reaching_samples} samples)"
+                )
             paper = plan.paper.get(o.case.label, plan.paper) if plan.paper else {}
             for label, value in o.metrics.rows():
                 key = (
@@ -294,7 +303,7 @@ def track(
             metrics,
             duration=plan.simulation.duration,
             effort_limits=plan.simulation.effort_limits,
-            t_max=case_design.settling.T_max,
+            t_max=case_design.t_max,
         )
         outcomes.append(CaseResult(case, result, metrics, case_design, verdict))
     return TrackRun(plan, tuple(outcomes))

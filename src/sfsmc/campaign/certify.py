@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ScenarioError
-from ..fixed_time import SettlingBounds
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE, check_seed
 from .chunks import CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
@@ -41,9 +40,11 @@ from .worst_case import write_worst_scenario
 DURATION_MARGIN = 0.5
 
 
-def default_duration(settling: SettlingBounds, dt: float) -> float:
-    """Shortest whole number of seconds that covers the paper's and the tight T_max + margin."""
-    covered = max(settling.T_max, settling.T_max_tight) + DURATION_MARGIN
+def default_duration(design, dt: float) -> float:
+    """Shortest whole number of seconds that covers the law's, the paper's and the tight T_max
+    plus a margin."""
+    settling = design.settling
+    covered = max(design.t_max, settling.T_max, settling.T_max_tight) + DURATION_MARGIN
     return max(float(math.ceil(covered)), dt)
 
 
@@ -63,6 +64,7 @@ def certify(
     mass_range: Sequence[float] = DEFAULT_MASS_RANGE,
     chunk_size: int | None = None,
     robot_options=None,
+    discretization: str | None = None,
     connect_timeout: float = CONNECT_TIMEOUT,
     retries: int = MAX_RETRIES,
     runner: Callable[[CampaignContext, Chunk], dict] = run_chunk,
@@ -86,6 +88,7 @@ def certify(
         duration: Simulated time per run [s]; default :func:`default_duration`.
         velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
         robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.plan.RobotOptions`).
+        discretization: ``implicit`` or ``explicit`` over the target's.
         position_range: None (default): initial positions anywhere within the joint limits;
             a number r: within q_d(0) +- r [rad], clipped into the limits.
         mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
@@ -135,6 +138,7 @@ def certify(
             mass_range=tuple(float(x) for x in mass_range),
             chunk_size=chunk_size,
             robot_options=robot_options,
+            discretization=discretization,
             retries=retries,
             runner=runner,
             progress=progress,
@@ -151,30 +155,30 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     from ..rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
 
-    plan = build_plan(target, purpose="track", robot_options=options["robot_options"])
+    plan = build_plan(
+        target,
+        purpose="track",
+        robot_options=options["robot_options"],
+        discretization=options["discretization"],
+    )
     if "target" not in plan.rebuild:
         raise ScenarioError(f"{plan.name}: certify needs a scenario file or a robot to rebuild")
     case = plan.cases[0]
     sim, met = plan.simulation, plan.metrics
     sfsmc_design = design_case(plan, case)
-    controller = sfsmc_design.controller()
-    settling = sfsmc_design.settling
     duration = options["duration"]
     rule = "given"
     if duration is None:
-        duration = default_duration(settling, sim.dt)
+        duration = default_duration(sfsmc_design, sim.dt)
         rule = (
-            f"default: max(T_max paper, tight) + {DURATION_MARGIN:g} s, rounded up to whole seconds"
+            f"default: max(T_max of the law, paper, tight) + {DURATION_MARGIN:g} s, rounded up to "
+            "whole seconds"
         )
     SimulationSettings(dt=sim.dt, substeps=sim.substeps, duration=duration)  # checks it
     context = CampaignContext(
         plan=json.dumps(dict(plan.rebuild), sort_keys=True),
         case=case.label,
-        gains=json.dumps(sfsmc_design.gains.to_dict()),
-        form=sfsmc_design.form,
-        sigma=controller.sigma,
-        m0=controller.m0,
-        paper_literal=controller.paper_literal,
+        law=json.dumps(sfsmc_design.law_values(), sort_keys=True),
         dt=sim.dt,
         substeps=sim.substeps,
         duration=float(duration),
@@ -259,7 +263,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary["worst_scenario"], summary["worst_replay_exact"] = write_worst_scenario(
         out, plan, context, runs, summary["worst_run"]
     )
-    summary["histogram"] = str(plot_histogram(runs, settling, context, out / "histogram.png"))
+    summary["histogram"] = str(plot_histogram(runs, sfsmc_design, context, out / "histogram.png"))
     from ..serialize import jsonable
 
     summary = jsonable(summary)

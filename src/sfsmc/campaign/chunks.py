@@ -42,11 +42,7 @@ class CampaignContext:
 
     plan: str  # JSON of Plan.rebuild
     case: str
-    gains: str  # JSON of SFSMCGains.to_dict(), every gain set
-    form: str
-    sigma: float
-    m0: float | None
-    paper_literal: bool
+    law: str  # JSON of Design.law_values(): gains (every one set), form, sigma, m0, ...
     dt: float
     substeps: int
     duration: float
@@ -97,18 +93,10 @@ def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
     """(robot, reference, disturbance, controller, plants) of ``context``, once per process."""
     if context not in _LOOPS:
         from ..controllers.sfsmc import SFSMC
-        from ..gains import SFSMCGains
         from ..plan import rebuild_plan
 
         plan = rebuild_plan(json.loads(context.plan))
-        controller = SFSMC(
-            plan.robot,
-            SFSMCGains.from_mapping(json.loads(context.gains)),
-            sigma=context.sigma,
-            form=context.form,
-            m0=context.m0,
-            paper_literal=context.paper_literal,
-        )
+        controller = SFSMC.from_values(plan.robot, json.loads(context.law))
         _LOOPS.clear()  # one campaign at a time per process
         _LOOPS[context] = (plan.robot, plan.reference, plan.disturbance, controller, {})
     return _LOOPS[context]

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..fixed_time import T_MAX_MEANING, SettlingBounds
+from ..fixed_time import T_MAX_MEANING
 from ..serialize import NULL_MEANING
 from .chunks import CampaignContext
 
@@ -36,11 +36,23 @@ class CertifyReport:
         s, out = self.summary, []
         if s["diverged"]:
             out.append(f"{s['diverged']} of {s['runs']} runs diverged")
-        within = s["fraction_within"]["paper"]
-        if within < 1.0 and not s["fraction_within_censored"]["paper"]:
+        reading = s["law_reading"]
+        within = s["fraction_within"][reading]
+        if within < 1.0 and not s["fraction_within_censored"][reading]:
             out.append(
                 f"{1 - within:.1%} of the runs did not settle into |e_i| <= delta within "
                 f"T_max = {s['T_max']:.3f} s (worst: {_seconds(s['worst_settling_time'])})"
+            )
+        return out
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the campaign could not check, though no run failed (one line each)."""
+        s, out = self.summary, []
+        if s["fraction_within_censored"][s["law_reading"]]:
+            out.append(
+                f"the runs ({s['duration']:g} s) are shorter than T_max = {s['T_max']:.3f} s and "
+                "some are still outside |e_i| <= delta: the fixed-time claim is not checked"
             )
         return out
 
@@ -77,8 +89,7 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
 
     settling = sfsmc_design.settling
     settle = runs["settling_time_delta"]
-    bounds = {"paper": settling.T_max, "rigorous": settling.T_max_rigorous}
-    bounds["tight"] = settling.T_max_tight
+    bounds = t_max_readings(sfsmc_design)
     worst = worst_run(runs)
     diverged = np.flatnonzero(runs["diverged"])
     over = np.flatnonzero(runs["over_effort"])
@@ -119,10 +130,15 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "delta": context.delta,
         "tolerance": context.tolerance,
         "settling_time_meaning": SETTLING_MEANING,
-        "T_max": settling.T_max,
+        "discretization": sfsmc_design.discretization,
+        "law_reading": law_reading(sfsmc_design),
+        "T_max": sfsmc_design.t_max,
+        "T_max_paper": settling.T_max,
         "T_max_rigorous": settling.T_max_rigorous,
         "T_max_tight": settling.T_max_tight,
+        "T_max_readings": bounds,
         "settling_bounds": settling.to_dict(),
+        "implicit_bounds": sfsmc_design.implicit.to_dict() if sfsmc_design.implicit else None,
         "fraction_within": {k: float(np.mean(settle <= v)) for k, v in bounds.items()},
         "fraction_within_censored": {
             k: bool(v > context.duration and np.any(~np.isfinite(settle)))
@@ -194,12 +210,12 @@ def format_report(summary: dict[str, Any]) -> str:
         lines.append(f"  settling {label:24s} {text}; never: {d['never']}")
     lines.append(
         f"  worst settling time {seconds(s['worst_settling_time'])} (run {s['worst_run']}) "
-        f"against T_max = {s['T_max']:.3f} s (paper)"
+        f"against T_max = {s['T_max']:.3f} s ({s['law_reading']})"
     )
-    for name, key in (("paper", "T_max"), ("rigorous", "T_max_rigorous"), ("tight", "T_max_tight")):
+    for name, value in s["T_max_readings"].items():
         censored = " (lower bound: T_max > duration)" if s["fraction_within_censored"][name] else ""
         lines.append(
-            f"  within T_max {name:9s} {s[key]:8.3f} s: {s['fraction_within'][name]:.1%}{censored}"
+            f"  within T_max {name:9s} {value:8.3f} s: {s['fraction_within'][name]:.1%}{censored}"
         )
     w = s["worst_initial_state"]
     lines += [
@@ -207,7 +223,7 @@ def format_report(summary: dict[str, Any]) -> str:
         f"  worst initial state q = {_vector(w['q'])}, v = {_vector(w['v'])}, "
         f"true masses x {w['mass_factor']:.4g}",
         f"  replay: sfsmc track {s['worst_scenario']}"
-        + ("" if s["worst_replay_exact"] else "  (drawn plant: track re-estimates sigma)"),
+        + ("" if s["worst_replay_exact"] else "  (drawn plant, rebuilt from its URDF)"),
         f"  histogram {s['histogram']}",
     ]
     rate = tp["runs_per_second"]
@@ -233,8 +249,23 @@ def _vector(values: Sequence[float]) -> str:
     return "[" + ", ".join(f"{x:.3f}" for x in values) + "]"
 
 
+def t_max_readings(design) -> dict[str, float]:
+    """T_max by each reading [s]: eqs 46-48 as printed, rigorous, tight, and the implicit law's
+    bound as shipped when it runs (readings items 4, 15, 28)."""
+    s = design.settling
+    out = {"paper": s.T_max, "rigorous": s.T_max_rigorous, "tight": s.T_max_tight}
+    if design.implicit is not None:
+        out["implicit"] = design.implicit.T_max
+    return out
+
+
+def law_reading(design) -> str:
+    """The reading whose T_max the law that runs must keep."""
+    return "paper" if design.implicit is None else "implicit"
+
+
 def plot_histogram(
-    runs: dict[str, np.ndarray], settling: SettlingBounds, context: CampaignContext, path: Path
+    runs: dict[str, np.ndarray], design, context: CampaignContext, path: Path
 ) -> Path:
     """Histograms of the settling times (to delta, to the tolerance) with each T_max marked."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -243,11 +274,13 @@ def plot_histogram(
     fig = Figure(figsize=(10.0, 4.2), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)
-    marks = (
-        ("paper", settling.T_max, "C3", "--"),
-        ("tight", settling.T_max_tight, "C2", ":"),
-        ("rigorous", settling.T_max_rigorous, "C4", "-."),
-    )
+    styles = {
+        "paper": ("C3", "--"),
+        "tight": ("C2", ":"),
+        "rigorous": ("C4", "-."),
+        "implicit": ("C1", "-"),
+    }
+    marks = [(name, value, *styles[name]) for name, value in t_max_readings(design).items()]
     panels = (
         (runs["settling_time_delta"], f"to |e_i| <= delta = {context.delta:g} rad"),
         (runs["settling_time_tolerance"], f"to |e_i| <= {context.tolerance:g} rad"),

@@ -17,11 +17,11 @@ def write_worst_scenario(
 ) -> tuple[str, bool]:
     """``out/worst_case.toml``: the worst run as a scenario for ``sfsmc track``.
 
-    The gains are pinned to the designed values and the form to the one chosen; on draw 0 (the
-    URDF) track then rebuilds the very same closed loop. On another draw the scenario points at
-    ``worst_plant.urdf`` (the scaled true plant) with the nominal model as a second URDF; track
-    then re-estimates sigma (and M0) on that plant, so the replay is close but not exact.
-    Returns (path, exact).
+    The gains, sigma and m0 are pinned to the designed values and the form to the one chosen;
+    on draw 0 (the URDF) track then rebuilds the very same closed loop. On another draw the
+    scenario points at ``worst_plant.urdf`` (the scaled true plant) with the nominal model as a
+    second URDF: the same law on a plant rebuilt from text, equal to the drawn one to rounding.
+    Returns (path, exact): exact is False for such a rebuilt plant.
     """
     from ..scenario import read_toml
     from ..uncertainty import scale_link_inertias
@@ -82,8 +82,8 @@ def write_worst_scenario(
         ),
         seed=plan.seed,
         initial_state={"q": runs["q0"][worst].tolist(), "v": runs["v0"][worst].tolist()},
-        controller={"kind": "sfsmc", "form": context.form, "paper_literal": context.paper_literal},
-        gains=json.loads(context.gains),
+        controller=_controller_spec(json.loads(context.law)),
+        gains=json.loads(context.law)["gains"],
         simulation={
             "dt": context.dt,
             "substeps": context.substeps,
@@ -96,6 +96,23 @@ def write_worst_scenario(
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))
     return str(path), exact
+
+
+def _controller_spec(law: dict[str, Any]) -> dict[str, Any]:
+    """The ``[controller]`` table that designs the same law again."""
+    spec = {
+        "kind": "sfsmc",
+        "form": law["form"],
+        "paper_literal": law["paper_literal"],
+        "discretization": law["discretization"],
+        "sigma": law["sigma"],  # pinned: a drawn plant replays the law that ran on it
+    }
+    if law["m0"] is not None:
+        spec["m0"] = law["m0"]
+    if law["discretization"] == "implicit":
+        cap = law["velocity_cap"]  # the caps that ran, not re-derived from the run's reference
+        spec.update(velocity_cap=False if cap is None else cap, tde=law["tde"])
+    return spec
 
 
 def toml_text(spec: dict[str, Any]) -> str:

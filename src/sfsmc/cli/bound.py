@@ -25,6 +25,11 @@ def add_parser(verbs) -> None:
     parser.add_argument("--gains", help="gains TOML (Table 1 keys); default the plan's")
     parser.add_argument("--samples", type=int, help="joint-space samples (default 4096)")
     parser.add_argument("--seed", type=int, help="sampling seed (default 0)")
+    parser.add_argument(
+        "--discretization",
+        choices=["implicit", "explicit"],
+        help="the law's discretization (default: the scenario's, else implicit)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--certify-bounds",
@@ -58,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         robot_options=robot_options(args),
         certify_budget=args.certify_bounds,
+        discretization=args.discretization,
     )
     print(json.dumps(jsonable(report.to_dict()), indent=2) if args.json else report)
     return 0

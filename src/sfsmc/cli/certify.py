@@ -59,6 +59,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help=f"runs per chunk (default: the runs shared out among the workers, at most "
         f"{DEFAULT_CHUNK_SIZE})",
     )
+    parser.add_argument(
+        "--discretization",
+        choices=["implicit", "explicit"],
+        help="the law's discretization (default: the scenario's, else implicit)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_robot_options(parser)
     parser.set_defaults(run=run)
@@ -101,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
         print(report)
         print(f"wrote {report.out}/")
     return report_problems(
-        [("certify", text) for text in report.problems], failed=bool(report.problems)
+        [("certify", text) for text in report.problems + report.warnings],
+        failed=bool(report.problems),
     )
 
 
@@ -121,5 +127,6 @@ def _certify(args: argparse.Namespace, certify, progress):
         mass_range=args.mass_range,
         chunk_size=args.chunk_size,
         robot_options=robot_options(args),
+        discretization=args.discretization,
         progress=progress,
     )

@@ -63,9 +63,14 @@ def sampling_bar(enabled: bool) -> Iterator[None]:
         bar = bars.get(what)
         if bar is None:
             bar = bars[what] = tqdm(
-                total=total, desc=f"bounds: {what}", unit="q", file=sys.stderr, leave=False,
-                disable=None, mininterval=0.5,
-            )  # fmt: skip
+                total=total,
+                desc=f"bounds: {what}",
+                unit="q",
+                file=sys.stderr,
+                leave=False,
+                disable=None,
+                mininterval=0.5,
+            )
         bar.update(done - bar.n)
         if done >= total:
             bar.close()

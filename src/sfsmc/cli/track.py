@@ -34,6 +34,11 @@ def add_parser(verbs) -> None:
         choices=["auto", "paper", "inertia_shaped"],
         help="SFSMC form (default: the scenario's, else auto)",
     )
+    parser.add_argument(
+        "--discretization",
+        choices=["implicit", "explicit"],
+        help="the law's discretization (default: the scenario's, else implicit)",
+    )
     parser.add_argument("--rho-w", type=float, help="slope rho_w of the tanh switching (eq 67)")
     parser.add_argument("--samples", type=int, help="joint-space samples for the bounds")
     parser.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
@@ -63,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         samples=args.samples,
         rho_w=args.rho_w,
+        discretization=args.discretization,
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     check_writable(out)  # before minutes of simulation, and again when writing

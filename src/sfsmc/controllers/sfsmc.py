@@ -5,28 +5,56 @@ Two forms share the surface (eq 36), the reaching law (eq 41) and the robust ter
 * ``paper``: the paper's law with the constant M0 = m0 I of eq 25 and the nominal C0 q_dot + g0
   (one RNEA call a step). Its sigma (eq 28) is the spread of M's eigenvalues, close to 1 on real
   arms (readings item 14), where the robust gain 1/(1 - sigma) explodes.
-* ``inertia_shaped``: the Slotine-Li form of readings item 14 with the nominal model's own M_hat(q),
-  C_hat(q, q_dot), g_hat(q): ``tau = M_hat qdd_r + C_hat qd_r + g_hat + tau0 + tau1`` with
-  ``qd_r = qd_d - C1 F(e) - C2 Sig^beta(e)`` (so S = q_dot - qd_r) and
-  ``qdd_r = qdd_d - (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot``. Then
-  ``M_hat S_dot + C_hat S = tau0 + tau1 + rho`` and, M_hat_dot - 2 C_hat being skew, eqs 52-58
-  hold with E = I - M_hat M^-1: its sigma measures the model error only.
+* ``inertia_shaped``: the nominal model's own M_hat(q), C_hat, g_hat (readings item 14). The
+  explicit law is the Slotine-Li form ``tau = M_hat qdd_r + C_hat qd_r + g_hat + tau0 + tau1``
+  with ``qd_r = qd_d - C1 F(e) - C2 Sig^beta(e)`` (S = q_dot - qd_r), ``qdd_r = qdd_d - (C1 B(e)
+  + beta C2 D^(beta-1)(e)) e_dot``; then ``M_hat S_dot + C_hat S = tau0 + tau1 + rho`` and, with
+  M_hat_dot - 2 C_hat skew, eqs 52-58 hold with E = I - M_hat M^-1.
 
-The law works on one state (n,) or a batch of states (B, n) with the same code: every term is
-element-wise or taken along the last axis, and the nominal model's RNEA and Coriolis matrix go
-through :class:`sfsmc.dynamics.Dynamics`, which batches them. :mod:`sfsmc.design` chooses the
-form and resolves the gains; :meth:`sfsmc.design.Design.controller` builds this class.
+Two discretizations (``discretization``):
+
+* ``explicit``: the law above evaluated at the sample and held (the paper's, eqs 40-44).
+* ``implicit`` (readings items 25-28), in both forms, per joint and sample h. With F written
+  as an acceleration, F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (m_n = m0 in the paper's form,
+  whose K and w are torques; 1 in the inertia-shaped form, whose K and w are accelerations):
+
+  1. S of eq 36, its e-part C1 f(e) + C2 sig^beta(e) capped at P_i (the joint's URDF velocity
+     limit less the reference's speed, 80 %: the surface asks for a feasible speed) and
+     a_r = qdd_d - d/dt(e-part) (eq 37, 0 where capped);
+  2. the lumped uncertainty of the last sample, d_hat = S - (S_(k-1) + h u_(k-1)) (time-delay
+     estimation, Hsia and Gao 1990; ``tde`` 2 extrapolates 2 d_hat_k - d_hat_(k-1));
+  3. S+ solving S+ + h F(S+) = S (:func:`sfsmc.discretization.implicit_root`: one root, no
+     overshoot, S+ = 0 exactly in the band |S| <= h w for unit switching, whatever the gains);
+  4. u = (S+ - S)/h - d_hat/h, saturated so that tau stays within the efforts (exactly for
+     M0 = m0 I; with M_hat, one Jacobi pass over its coupling);
+  5. tau = m0 (a_r + u) + C0 q_dot + g0 (paper; this is eq 40 with tau0 + tau1 = -F(S+) m0) or
+     tau = M_hat (a_r + u) + C_hat q_dot + g_hat (computed torque: the nominal loop is S_dot = u,
+     element-wise, readings item 14).
+
+  w is eq 44's (divided by m0) in the paper's form, and in the inertia-shaped form the
+  peak-held residual of the estimate, max(0.99 w, |d_hat - d_used| / h): what the estimate
+  leaves uncompensated, which is what eq 44's w must dominate once the estimate is in the loop
+  (in the paper's form Lambda = m0 M^-1 is far from I, and a measured w feeds the estimate's
+  (I - Lambda) error back into itself: the paper's arm diverges with it).
+
+The law works on one state (n,) or a batch of states (B, n) with the same code: the arithmetic
+is :mod:`sfsmc.kernels`' and the nominal model's RNEA, CRBA and Coriolis matrix go through
+:class:`sfsmc.dynamics.Dynamics`, which batches them. :mod:`sfsmc.design` chooses the form,
+the discretization's settings and the gains; :meth:`sfsmc.design.Design.controller` builds this
+class.
 
 Departures from the printed text, each a documented default:
 * eq 37 drops the factor beta of d/dt Sig^beta(e); eq 39 needs it (readings item 3), so it is
   kept unless ``paper_literal=True``.
 * psi of eq 67 is computed as tanh(rho_w S / 2), element-wise (readings item 7).
+* the implicit law's unit switching is the element-wise set-valued sign, not b(S) = S / ||S||
+  of eq 43 (the implicit solve needs an element-wise F; -w sum |S_i| <= -w ||S|| in eq 52).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from typing import Any
 
@@ -41,6 +69,7 @@ from ..switching import switching_constants
 from .controller import Controller, DesignContext, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")
+DISCRETIZATIONS = ("explicit", "implicit")
 
 
 @register("sfsmc")
@@ -54,6 +83,12 @@ class SFSMC(Controller):
         form: ``paper`` or ``inertia_shaped`` (module docstring).
         m0: The scalar of M0 = m0 I (eq 25) [kg m^2]; needed by the paper's form.
         paper_literal: Drop the factor beta in eqs 37 and 39, as printed.
+        discretization: ``explicit`` (the paper's sampled law) or ``implicit``.
+        dt: Sampling period [s] (the implicit law's step h).
+        velocity_cap: Implicit law: P_i per joint [rad/s] (inf: none), or None.
+        tde: Implicit law: order of the time-delay estimate, 0, 1 or 2.
+        effort: Implicit law: the torque box its correction is saturated into [N m] (default
+            none).
     """
 
     def __init__(
@@ -65,9 +100,19 @@ class SFSMC(Controller):
         form: str = "paper",
         m0: float | None = None,
         paper_literal: bool = False,
+        discretization: str = "explicit",
+        dt: float = 1e-3,
+        velocity_cap: Sequence[float] | None = None,
+        tde: int = 1,
+        effort: Sequence[float] | None = None,
     ) -> None:
         if form not in FORMS:
             raise GainError(f"controller.form = {form!r} is not one of {', '.join(FORMS)}")
+        if discretization not in DISCRETIZATIONS:
+            raise GainError(
+                f"controller.discretization = {discretization!r} is not one of "
+                f"{', '.join(DISCRETIZATIONS)}"
+            )
         if not 0 <= sigma < 1:
             raise BoundsError(
                 f"sigma = {sigma:.4g} breaks sigma < 1 (eq 28): the nominal model is too far "
@@ -81,32 +126,39 @@ class SFSMC(Controller):
                     f'gains.{name} must be set ("auto"/"estimate" are resolved by '
                     "sfsmc.design.design)"
                 )
+        if gains.switching == "auto":
+            raise GainError('gains.switching = "auto" is resolved by sfsmc.design.design')
+        if tde not in (0, 1, 2):
+            raise GainError(f"tde = {tde!r} must be 0, 1 or 2")
         n = robot.nv
         gains.check_joints(n)
         self.robot, self.gains, self.form = robot, gains, form
         self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
+        self.discretization, self.dt, self.tde = discretization, float(dt), tde
+        self.velocity_cap = None if velocity_cap is None else np.asarray(velocity_cap, float)
+        self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, float)
         c = switching_constants(gains.delta, gains.alpha, gains.r)
         beta_factor = 1.0 if paper_literal else gains.beta  # readings item 3
-        # the kernels' packed parameters (sfsmc.kernels.surface, sfsmc_torque)
-        self._surface_gains = np.array([gains.vector("c1", n), gains.vector("c2", n)])
+        cap = np.full(n, np.inf) if self.velocity_cap is None else self.velocity_cap
+        # the kernels' packed parameters (sfsmc.kernels)
+        self._surface_gains = np.array([gains.vector("c1", n), gains.vector("c2", n), cap])
         self._constants = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r, gains.beta, beta_factor])
         self._joint = np.array(
             [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n)]
         )
-        self._params = np.zeros(8)
-        self._params[[kernels.NU1, kernels.NU2, kernels.A0, kernels.A1]] = (
-            gains.nu1,
-            gains.nu2,
-            gains.a0,
-            gains.a1,
-        )
-        self._params[kernels.SIGMA] = self.sigma
-        self._params[kernels.M0] = m0 if form == "paper" else 0.0
-        self._params[kernels.SWITCHING] = (
-            kernels.UNIT if gains.switching == "unit" else kernels.TANH
-        )
-        self._params[kernels.FORM] = kernels.PAPER if form == "paper" else kernels.SHAPED
-        self._no_coriolis = np.zeros((n, n))
+        params = np.zeros(kernels.PARAMS)
+        params[kernels.NU1], params[kernels.NU2] = gains.nu1, gains.nu2
+        params[kernels.A0], params[kernels.A1] = gains.a0, gains.a1
+        params[kernels.SIGMA], params[kernels.H], params[kernels.TDE] = sigma, dt, tde
+        params[kernels.M0] = m0 if form == "paper" else 0.0
+        tanh = gains.switching == "tanh"
+        params[kernels.SWITCHING] = kernels.TANH if tanh else kernels.UNIT
+        params[kernels.FORM] = kernels.PAPER if form == "paper" else kernels.SHAPED
+        # eq 44's w in the paper's form (its Lambda = m0 M^-1 is far from I: a measured w would
+        # feed the estimate's (I - Lambda) error back into itself), the residual's otherwise
+        params[kernels.W_MODE] = kernels.W_EQ44 if form == "paper" else kernels.W_RESIDUAL
+        self._params = params
+        self._unused = np.zeros((n, n))
         self._nominal = Dynamics(robot.nominal_model)
         self.reset()
 
@@ -114,21 +166,25 @@ class SFSMC(Controller):
         **{f.name: f.default for f in fields(SFSMCGains)},
         "form": "auto",
         "paper_literal": False,
+        "discretization": "explicit",
     }
 
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any], context: DesignContext) -> SFSMC:
-        """SFSMC designed by :func:`sfsmc.design.design` for the context's plant; ``form`` and
-        ``paper_literal`` sit beside the Table 1 gains in the table."""
+        """SFSMC designed by :func:`sfsmc.design.design` for the context's plant; ``form``,
+        ``paper_literal`` and ``discretization`` sit beside the Table 1 gains in the table."""
         from ..design import design
 
         gains = check_gains(cls, spec)
         form, literal = gains.pop("form"), gains.pop("paper_literal")
-        table = {k: v for k, v in spec.items() if k not in ("form", "paper_literal")}
+        discretization = gains.pop("discretization")
+        options = ("form", "paper_literal", "discretization")
+        table = {k: v for k, v in spec.items() if k not in options}
         return design(
             context.plant,
             SFSMCGains.from_mapping(table, where="sfsmc gains"),
             form=form,
+            discretization=discretization,
             disturbance_bound=context.disturbance_bound,
             samples=context.samples,
             seed=context.seed,
@@ -139,6 +195,13 @@ class SFSMC(Controller):
             dt=context.dt,
         ).controller()
 
+    @classmethod
+    def from_values(cls, robot: Robot, values: Mapping[str, Any]) -> SFSMC:
+        """The law of :meth:`sfsmc.design.Design.law_values` (plain values) on ``robot``."""
+        values = dict(values)
+        gains = SFSMCGains.from_mapping(values.pop("gains"))
+        return cls(robot, gains, **values)
+
     def batched(self, backend: str = "auto", threads: int = 1) -> SFSMC:
         """This law for (B, n) states: a copy with its own nominal-model data and state.
 
@@ -147,6 +210,7 @@ class SFSMC(Controller):
         batches may run in threads side by side.
         """
         law = copy.copy(self)
+        law._params = self._params.copy()
         law._nominal = Dynamics(self.robot.nominal_model, backend, threads)
         law.reset()
         return law
@@ -154,9 +218,17 @@ class SFSMC(Controller):
     def reset(self) -> None:
         self._S = np.zeros(self.robot.nv)
         self._zero = np.zeros(self.robot.nv)
+        self._state: np.ndarray | None = None  # the implicit law's, made for the first states
+        self._params[kernels.STARTED] = 0.0
 
     def diagnostics(self) -> dict[str, np.ndarray]:
-        return {"S": self._S}
+        """``S`` (eq 36); the implicit law also reports ``saturated``: per state, whether the
+        effort box bound its correction."""
+        out = {"S": self._S}
+        if self._state is not None:
+            flags = self._state[kernels.SATURATED].reshape(self._S.shape) > 0
+            out["saturated"] = np.any(flags, axis=-1)
+        return out
 
     def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
         """(S, rate, a_r), a (3, B n) array: S of eq 36, the e-part of S_dot, (C1 B(e) + beta
@@ -167,29 +239,53 @@ class SFSMC(Controller):
         return out
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
-        """tau of eq 40 for states q, v of shape (n,) or (B, n) and one reference sample
-        (q_d, v_d, a_d): a tuple, or the rows of a (3, n) array."""
+        """tau of eq 40 (explicit) or of the implicit law for states q, v of shape (n,) or
+        (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array."""
         if not isinstance(reference, np.ndarray) or reference.dtype != np.float64:
             reference = np.array(reference, dtype=float)
         surface = self.surface(q, v, reference)
         config = self.robot.configuration(q)
-        if self.form == "paper":
-            # eta of eq 39 uses C0 q_dot + g0: one RNEA call with zero acceleration
-            zero = self._zero if v.ndim == 1 else np.zeros_like(v)
-            pinocchio_out, coriolis = self._nominal.rnea(config, v, zero), self._no_coriolis
-        else:
-            # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), v_r - v = -S
-            a_r = surface[2].reshape(v.shape)
-            pinocchio_out = self._nominal.rnea(config, v, a_r)
-            coriolis = self._nominal.coriolis(config, v)
+        paper = self.form == "paper"
         tau = np.empty(v.shape)
-        kernels.sfsmc_torque(  # eqs 39-44, 66-67
-            surface, reference[2], pinocchio_out, coriolis, v, self._joint, self._params, tau
-        )
+        if self.discretization == "implicit":
+            if paper:  # base = m0 a_r + C0 q_dot + g0 (-eta of eq 39)
+                zero = self._zero if v.ndim == 1 else np.zeros_like(v)
+                nominal, inertia = self._nominal.rnea(config, v, zero), self._unused
+            else:  # base = M_hat a_r + C_hat q_dot + g_hat, and M_hat for the box
+                a_r = surface[2].reshape(v.shape)
+                nominal = self._nominal.rnea(config, v, a_r)
+                inertia = self._nominal.crba(config)
+            if self._state is None or self._state.shape[1] != v.size:
+                self._state = np.zeros((kernels.STATE_ROWS, v.size))
+                self._params[kernels.STARTED] = 0.0
+            kernels.sfsmc_implicit_torque(
+                surface,
+                nominal,
+                inertia,
+                v,
+                self._joint,
+                self.effort,
+                self._params,
+                self._state,
+                tau,
+            )
+            self._params[kernels.STARTED] = 1.0
+        else:
+            if paper:  # eta of eq 39 uses C0 q_dot + g0: one RNEA call with zero acceleration
+                zero = self._zero if v.ndim == 1 else np.zeros_like(v)
+                nominal, coriolis = self._nominal.rnea(config, v, zero), self._unused
+            else:  # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), = -S
+                a_r = surface[2].reshape(v.shape)
+                nominal = self._nominal.rnea(config, v, a_r)
+                coriolis = self._nominal.coriolis(config, v)
+            kernels.sfsmc_torque(  # eqs 39-44, 66-67
+                surface, reference[2], nominal, coriolis, v, self._joint, self._params, tau
+            )
         self._S = surface[0].reshape(v.shape)
         return tau
 
     def __repr__(self) -> str:
         return (
-            f"SFSMC(form={self.form!r}, sigma={self.sigma:.4g}, switching={self.gains.switching!r})"
+            f"SFSMC(form={self.form!r}, discretization={self.discretization!r}, "
+            f"sigma={self.sigma:.4g}, switching={self.gains.switching!r})"
         )
