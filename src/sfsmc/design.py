@@ -421,6 +421,22 @@ def _check_contraction(robot: Robot, form: str, spectrum: tuple[float, float], t
         )
 
 
+#: The velocity cap leaves room for the reference's speed over at least this span [s] (the
+#: default run), so that a law does not change with the length of the run it is used for:
+#: ``bound``, ``track --duration 0.1`` and ``certify --duration 6`` design the same law.
+SPEED_HORIZON = 10.0
+
+
+def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
+    """max |qd_d,i(t)| over the samples of [0, horizon] [rad/s], evaluated in bounded chunks."""
+    samples = int(round(horizon / dt)) + 1
+    peak = np.zeros(reference.n)
+    for first in range(0, samples, 100_000):
+        t = np.arange(first, min(first + 100_000, samples)) * dt
+        peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(t)[1])).max(axis=0))
+    return peak
+
+
 def design_case(plan, case) -> Design:
     """The design of one case of a :class:`sfsmc.plan.Plan` (its settings and disturbance)."""
     from .loop import check_memory
@@ -428,8 +444,7 @@ def design_case(plan, case) -> Design:
     controller, sim = plan.controller, plan.simulation
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
-    steps = np.arange(sim.steps + 1) * sim.dt
-    speed = np.abs(plan.reference.evaluate(steps)[1]).max(axis=0)
+    speed = reference_peak_speed(plan.reference, max(sim.duration, SPEED_HORIZON), sim.dt)
     effort = plan.robot.effort_limit if sim.effort_limits else None
     return design(
         plan.robot,

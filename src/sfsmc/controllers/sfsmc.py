@@ -65,11 +65,11 @@ from ..dynamics import Dynamics
 from ..exceptions import BoundsError, GainError
 from ..gains import SFSMCGains
 from ..robot import Robot
+from ..settings import DISCRETIZATIONS
 from ..switching import switching_constants
 from .controller import Controller, DesignContext, check_gains, register
 
 FORMS = ("paper", "inertia_shaped")
-DISCRETIZATIONS = ("explicit", "implicit")
 
 
 @register("sfsmc")
