@@ -340,3 +340,9 @@ def test_the_scenarios_initial_velocity_reaches_the_run(tmp_path):
     scenario.write_text('robot = "paper_2dof"\n[initial_state]\nq = [0.1, 0.2]\nv = [0.5, -0.5]\n')
     case = build_plan(scenario).cases[0]
     assert case.q0.tolist() == [0.1, 0.2] and case.v0.tolist() == [0.5, -0.5]
+
+
+def test_robots_lists_a_folder_robot_with_its_description(capsys):
+    status, out, _ = run(capsys, "robots")
+    line = next(row for row in out.splitlines() if row.startswith("paper_2dof "))
+    assert status == 0 and "robots/" in line and "Section IV.A" in line

@@ -429,7 +429,7 @@ SPEED_HORIZON = 10.0
 
 def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
     """max |qd_d,i(t)| over the samples of [0, horizon] [rad/s], evaluated in bounded chunks."""
-    samples = int(round(horizon / dt)) + 1
+    samples = round(horizon / dt) + 1
     peak = np.zeros(reference.n)
     for first in range(0, samples, 100_000):
         t = np.arange(first, min(first + 100_000, samples)) * dt

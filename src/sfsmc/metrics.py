@@ -37,6 +37,9 @@ class Metrics:
         reaching_time: First time after which ||S|| <= s_tolerance for the rest of the run.
         max_abs_torque: max_k |tau_i| per joint (applied torque).
         chattering: mean_k |tau_k - tau_{k-1}| per joint [N m per sample].
+        chattering_floor: The same of tau_ID(t) - d(t): the torque variation perfect tracking
+            needs (eq 72's 100 Hz term alone gives 0.2 N m): a law that rejects the
+            disturbance sits near it, a chattering law far above it.
         saturated_fraction: Fraction of samples where an effort limit clipped the command.
         window: (first, last) sample time of the window eqs 87-88 are taken over [s]: from
             ``start`` when the run goes beyond it, else the whole run (``window_note`` says so).
@@ -68,6 +71,7 @@ class Metrics:
     peak_effort_ratio: tuple[float, ...] = ()
     over_effort_fraction: float = 0.0
     limit_excursion: tuple[float, ...] = ()
+    chattering_floor: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -97,6 +101,7 @@ class Metrics:
             ("samples over a URDF effort limit", f"{self.over_effort_fraction:.1%}"),
             ("saturated (clipped) samples", f"{self.saturated_fraction:.1%}"),
             ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
+            ("chattering floor (inverse dynamics minus d)", vec(self.chattering_floor, ".3g")),
         ]
         if any(x > 0 for x in self.limit_excursion):
             rows.append(("beyond the joint limits by", vec(self.limit_excursion, ".3g") + " rad"))
@@ -187,4 +192,5 @@ def compute_metrics(
         peak_effort_ratio=tuple(ratio.tolist()),
         over_effort_fraction=float(np.any(commanded > effort, axis=1).mean()),
         limit_excursion=tuple(excursion.tolist()),
+        chattering_floor=tuple(np.abs(np.diff(floor_torque, axis=0)).mean(axis=0).tolist()),
     )

@@ -13,7 +13,8 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..robot_sources import EXAMPLE_ROBOTS, known_robot_names
+    from ..exceptions import SfsmcError
+    from ..robot_sources import EXAMPLE_ROBOTS, known_robot_names, resolve_robot
 
     names = known_robot_names()
     if args.json:
@@ -21,6 +22,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for name in names:
         entry = EXAMPLE_ROBOTS.get(name)
-        origin = "example-robot-data" if entry else "robots/"
-        print(f"{name:28s} {origin:20s} {entry.description if entry else ''}")
+        if entry is not None:
+            origin, description = "example-robot-data", entry.description
+        else:  # a robots/ folder: its robot.toml's description (reading it needs no pinocchio)
+            try:
+                origin, description = "robots/", resolve_robot(name).description
+            except SfsmcError as error:
+                origin, description = "robots/", f"(unreadable: {error})"
+        print(f"{name:28s} {origin:20s} {description}")
     return 0
