@@ -288,7 +288,8 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
         (
             {"noise": 1e-3},
             "sensing: unknown key 'noise' (accepted: position_resolution, position_noise, "
-            "velocity, filter_cutoff, differentiator_order, differentiator_gain, delay, seed)",
+            "velocity, filter_cutoff, differentiator_order, differentiator_gain, delay, seed, "
+            "stream)",
         ),
     ],
 )

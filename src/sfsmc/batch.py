@@ -43,6 +43,7 @@ from .loop import (
 )
 from .results import SimulationResult
 from .robot import Robot
+from .sensing import SensingSettings, Sensor
 from .settings import DEFAULT_SUBSTEPS
 from .trajectories import Reference
 
@@ -86,8 +87,10 @@ class BatchResult:
             ``effort_limits`` is on, else applied as commanded).
         diverged: The run diverged; ``diverged_at`` [s] and ``divergence`` (a one-line reason)
             say when and why (NaN and "" otherwise).
+        velocity_error_rms, velocity_error_max: Over the run and the joints, the RMS and the
+            largest |v_measured - v| the controller saw [rad/s] (0 without sensing).
         trajectories: With ``record=True``: ``q, v, tau, tau_commanded, e, S`` (B, K+1, n),
-            NaN after a divergence; else None.
+            and with sensing ``q_measured, v_measured``, NaN after a divergence; else None.
     """
 
     t: np.ndarray
@@ -111,6 +114,8 @@ class BatchResult:
     dt: float
     substeps: int
     controller: str
+    velocity_error_rms: np.ndarray | None = None
+    velocity_error_max: np.ndarray | None = None
     trajectories: dict[str, np.ndarray] | None = None
 
     @property
@@ -122,7 +127,7 @@ class BatchResult:
         if self.trajectories is None:
             raise ScenarioError("the batch was run with record=False: no trajectories to return")
         tr = self.trajectories
-        q_d, v_d, a_d = self.reference
+        q_d, v_d, a_d = (x[b] if x.ndim == 3 else x for x in self.reference)
         return SimulationResult(
             t=self.t,
             q=tr["q"][b],
@@ -140,6 +145,8 @@ class BatchResult:
             substeps=self.substeps,
             controller=self.controller,
             law_saturated=tr["law_saturated"][b] if tr["law_saturated"].any() else None,
+            q_measured=tr["q_measured"][b] if "q_measured" in tr else None,
+            v_measured=tr["v_measured"][b] if "v_measured" in tr else None,
         )
 
 
@@ -152,7 +159,7 @@ def _settling(t: np.ndarray, last_outside: np.ndarray, steps: int) -> np.ndarray
 def simulate_batch(
     robot: Robot,
     controller: Controller,
-    reference: Reference,
+    reference: Reference | Sequence[Reference],
     disturbance: Disturbance,
     q0: np.ndarray,
     v0: np.ndarray | None = None,
@@ -168,6 +175,8 @@ def simulate_batch(
     record: bool = False,
     backend: str = "auto",
     threads: int = 1,
+    sensing: SensingSettings | None = None,
+    first_run: int = 0,
 ) -> BatchResult:
     """Run B closed loops of ``controller`` for ``duration`` seconds, all at once.
 
@@ -175,7 +184,9 @@ def simulate_batch(
         robot: Its true model is the default plant.
         controller: A controller with a vectorised call, ``batched(backend, threads)`` (a
             designed SFSMC: :meth:`sfsmc.design.Design.controller`), applied to every run.
-        reference, disturbance: Shared by all runs (eq 1; d [N m]).
+        reference: Shared by all runs, or one per run (online references planned from each
+            run's start, :meth:`sfsmc.plan.Plan.reference_from`).
+        disturbance: Shared by all runs (eq 1; d [N m]).
         q0, v0: Initial positions and velocities, shape (B, n) [rad, rad/s].
         plants: The true plant: one model for all runs or one per run (default the robot's).
         dt, substeps, duration, effort_limits: As :func:`sfsmc.loop.simulate`.
@@ -184,6 +195,10 @@ def simulate_batch(
         record: Keep the trajectories (memory B (K+1) n x 6 floats).
         backend, threads: Of :class:`sfsmc.dynamics.Dynamics`, for the plant and the
             controller's nominal model.
+        sensing: What the controller measures, as :func:`sfsmc.loop.simulate`.
+        first_run: Run b draws the noise stream ``sensing.stream + first_run + b`` (a
+            campaign's chunks pass their first run's index, so a run sees the same noise in
+            any chunk, and a single run with ``stream`` = its index replays it).
     """
     if not hasattr(controller, "batched"):
         raise ScenarioError(
@@ -196,17 +211,22 @@ def simulate_batch(
     v = np.zeros_like(q) if v0 is None else _states("v0", v0, n)
     if v.shape != q.shape:
         raise ScenarioError(f"v0 has {len(v)} rows but q0 has {count}")
+    own = not isinstance(reference, Reference)  # one reference per run
+    if own and len(reference) != count:
+        raise ScenarioError(f"{len(reference)} references for {count} runs: give one per run")
     grid = prepare_loop(
         robot,
-        reference,
+        reference[0] if own else reference,
         disturbance,
         dt=dt,
         substeps=substeps,
         duration=duration,
-        runs=count,
+        runs=count * (2 if own else 1),
         recorded_runs=count if record else 0,
     )
     steps, t = grid.steps, grid.t
+    # (K+1, 3, n) shared, or (K+1, 3, B n): run b's in columns b n .. (b + 1) n
+    references = _per_run_references(reference, grid) if own else grid.references
     if delta is None:
         delta = controller.gains.delta
     effort = np.asarray(robot.effort_limit, dtype=float)
@@ -233,7 +253,14 @@ def simulate_batch(
     clipped, over = np.zeros(count, dtype=int), np.zeros(count, dtype=bool)
     failed, failed_at = np.zeros(count, dtype=bool), np.full(count, np.nan)
     reasons = [""] * count
+    sensor = None
+    if sensing is not None and not sensing.is_identity:
+        sensor = Sensor(sensing, dt, n, runs=count, first_run=first_run)
+        sensor.reset(q, v)
+    velocity_error2, velocity_error_max = np.zeros(count), np.zeros(count)
     record_names = ("q", "v", "tau", "tau_commanded", "e", "S")
+    if sensor is not None:
+        record_names += ("q_measured", "v_measured")
     trajectories = (
         {name: np.full((count, steps + 1, n), np.nan) for name in record_names} if record else None
     )
@@ -245,12 +272,14 @@ def simulate_batch(
         for b, reason in zip(rows, why, strict=True):
             if not failed[b]:
                 failed[b], failed_at[b], reasons[b] = True, time, reason
-        q[rows], v[rows] = grid.references[min(k + 1, steps), :2]
+        target = references[min(k + 1, steps), :2].reshape(2, -1, n)
+        q[rows], v[rows] = target[:, rows] if own else target[:, 0]
 
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(steps + 1):
             time = t[k]
-            command = np.asarray(law(time, q, v, grid.reference(k)), dtype=float)
+            q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
+            command = np.asarray(law(time, q_seen, v_seen, references[k]), dtype=float)
             diagnostics = law.diagnostics()
             S = diagnostics.get("S", np.full((count, n), np.nan))
             law_saturated = diagnostics.get("saturated", np.zeros(count, dtype=bool))
@@ -261,7 +290,7 @@ def simulate_batch(
                 fail(rows, time, why * len(rows), k)
                 command[rows] = 0.0
             tau = np.clip(command, -limit, limit)
-            e = q - grid.references[k, 0]
+            e = q - references[k, 0].reshape(-1, n)
             abs_e = np.abs(e)
             live = ~failed
             last_out_delta[live & np.any(abs_e > delta, axis=1)] = k
@@ -271,15 +300,20 @@ def simulate_batch(
             np.maximum(max_tau, np.where(live[:, None], np.abs(tau), 0.0), out=max_tau)
             clipped += live & (np.any(tau != command, axis=1) | law_saturated)
             over |= live & np.any(np.abs(command) > effort, axis=1)
+            if sensor is not None:
+                miss = np.where(live[:, None], np.abs(v_seen - v), 0.0)
+                velocity_error2 += np.sum(miss**2, axis=1)
+                np.maximum(velocity_error_max, miss.max(axis=1), out=velocity_error_max)
             if trajectories is not None:
-                for name, value in zip(record_names, (q, v, tau, command, e, S), strict=True):
+                values = (q, v, tau, command, e, S, q_seen, v_seen)
+                for name, value in zip(record_names, values, strict=False):
                     trajectories[name][live, k] = value[live]
                 trajectories["law_saturated"][live, k] = law_saturated[live]
             if k == steps:
                 final_e = abs_e
                 break
             integrator.advance(k, q, v, tau)
-            bad = diverged(q, v, grid.references[k + 1, 0], error_limit, unstable)
+            bad = diverged(q, v, references[k + 1, 0], error_limit, unstable)
             if bad.any():
                 rows = np.flatnonzero(bad)
                 why = [
@@ -288,7 +322,7 @@ def simulate_batch(
                         time + dt,
                         q[b],
                         v[b],
-                        grid.references[k + 1, 0],
+                        references[k + 1, 0].reshape(-1, n)[b if own else 0],
                         error_limit,
                     )
                     for b in rows
@@ -311,14 +345,31 @@ def simulate_batch(
         diverged=failed,
         diverged_at=failed_at,
         divergence=tuple(reasons),
-        reference=(grid.q_d, grid.v_d, grid.a_d),
+        reference=(
+            tuple(references[:, i].reshape(steps + 1, count, n).swapaxes(0, 1) for i in range(3))
+            if own
+            else (grid.q_d, grid.v_d, grid.a_d)
+        ),
         disturbance=grid.disturbance_at_samples,
         joint_names=robot.joint_names,
         dt=dt,
         substeps=substeps,
         controller=repr(controller),
+        velocity_error_rms=np.sqrt(velocity_error2 / ((steps + 1) * n)),
+        velocity_error_max=velocity_error_max,
         trajectories=trajectories,
     )
+
+
+def _per_run_references(references: Sequence[Reference], grid) -> np.ndarray:
+    """(K+1, 3, B n): each run's (q_d, v_d, a_d) on the grid, run b in columns b n..(b+1) n."""
+    per_run = []
+    for b, reference in enumerate(references):
+        q_d, v_d, a_d = (np.asarray(x, dtype=float) for x in reference.evaluate(grid.t))
+        if not np.all(np.isfinite(q_d) & np.isfinite(v_d) & np.isfinite(a_d)):
+            raise ScenarioError(f"the reference of run {b} is not finite on the grid")
+        per_run.append(np.stack([q_d, v_d, a_d], axis=1))  # (K+1, 3, n)
+    return np.ascontiguousarray(np.concatenate(per_run, axis=2))
 
 
 def _states(name: str, value, n: int) -> np.ndarray:

@@ -138,6 +138,8 @@ class Design:
     velocity_cap: tuple[float, ...] | None = None
     tde: int = 0
     effort: tuple[float, ...] | None = None
+    delay: int = 0
+    tde_filter: float = 0.0
     spectrum: tuple[float, float] = (math.nan, math.nan)
     implicit: ImplicitBounds | None = None
 
@@ -166,6 +168,8 @@ class Design:
             velocity_cap=self.velocity_cap,
             tde=self.tde,
             effort=self.effort,
+            delay=self.delay,
+            tde_filter=self.tde_filter,
         )
 
     def law_values(self) -> dict[str, Any]:
@@ -181,6 +185,8 @@ class Design:
             "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
             "tde": self.tde,
             "effort": list(self.effort) if self.effort else None,
+            "delay": self.delay,
+            "tde_filter": self.tde_filter,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -204,6 +210,8 @@ class Design:
             "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
             "tde": self.tde,
             "effort": list(self.effort) if self.effort else None,
+            "delay": self.delay,
+            "tde_filter": self.tde_filter,
             "spectrum_Minv_Mn": list(self.spectrum),
             "T_max_law": self.t_max,
             "implicit": self.implicit.to_dict() if self.implicit else None,
@@ -230,6 +238,8 @@ def design(
     reference_speed: Sequence[float] | None = None,
     sigma: float | None = None,
     m0: float | None = None,
+    delay: int = 0,
+    tde_filter: float = 0.0,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -250,6 +260,8 @@ def design(
         reference_speed: max_t |qd_d,i(t)| [rad/s], which the cap leaves room for.
         sigma, m0: Pinned values of eq 28's sigma and eq 25's m0 (paper form) instead of the
             sampled ones (a replay of a law designed on another plant).
+        delay: Samples by which the measurements lag the state (``[sensing] delay``); the
+            implicit law's prediction compensates it (readings item 27).
 
     Raises:
         BoundsError: The implicit law's estimate would not contract (the eigenvalues of
@@ -315,6 +327,11 @@ def design(
         sigma = pinned_sigma
     if implicit and tde:
         _check_contraction(robot, form, spectrum, tde)
+    if implicit and tde == 2 and delay > 0:
+        raise GainError(
+            f"tde = 2 with a measurement delay of {delay} samples: the extrapolated estimate "
+            "does not contract behind a delay (readings item 27); use tde = 1"
+        )
     uncertainty = estimate_uncertainty_bounds(
         robot, sigma, disturbance_bound, samples=samples or DEFAULT_SAMPLES, seed=seed
     )
@@ -366,6 +383,8 @@ def design(
         discretization=discretization,
         velocity_cap=cap,
         tde=tde if implicit else 0,
+        delay=delay if implicit else 0,
+        tde_filter=tde_filter if implicit else 0.0,
         effort=None if effort is None else tuple(float(x) for x in effort),
         spectrum=spectrum,
         implicit=bounds,
@@ -437,6 +456,20 @@ def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
     return peak
 
 
+#: The time-delay estimate's low-pass [s] when the measurements are noisy or quantized: the
+#: one-sample estimate passes the noise of S at 1/h (readings item 27, measured in
+#: benchmarks/sensing.py).
+NOISY_TDE_FILTER = 0.02
+
+
+def _tde_filter(chosen: float | None, sensing) -> float:
+    """``[controller] tde_filter``, or by default 20 ms under noisy or quantized sensing, 0 else."""
+    if chosen is not None:
+        return chosen
+    noisy = sensing.position_noise > 0 or sensing.position_resolution > 0
+    return NOISY_TDE_FILTER if noisy else 0.0
+
+
 def design_case(plan, case) -> Design:
     """The design of one case of a :class:`sfsmc.plan.Plan` (its settings and disturbance)."""
     from .loop import check_memory
@@ -464,5 +497,7 @@ def design_case(plan, case) -> Design:
         effort=effort,
         sigma=controller.sigma,
         m0=controller.m0,
+        delay=plan.sensing.delay,
+        tde_filter=_tde_filter(controller.tde_filter, plan.sensing),
         reference_speed=speed,
     )

@@ -40,17 +40,26 @@ def _sig(x: float, r: float) -> float:
 
 #: Indices of the scalars of :func:`sfsmc_torque`'s and :func:`sfsmc_implicit_torque`'s
 #: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (step, order of the
-#: time-delay estimate, whether a previous sample exists, how w is found).
-NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE = range(12)
-PARAMS = 12
+#: time-delay estimate, whether a previous sample exists, how w is found, the measurement
+#: delay in samples that its prediction compensates).
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, DELAY, TDE_GAIN = range(14)
+PARAMS = 14
 #: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
 #: time-delay estimate (:func:`sfsmc_implicit_torque`).
 W_EQ44, W_RESIDUAL = 0, 1
 #: Rows of the implicit law's state: the S expected at this sample, the last estimate of the
-#: lumped uncertainty, the robust gain, the estimate the last command used, and whether the
-#: last command was saturated.
-EXPECTED, ESTIMATE, GAIN, USED, SATURATED = range(5)
-STATE_ROWS = 5
+#: lumped uncertainty, the robust gain, the estimate the last command used, whether the last
+#: command was saturated, then HISTORY + j = h u of the command j samples back (j = 0 to the
+#: delay d): the corrections the delayed measurement does not show yet.
+EXPECTED, ESTIMATE, GAIN, USED, SATURATED, HISTORY = range(6)
+STATE_ROWS = 6  # with no delay; d more rows for a delay of d samples
+
+
+def state_rows(delay: int) -> int:
+    """Rows of the implicit law's state for a measurement delay of ``delay`` samples."""
+    return STATE_ROWS + delay
+
+
 #: Per sample, the residual's envelope keeps this share of its last value (peak hold).
 W_DECAY = 0.99
 #: Forms of :func:`sfsmc_torque`: eta of eq 39 (paper) or of the Slotine-Li form (shaped).
@@ -68,7 +77,8 @@ def surface(
 ) -> None:
     """S of eq 36, the e-part of S_dot and a_r = a_d minus it (eq 37), element-wise.
 
-    q, v: one state (n,) or states (B, n); reference: (q_d, v_d, a_d) rows (3, n); gains:
+    q, v: one state (n,) or states (B, n); reference: (q_d, v_d, a_d) rows (3, n), or (3, B n)
+    for one reference per state (an online reference planned from each run's start); gains:
     (C1, C2) diagonals (2, n); constants: (K_a, K_b, delta, alpha, r, beta, beta_factor) of
     eqs 30-31, 36 and readings item 3; out (3, B n): S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot
     and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
@@ -78,10 +88,12 @@ def surface(
     K_a, K_b, delta, alpha, r = constants[0], constants[1], constants[2], constants[3], constants[4]
     beta, beta_factor = constants[5], constants[6]
     log_delta = math.log(delta)
+    per_row = reference.shape[1] != n
     for i in range(qf.shape[0]):
         j = i % n
-        x = qf[i] - reference[0, j]
-        x_dot = vf[i] - reference[1, j]
+        ri = i if per_row else j
+        x = qf[i] - reference[0, ri]
+        x_dot = vf[i] - reference[1, ri]
         a = abs(x)
         if a < delta:  # eq 30, inner branch, and its derivative h of eq 32
             power = a ** (r - 1.0)
@@ -102,7 +114,7 @@ def surface(
             rate = 0.0
         out[0, i] = x_dot + part
         out[1, i] = rate
-        out[2, i] = reference[2, j] - rate
+        out[2, i] = reference[2, ri] - rate
 
 
 @njit(cache=True)
@@ -144,7 +156,7 @@ def sfsmc_torque(
                     cs += C[row * n * n + j * n + k] * S[base + k]
                 eta = cs - p[i]
             else:
-                eta = m0 * (rate[i] - a_d[j]) - p[i]
+                eta = m0 * (rate[i] - a_d[i if a_d.shape[0] != n else j]) - p[i]
             tau0 = -joint[0, j] * _sig(s, nu1) - joint[1, j] * _sig(s, nu2)
             out[i] = tau0 - eta  # -eta + tau0, tau1 added below
             speed2 += vf[i] * vf[i]
@@ -182,12 +194,14 @@ def sfsmc_implicit_torque(
 
     Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
     estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
-    the peak-held residual |d_hat - d_used| / h; the implicit root S+ of S+ + h F(S+) = S with
+    the peak-held residual |d_hat - d_used| / h; with a measurement delay of d samples, the S
+    of now predicted as the measured one plus the d corrections h u sent since (a Smith
+    predictor; S itself for d = 0); the implicit root S+ of S+ + h F(S+) = S_now with
     F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (:func:`sfsmc.discretization.implicit_root`;
     m_n = m0 for the paper's form, 1 for the inertia-shaped one, whose gains are accelerations);
-    the correction u = (S+ - S)/h - d_hat/h, boxed so that tau = base + M_n u stays within the
-    efforts (exact for M_n = m0 I; one Jacobi pass over M_hat's coupling otherwise); the S
-    expected next, S + h u_applied.
+    the correction u = (S+ - S_now)/h - d_hat/h, boxed so that tau = base + M_n u stays within
+    the efforts (exact for M_n = m0 I; one Jacobi pass over M_hat's coupling otherwise); the S
+    expected at the next measurement, S + h u_applied of d samples back.
 
     pinocchio_out: C0 v + g0 (paper: base = m0 a_r + it) or rnea_hat(q, v, a_r) (shaped: base);
     inertia: M_hat(q) (n, n) or (B, n, n), upper triangle (CRBA), unused by the paper form;
@@ -201,6 +215,8 @@ def sfsmc_implicit_torque(
     shaped = params[FORM] == SHAPED
     tanh = params[SWITCHING] == TANH
     order = int(params[TDE])
+    delay = int(params[DELAY])
+    smoothing = params[TDE_GAIN]  # 1: the raw estimate; < 1: a first-order low-pass of it
     started = params[STARTED] > 0
     residual = params[W_MODE] == W_RESIDUAL
     scale = 1.0 if shaped else m0  # F is an acceleration: the paper's torques over m0
@@ -228,6 +244,8 @@ def sfsmc_implicit_torque(
             estimate = 0.0
             if order > 0 and started:
                 d_hat = S[i] - state[EXPECTED, i]
+                if smoothing < 1.0:
+                    d_hat = state[ESTIMATE, i] + smoothing * (d_hat - state[ESTIMATE, i])
                 estimate = d_hat if order == 1 else 2.0 * d_hat - state[ESTIMATE, i]
                 state[ESTIMATE, i] = d_hat
             if residual:
@@ -238,8 +256,14 @@ def sfsmc_implicit_torque(
             state[GAIN, i] = w
             state[USED, i] = estimate
             shift[j] = estimate / h
+            # the S of now, predicted from the delayed one: each unseen sample moved it by the
+            # correction sent then and the lumped uncertainty estimated now (a Smith predictor;
+            # without the estimate it settles at S = h d / Lambda, off the surface)
+            s_now = S[i]
+            for back in range(delay):
+                s_now += state[HISTORY + back, i] + estimate
             s_plus = implicit_root(
-                S[i],
+                s_now,
                 h,
                 h * w,
                 joint[0, j] / scale,
@@ -249,7 +273,7 @@ def sfsmc_implicit_torque(
                 joint[2, j],
                 tanh,
             )
-            u_free[j] = (s_plus - S[i]) / h - shift[j]
+            u_free[j] = (s_plus - s_now) / h - shift[j]
             lo[j] = (-effort[j] - base[j]) / diag[j]
             hi[j] = (effort[j] - base[j]) / diag[j]
         if shaped:  # the other joints' share of tau_j, at the free correction clipped
@@ -291,7 +315,12 @@ def sfsmc_implicit_torque(
                 u[j] = applied[j]
         for j in range(n):
             i = first + j
-            state[EXPECTED, i] = S[i] + h * u[j]  # the nominal model's S next (Lambda = I)
+            for back in range(delay, 0, -1):
+                state[HISTORY + back, i] = state[HISTORY + back - 1, i]
+            state[HISTORY, i] = h * u[j]
+            # the measurement of the next sample is the S of d samples back moved by the
+            # correction sent then (the nominal loop, Lambda = I)
+            state[EXPECTED, i] = S[i] + state[HISTORY + delay, i]
 
 
 @njit(cache=True)
@@ -342,8 +371,10 @@ def diverged_rows(
     out: np.ndarray,
 ) -> bool:
     """Flag each row whose q or v is not finite, |v_i| > speed_limit or |q_i - q_d,i| >
-    error_limit_i; any flagged? (q_d, error_limit: length n, for every row.)"""
-    n = q_d.shape[0]
+    error_limit_i; any flagged? (error_limit: length n; q_d: length n for every row, or the
+    rows' own, B n.)"""
+    n = error_limit.shape[0]
+    per_row = q_d.shape[0] != n
     found = False
     for row in range(q.shape[0] // n):
         bad = False
@@ -352,7 +383,7 @@ def diverged_rows(
             if (
                 not (math.isfinite(q[i]) and math.isfinite(v[i]))
                 or abs(v[i]) > speed_limit
-                or abs(q[i] - q_d[j]) > error_limit[j]
+                or abs(q[i] - q_d[i if per_row else j]) > error_limit[j]
             ):
                 bad = True
         out[row] = bad

@@ -32,6 +32,7 @@ from .exceptions import ScenarioError, SfsmcWarning, SimulationError
 from .plants import Plant
 from .results import SimulationResult
 from .robot import Robot
+from .sensing import SensingSettings, Sensor
 from .settings import DEFAULT_SUBSTEPS, SimulationSettings
 from .trajectories import Reference
 
@@ -316,6 +317,7 @@ def simulate(
     duration: float = 10.0,
     effort_limits: bool = False,
     progress: Callable[[int], None] | None = None,
+    sensing: SensingSettings | None = None,
 ) -> SimulationResult:
     """Run the closed loop for ``duration`` seconds.
 
@@ -331,6 +333,9 @@ def simulate(
         effort_limits: Clip the command to the URDF's effort limits (joints with none are
             left free).
         progress: Called with the number of samples done, every 100 samples.
+        sensing: What the controller measures (:class:`sfsmc.sensing.SensingSettings`, a
+            differentiator gain resolved, its noise stream ``sensing.stream``); None or the
+            identity: the true state, bit for bit.
 
     Raises:
         SimulationError: The state or the torque became non-finite or a velocity exceeded
@@ -340,6 +345,11 @@ def simulate(
     n, steps = robot.nv, grid.steps
     q = state_vector("initial_state.q", q0, n)
     v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
+    sensor = None
+    if sensing is not None and not sensing.is_identity:
+        sensor = Sensor(sensing, dt, n)
+        sensor.reset(q, v)
+        q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
     clipped = bool(np.isfinite(limit).any())
@@ -352,7 +362,12 @@ def simulate(
     controller.reset()
     for k in range(steps + 1):
         time = grid.t[k]
-        command = np.asarray(controller(time, q, v, grid.reference(k)), dtype=float)
+        if sensor is None:
+            command = np.asarray(controller(time, q, v, grid.reference(k)), dtype=float)
+        else:  # the controller sees the measurements only
+            q_seen[k], v_seen[k] = sensor.measure(q, v)
+            command = controller(time, q_seen[k], v_seen[k], grid.reference(k))
+            command = np.asarray(command, dtype=float)
         if command.shape != (n,) or not kernels.all_finite(command):
             raise SimulationError(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
@@ -397,4 +412,6 @@ def simulate(
         substeps=substeps,
         controller=repr(controller),
         law_saturated=law_saturated,
+        q_measured=None if sensor is None else q_seen,
+        v_measured=None if sensor is None else v_seen,
     )

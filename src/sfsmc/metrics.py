@@ -40,6 +40,8 @@ class Metrics:
         chattering_floor: The same of tau_ID(t) - d(t): the torque variation perfect tracking
             needs (eq 72's 100 Hz term alone gives 0.2 N m): a law that rejects the
             disturbance sits near it, a chattering law far above it.
+        velocity_error_rms, velocity_error_max: Per joint, the RMS and the largest
+            |v_measured - v| the controller saw over the run [rad/s]; empty without sensing.
         saturated_fraction: Fraction of samples where an effort limit clipped the command.
         window: (first, last) sample time of the window eqs 87-88 are taken over [s]: from
             ``start`` when the run goes beyond it, else the whole run (``window_note`` says so).
@@ -72,6 +74,8 @@ class Metrics:
     over_effort_fraction: float = 0.0
     limit_excursion: tuple[float, ...] = ()
     chattering_floor: tuple[float, ...] = ()
+    velocity_error_rms: tuple[float, ...] = ()
+    velocity_error_max: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,6 +107,9 @@ class Metrics:
             ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
             ("chattering floor (inverse dynamics minus d)", vec(self.chattering_floor, ".3g")),
         ]
+        if self.velocity_error_rms:
+            rows.append(("velocity estimate error, RMS", vec(self.velocity_error_rms, ".3g")))
+            rows.append(("velocity estimate error, max", vec(self.velocity_error_max, ".3g")))
         if any(x > 0 for x in self.limit_excursion):
             rows.append(("beyond the joint limits by", vec(self.limit_excursion, ".3g") + " rad"))
         if self.window_note:
@@ -170,6 +177,7 @@ def compute_metrics(
     floor_torque = inverse_dynamics_torque(robot, result) - result.disturbance
     s_norm = np.linalg.norm(np.nan_to_num(result.S, nan=np.inf), axis=1)
     abs_e = np.abs(result.e)
+    miss = None if result.v_measured is None else np.abs(result.v_measured - result.v)
     return Metrics(
         start=start,
         delta=delta,
@@ -193,4 +201,6 @@ def compute_metrics(
         over_effort_fraction=float(np.any(commanded > effort, axis=1).mean()),
         limit_excursion=tuple(excursion.tolist()),
         chattering_floor=tuple(np.abs(np.diff(floor_torque, axis=0)).mean(axis=0).tolist()),
+        velocity_error_rms=() if miss is None else tuple(np.sqrt((miss**2).mean(axis=0)).tolist()),
+        velocity_error_max=() if miss is None else tuple(miss.max(axis=0).tolist()),
     )

@@ -28,9 +28,11 @@ import numpy as np
 from .disturbances import Disturbance, NoDisturbance, default_disturbance, disturbance_from_spec
 from .exceptions import ScenarioError
 from .gains import SFSMCGains
+from .online_reference import online_reference
 from .plants import PLANTS, Plant
 from .robot import Robot, load_robot
 from .scenario import Scenario, find_scenario, load_scenario
+from .sensing import SensingSettings, first_measurement
 from .settings import (
     ControllerSettings,
     MetricsSettings,
@@ -110,6 +112,10 @@ class Plan:
         scenario: The scenario file, or None for a bare robot name.
         rebuild: Plain values (JSON) from which :func:`rebuild_plan` builds this plan again.
         resolved: The case as resolved, for summary.json.
+        sensing: What the controller measures (``[sensing]``; a differentiator's ``"auto"``
+            gain resolved); the default is the true state.
+        online: The ``[reference]`` table of ``kind = "online"`` (a reference planned from
+            each run's measured initial state, :meth:`reference_from`), else None.
     """
 
     name: str
@@ -128,6 +134,19 @@ class Plan:
     scenario: Path | None = None
     rebuild: Mapping[str, Any] = field(default_factory=dict)
     resolved: Mapping[str, Any] = field(default_factory=dict)
+    sensing: SensingSettings = field(default_factory=SensingSettings)
+    online: Mapping[str, Any] | None = None
+
+    def reference_from(self, q0: np.ndarray, v0: np.ndarray, stream: int = 0) -> Reference:
+        """The reference of a run that starts at (q0, v0) and draws noise stream ``stream``:
+        for ``kind = "online"``, planned by ruckig from the first measurement of that state
+        (:func:`sfsmc.online_reference.online_reference`); else :attr:`reference`."""
+        if self.online is None:
+            return self.reference
+        from .online_reference import online_reference
+
+        q_seen, v_seen = first_measurement(self.sensing, self.simulation.dt, q0, v0, stream)
+        return online_reference(self.online, q_seen, v_seen, self.robot)
 
     @property
     def robot(self) -> Robot:
@@ -170,6 +189,7 @@ def build_plan(
     samples: int | None = None,
     rho_w: float | None = None,
     discretization: str | None = None,
+    sensing: Mapping[str, Any] | None = None,
 ) -> Plan:
     """Resolve ``target`` into a :class:`Plan` for ``purpose`` (``track``, ``bound``, ``compare``).
 
@@ -183,6 +203,7 @@ def build_plan(
         duration, form, seed, samples, rho_w, discretization: Overrides of
             ``[simulation].duration``, ``[controller].form``, the seed, ``[bounds].samples``,
             every case's rho_w and ``[controller].discretization``.
+        sensing: Keys of ``[sensing]`` set over the scenario's (``--sensing``).
 
     Raises:
         ScenarioError, MissingFileError, RobotNotFoundError, ModelFileError: Bad input, one line.
@@ -200,6 +221,7 @@ def build_plan(
         "samples": samples,
         "rho_w": rho_w,
         "discretization": discretization,
+        "sensing": dict(sensing) if sensing else None,
     }
     rebuild: dict[str, Any] = {
         "purpose": purpose,
@@ -355,6 +377,7 @@ def _plan_for_robot(
     sampling = SamplingSettings(seed=seed, **_present({"samples": overrides["samples"]}))
     base.check_joints(robot.nv)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
+    sensing = _sensing({}, overrides["sensing"], robot, simulation, reference, robot.name)
     resolved = {
         "scenario": None,
         "target": target,
@@ -385,7 +408,8 @@ def _plan_for_robot(
         seed=seed,
         description=robot.source.description,
         rebuild=rebuild,
-        resolved=resolved,
+        resolved={**resolved, "sensing": dataclasses.asdict(sensing)},
+        sensing=sensing,
     )
 
 
@@ -429,7 +453,17 @@ def _plan_from_scenario(
         if overrides[key] is not None:
             controller_table[key] = overrides[key]
     controller = from_table(ControllerSettings, controller_table, f"{where}: controller")
-    if scenario.reference:
+    online = scenario.reference if scenario.reference.get("kind") == "online" else None
+    if online is not None:
+        if not isinstance(plant, Robot):
+            raise ScenarioError(f"{where}: reference kind = 'online' needs a URDF robot")
+        q0, v0 = _initial_state(
+            scenario.initial_state, n, f"{where}: initial_state", default_move(plant)[0]
+        )
+        sensing = _sensing(scenario.sensing, overrides["sensing"], plant, simulation, None, where)
+        q_seen, v_seen = first_measurement(sensing, simulation.dt, q0, v0)
+        reference = online_reference(online, q_seen, v_seen, plant, where=f"{where}: reference")
+    elif scenario.reference:
         reference = reference_from_spec(scenario.reference, n, scenario.base_dir)
     elif purpose == "compare":
         raise ScenarioError(f"{where}: a comparison needs a [reference]")
@@ -441,6 +475,10 @@ def _plan_from_scenario(
     q0, v0 = _initial_state(
         scenario.initial_state, n, f"{where}: initial_state", reference.evaluate(0.0)[0]
     )
+    if online is None:
+        sensing = _sensing(
+            scenario.sensing, overrides["sensing"], plant, simulation, reference, where
+        )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
     plan_rebuild = {**rebuild}
@@ -471,7 +509,10 @@ def _plan_from_scenario(
             "initial_state": {"q": q0.tolist(), "v": v0.tolist()},
             "variants": scenario.variants,
             "gains": base.to_dict(),
+            "sensing": dataclasses.asdict(sensing),
         },
+        sensing=sensing,
+        online=online,
     )
 
 
@@ -496,6 +537,30 @@ def _load_plant(scenario: Scenario, options: RobotOptions | None) -> Robot | Pla
         keep=[*options.keep, *scenario.keep],
         uncertainty=scenario.uncertainty,
     )
+
+
+def _sensing(
+    table: Mapping[str, Any],
+    override: Mapping[str, Any] | None,
+    plant: Robot | Plant,
+    simulation: SimulationSettings,
+    reference: Reference | None,
+    where: str,
+) -> SensingSettings:
+    """``[sensing]`` with the ``--sensing`` keys over it, a differentiator's ``"auto"`` gain
+    resolved from the robot's acceleration bound along the reference."""
+    merged = {**table, **(override or {})}
+    if not merged:
+        return SensingSettings()
+    settings = SensingSettings.from_mapping(merged, f"{where}: sensing")
+    if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
+        return settings
+    if not isinstance(plant, Robot):
+        raise ScenarioError(
+            f"{where}: sensing.differentiator_gain = 'auto' needs a URDF robot; give L"
+        )
+    times = None if reference is None else np.linspace(0.0, simulation.duration, 2001)
+    return settings.resolve_gain(plant, simulation.dt, reference, times)
 
 
 def _disturbance(scenario: Scenario, plant: Robot | Plant, seed: int) -> Disturbance:

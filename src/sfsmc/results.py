@@ -16,6 +16,9 @@ import numpy as np
 #: The per-sample arrays of a :class:`SimulationResult`, in trajectory.npz order.
 ARRAY_FIELDS = ("t", "q", "v", "q_d", "v_d", "a_d", "tau", "tau_commanded", "e", "S", "disturbance")
 
+#: Arrays a run has only in some set-ups (the law's saturation flags, the measurements).
+OPTIONAL_FIELDS = ("law_saturated", "q_measured", "v_measured")
+
 #: A joint velocity above this is divergence [rad/s or m/s].
 DIVERGENCE_VELOCITY = 1e4
 
@@ -30,6 +33,8 @@ class SimulationResult:
     variable (eq 36) when the controller reports one, else NaN. ``disturbance`` is d(t_k).
     ``law_saturated`` (K+1,) marks the samples where the law itself saturated its correction
     at the efforts (the implicit law does, inside; None when the controller does not say).
+    ``q_measured`` and ``v_measured`` (K+1, n) are what the controller saw at each sample when
+    a sensing model stood between it and the plant (``[sensing]``; None: the true state).
     """
 
     t: np.ndarray
@@ -48,6 +53,8 @@ class SimulationResult:
     substeps: int
     controller: str
     law_saturated: np.ndarray | None = None
+    q_measured: np.ndarray | None = None
+    v_measured: np.ndarray | None = None
     extras: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -68,7 +75,9 @@ class SimulationResult:
     def save(self, path: str | Path) -> Path:
         """Write ``trajectory.npz`` (all arrays plus joint names, dt, substeps) to ``path``."""
         path = Path(path)
-        extra = {} if self.law_saturated is None else {"law_saturated": self.law_saturated}
+        extra = {
+            name: getattr(self, name) for name in OPTIONAL_FIELDS if getattr(self, name) is not None
+        }
         np.savez_compressed(
             path,
             **self.arrays(),
@@ -90,5 +99,5 @@ class SimulationResult:
             dt=float(arrays["dt"]),
             substeps=int(arrays["substeps"]),
             controller=str(arrays["controller"]),
-            law_saturated=arrays.get("law_saturated"),
+            **{name: arrays.get(name) for name in OPTIONAL_FIELDS},
         )

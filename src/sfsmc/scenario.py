@@ -24,6 +24,7 @@ Layout (every key optional but ``robot``)::
     [controller]    kind = "sfsmc", form = "paper" | "inertia_shaped", ...
     [gains]         delta = 0.3, beta = 1.9, c1 = 3.0, ... (Table 1 fields)
     [simulation]    dt = 0.001, substeps = 2, duration = 10.0, effort_limits = false
+    [sensing]       position_resolution, position_noise, velocity, delay, ... (sfsmc.sensing)
     [metrics]       start = 2.0, tolerance = 1e-3
     [bounds]        samples = 4096
     [paper]         published numbers to print beside ours (iae, eci, ...)
@@ -61,6 +62,7 @@ _TOP_LEVEL = {
     "controller": dict,
     "gains": dict,
     "simulation": dict,
+    "sensing": dict,
     "metrics": dict,
     "bounds": dict,
     "paper": dict,
@@ -93,6 +95,7 @@ class Scenario:
     initial_state: dict[str, Any] = field(default_factory=dict)
     controller: dict[str, Any] = field(default_factory=dict)
     simulation: dict[str, Any] = field(default_factory=dict)
+    sensing: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     bounds: dict[str, Any] = field(default_factory=dict)
     paper: dict[str, Any] = field(default_factory=dict)
@@ -221,6 +224,7 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         initial_state=spec.get("initial_state", {}),
         controller=spec.get("controller", {}),
         simulation=spec.get("simulation", {}),
+        sensing=spec.get("sensing", {}),
         metrics=spec.get("metrics", {}),
         bounds=bounds,
         paper=spec.get("paper", {}),

@@ -41,6 +41,7 @@ TOML (a ``[sensing]`` table; every key optional)::
     differentiator_gain = "auto"    # differentiator only: "auto" or L [rad/s^(k+1)]
     delay = 1                       # [samples], an integer >= 0
     seed = 0
+    stream = 0                      # which of the seed's noise streams a single run draws
     # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
 """
 
@@ -73,6 +74,8 @@ __all__ = [
     "VELOCITY_ESTIMATORS",
     "SensingSettings",
     "Sensor",
+    "describe_sensing",
+    "first_measurement",
     "noise_generator",
 ]
 
@@ -130,6 +133,8 @@ class SensingSettings:
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
         delay: Samples between a measurement and the torque it produces, an integer >= 0.
         seed: Seed of the noise, an integer >= 0.
+        stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
+            a campaign's run r draws stream r, and its worst_case.toml sets stream = r).
     """
 
     position_resolution: float = 0.0
@@ -140,6 +145,7 @@ class SensingSettings:
     differentiator_gain: float | str | tuple[float, ...] | None = None
     delay: int = 0
     seed: int = 0
+    stream: int = 0
 
     def __post_init__(self) -> None:
         for key in ("position_resolution", "position_noise"):
@@ -170,6 +176,7 @@ class SensingSettings:
             self._put("differentiator_gain", _gain(self.differentiator_gain))
         self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
         self._put("seed", _integer("seed", self.seed, "an integer >= 0", 0))
+        self._put("stream", _integer("stream", self.stream, "an integer >= 0", 0))
 
     def _put(self, key: str, value: Any) -> None:
         object.__setattr__(self, key, value)  # the dataclass is frozen
@@ -261,9 +268,10 @@ class Sensor:
         dt: Control sampling period [s]; :meth:`measure` is called once per sample.
         n: Joints.
         runs: None for one run (arrays of shape (n,)), or B for a batch (arrays (B, n)).
-        first_run: Index of the first run's noise stream (run b of the batch uses stream
-            ``first_run + b``; a single run uses ``first_run``), so a batch split in chunks
-            and runs simulated one by one all draw the same noise.
+        first_run: Index of the first run's noise stream, after ``settings.stream`` (run b
+            of the batch uses stream ``stream + first_run + b``; a single run uses
+            ``stream + first_run``), so a batch split in chunks and runs simulated one by one
+            all draw the same noise.
 
     Call :meth:`reset` with the initial state, then :meth:`measure` at every sample, the first
     one included. ``exact`` with no noise, quantization or delay returns the true arrays
@@ -288,6 +296,7 @@ class Sensor:
         _count("first_run", first_run, 0, "(a noise stream index)")
         self.settings, self.dt, self.n = settings, float(dt), n
         self.shape = (n,) if runs is None else (runs, n)
+        first_run += settings.stream
         self.runs = tuple(range(first_run, first_run + (1 if runs is None else runs)))
         self.lipschitz: np.ndarray | None = None
         self._alpha = 0.0
@@ -424,3 +433,29 @@ class Sensor:
         draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
         self._block = draws[0] if len(self.shape) == 1 else np.stack(draws, axis=1)
         self._row = 0
+
+
+def first_measurement(
+    settings: SensingSettings, dt: float, q0: np.ndarray, v0: np.ndarray, stream: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the controller measures at the first sample of a run from (q0, v0) [rad, rad/s]:
+    the state an online reference starts from (the run's own first draw of its noise stream,
+    ``settings.stream + stream``, so the reference and the run agree)."""
+    q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    if settings.is_identity:
+        return q0.copy(), v0.copy()
+    sensor = Sensor(settings, dt, q0.shape[-1], None if q0.ndim == 1 else len(q0), stream)
+    sensor.reset(q0, v0)
+    q, v = sensor.measure(q0, v0)
+    return np.array(q), np.array(v)
+
+
+def describe_sensing(table: Mapping[str, Any]) -> str:
+    """``[sensing]`` (as a table) in one short phrase: estimator, encoder, noise, delay."""
+    parts = [f"velocity {table['velocity']}"]
+    if table.get("position_resolution"):
+        parts.append(f"resolution {table['position_resolution']:.3g}")
+    if table.get("position_noise"):
+        parts.append(f"noise {table['position_noise']:.3g}")
+    parts.append(f"delay {table.get('delay', 0)}")
+    return ", ".join(parts)

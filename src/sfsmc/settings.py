@@ -150,6 +150,8 @@ class ControllerSettings:
             joint (``certify``'s worst_case.toml pins them).
         tde: Implicit law: order of the time-delay estimate of the lumped uncertainty
             (0 none, 1 the last sample's, 2 extrapolated; readings item 27); default 1.
+        tde_filter: Implicit law: time constant [s] of a low-pass on the time-delay estimate;
+            default 20 ms when ``[sensing]`` adds noise or quantization, 0 otherwise.
         sigma, m0: Pin the law's sigma (eq 28) and, in the paper's form, m0 (eq 25) instead of
             estimating them on the plant; ``certify``'s worst_case.toml pins them so that a drawn
             plant replays the very law that ran on it.
@@ -163,6 +165,7 @@ class ControllerSettings:
     tde: int | None = None
     sigma: float | None = None
     m0: float | None = None
+    tde_filter: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.velocity_cap, tuple) and not all(p > 0 for p in self.velocity_cap):
@@ -179,12 +182,16 @@ class ControllerSettings:
                 f"{', '.join(DISCRETIZATIONS)}"
             )
         if self.discretization == "explicit":
-            for key in ("velocity_cap", "tde"):
+            for key in ("velocity_cap", "tde", "tde_filter"):
                 if getattr(self, key) is not None:
                     raise ScenarioError(
                         f"controller.{key} is a setting of the implicit law; the explicit law "
                         'is the paper\'s (controller.discretization = "explicit")'
                     )
+        if self.tde_filter is not None and not 0 <= self.tde_filter < math.inf:
+            raise ScenarioError(
+                f"controller.tde_filter = {self.tde_filter!r} must be a time constant >= 0 [s]"
+            )
         if self.tde is not None and self.tde not in (0, 1, 2):
             raise ScenarioError(f"controller.tde = {self.tde!r} must be 0, 1 or 2")
         if self.kind != "sfsmc":

@@ -14,6 +14,7 @@ initial states) and Figure 8 (three gain sets).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import platform
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from .metrics import Metrics, compute_metrics
 from .plan import Case, Plan, build_plan, robot_source
 from .results import SimulationResult
 from .robot import Robot
+from .sensing import describe_sensing
 from .serialize import NULL_MEANING
 
 #: ``progress(label, total_samples)`` may return a callback fed the samples done.
@@ -115,14 +117,15 @@ def simulate_case(
     delta: float,
     progress: Callable[[int], None] | None = None,
 ) -> tuple[SimulationResult, Metrics]:
-    """One closed-loop run with the plan's ``[simulation]`` settings, and its ``[metrics]``."""
+    """One closed-loop run with the plan's ``[simulation]`` and ``[sensing]`` settings (an
+    online reference planned from its measured start), and its ``[metrics]``."""
     from .loop import simulate
 
     sim, met = plan.simulation, plan.metrics
     result = simulate(
         plan.plant,
         controller,
-        plan.reference,
+        plan.reference_from(q0, v0),
         plan.disturbance,
         q0,
         v0,
@@ -131,6 +134,7 @@ def simulate_case(
         duration=sim.duration,
         effort_limits=sim.effort_limits,
         progress=progress,
+        sensing=plan.sensing,
     )
     measured = compute_metrics(
         result,
@@ -185,6 +189,7 @@ class TrackRun:
             "metrics_settings": _fields(plan.metrics),
             "sampling": _fields(plan.sampling),
             "controller": _fields(plan.controller),
+            "sensing": dataclasses.asdict(plan.sensing),
             "form": first.design.form,
             "form_reason": first.design.reason,
             "T_max": first.design.t_max,
@@ -224,6 +229,11 @@ class TrackRun:
             f"dt = {sim.dt * 1e3:g} ms, {sim.substeps} RK4 substeps",
             f"form: {first.form} ({first.reason})",
         ]
+        if not plan.sensing.is_identity:
+            lines.append(
+                f"sensing: {describe_sensing(dataclasses.asdict(plan.sensing))} (the controller "
+                "sees the measurements, the plant integrates the true state)"
+            )
         for o in self.cases:
             d, s = o.design, o.design.settling
             lines += [

@@ -7,7 +7,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -65,6 +65,7 @@ def certify(
     chunk_size: int | None = None,
     robot_options=None,
     discretization: str | None = None,
+    sensing: Mapping[str, Any] | None = None,
     connect_timeout: float = CONNECT_TIMEOUT,
     retries: int = MAX_RETRIES,
     runner: Callable[[CampaignContext, Chunk], dict] = run_chunk,
@@ -89,6 +90,8 @@ def certify(
         velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
         robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.plan.RobotOptions`).
         discretization: ``implicit`` or ``explicit`` over the target's.
+        sensing: Keys of ``[sensing]`` over the target's (what the controllers measure; run r
+            draws noise stream r, whatever the chunks).
         position_range: None (default): initial positions anywhere within the joint limits;
             a number r: within q_d(0) +- r [rad], clipped into the limits.
         mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
@@ -139,6 +142,7 @@ def certify(
             chunk_size=chunk_size,
             robot_options=robot_options,
             discretization=discretization,
+            sensing=sensing,
             retries=retries,
             runner=runner,
             progress=progress,
@@ -160,6 +164,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         purpose="track",
         robot_options=options["robot_options"],
         discretization=options["discretization"],
+        sensing=options["sensing"],
     )
     if "target" not in plan.rebuild:
         raise ScenarioError(f"{plan.name}: certify needs a scenario file or a robot to rebuild")

@@ -28,6 +28,9 @@ RUN_FIELDS = (
     "diverged",
     "diverged_at",
     "divergence",
+    "velocity_error_rms",
+    "velocity_error_max",
+    "unplanned",
 )
 
 
@@ -90,7 +93,7 @@ _LOOPS: dict[CampaignContext, tuple[Any, ...]] = {}
 
 
 def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
-    """(robot, reference, disturbance, controller, plants) of ``context``, once per process."""
+    """(plan, controller, plants by mass factor) of ``context``, built once per process."""
     if context not in _LOOPS:
         from ..controllers.sfsmc import SFSMC
         from ..plan import rebuild_plan
@@ -98,8 +101,29 @@ def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
         plan = rebuild_plan(json.loads(context.plan))
         controller = SFSMC.from_values(plan.robot, json.loads(context.law))
         _LOOPS.clear()  # one campaign at a time per process
-        _LOOPS[context] = (plan.robot, plan.reference, plan.disturbance, controller, {})
+        _LOOPS[context] = (plan, controller, {})
     return _LOOPS[context]
+
+
+def _references(plan, chunk: Chunk) -> tuple[Any, np.ndarray]:
+    """The chunk's references: the plan's, or with ``kind = "online"`` one per run, planned by
+    ruckig from the run's first measurement; a start it cannot plan within the joint limits
+    (the initial velocity carries the joint out before it can brake) holds that start instead,
+    and is flagged in ``unplanned``."""
+    from ..exceptions import ScenarioError
+    from ..trajectories import Quintic
+
+    unplanned = np.zeros(len(chunk.runs), dtype=bool)
+    if plan.online is None:
+        return plan.reference, unplanned
+    references = []
+    for b, run in enumerate(chunk.runs):
+        try:
+            references.append(plan.reference_from(chunk.q0[b], chunk.v0[b], int(run)))
+        except ScenarioError:
+            unplanned[b] = True
+            references.append(Quintic(start=chunk.q0[b], goal=chunk.q0[b], duration=1.0))
+    return references, unplanned
 
 
 def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
@@ -110,18 +134,20 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
     from ..batch import scale_model_masses, simulate_batch
 
     start = time.perf_counter()
-    robot, reference, disturbance, controller, plants = closed_loop(context)
+    plan, controller, plants = closed_loop(context)
+    robot = plan.robot
     if chunk.mass_factor not in plants:
         plants[chunk.mass_factor] = (
             robot.model
             if chunk.mass_factor == 1.0
             else scale_model_masses(robot.model, chunk.mass_factor)
         )
+    references, unplanned = _references(plan, chunk)
     result = simulate_batch(
         robot,
         controller,
-        reference,
-        disturbance,
+        references,
+        plan.disturbance,
         chunk.q0,
         chunk.v0,
         plants=plants[chunk.mass_factor],
@@ -133,10 +159,12 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
         tolerance=context.tolerance,
         s_tolerance=context.s_tolerance,
         backend=context.backend,
+        sensing=plan.sensing,
+        first_run=int(chunk.runs[0]),
     )
     out = {"runs": chunk.runs}
     for name in RUN_FIELDS:
-        out[name] = np.asarray(getattr(result, name))
+        out[name] = unplanned if name == "unplanned" else np.asarray(getattr(result, name))
     out["wall_time"] = np.array(time.perf_counter() - start)
     out["worker"] = np.array(f"{socket.gethostname()}:{os.getpid()}")
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 from collections.abc import Sequence
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..fixed_time import T_MAX_MEANING
+from ..sensing import describe_sensing
 from ..serialize import NULL_MEANING
 from .chunks import CampaignContext
 
@@ -175,6 +177,22 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         + ("clipped: effort_limits = true" if context.effort_limits else "not clipped")
         + ")",
         "max_abs_torque": runs["max_abs_torque"].max(axis=0).tolist(),
+        "peak_effort_ratio": _effort_ratio(runs["max_abs_torque"].max(axis=0), plan.robot),
+        "saturated_fraction": {
+            "median": float(np.median(runs["saturated_fraction"])),
+            "max": float(np.max(runs["saturated_fraction"])),
+        },
+        "sensing": dataclasses.asdict(plan.sensing),
+        "reference_online": plan.online is not None,
+        "unplanned": int(np.sum(runs["unplanned"])),
+        "unplanned_meaning": "online reference only: starts from which ruckig found no motion "
+        "within the joint limits (held at their start instead)",
+        "velocity_error": {
+            "rms_max": float(np.nanmax(runs["velocity_error_rms"])),
+            "max": float(np.nanmax(runs["velocity_error_max"])),
+            "meaning": "over the runs, the largest RMS and the largest |v_measured - v| the "
+            "controllers saw [rad/s] (0: the true state)",
+        },
         "throughput": throughput,
         "runs_per_second": throughput["runs_per_second"],
         "out": str(out),
@@ -182,6 +200,12 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "null": NULL_MEANING,
     }
+
+
+def _effort_ratio(peak: np.ndarray, robot) -> list[float | None]:
+    """max |tau_i| / effort_i per joint (None where the URDF gives no limit)."""
+    effort = np.asarray(robot.effort_limit, dtype=float)
+    return [float(p / e) if np.isfinite(e) else None for p, e in zip(peak, effort, strict=True)]
 
 
 def format_report(summary: dict[str, Any]) -> str:
@@ -219,7 +243,22 @@ def format_report(summary: dict[str, Any]) -> str:
         )
     w = s["worst_initial_state"]
     lines += [
-        f"  diverged {s['diverged']}, command over the effort limit {s['saturated']}",
+        f"  diverged {s['diverged']}, command over the effort limit {s['saturated']}, "
+        f"peak |tau| / effort {_largest(s['peak_effort_ratio'])}, saturated samples median "
+        f"{s['saturated_fraction']['median']:.1%}, max {s['saturated_fraction']['max']:.1%}",
+        *(
+            [f"  online reference: {s['unplanned']} starts could not be planned (held instead)"]
+            if s["reference_online"]
+            else []
+        ),
+        *(
+            [
+                f"  sensing {describe_sensing(s['sensing'])}: velocity error RMS up to "
+                f"{s['velocity_error']['rms_max']:.3g} rad/s, max {s['velocity_error']['max']:.3g}"
+            ]
+            if s["velocity_error"]["max"] > 0 or s["sensing"]["delay"] > 0
+            else []
+        ),
         f"  worst initial state q = {_vector(w['q'])}, v = {_vector(w['v'])}, "
         f"true masses x {w['mass_factor']:.4g}",
         f"  replay: sfsmc track {s['worst_scenario']}"
@@ -309,3 +348,8 @@ def plot_histogram(
     )
     fig.savefig(path, format="png")
     return path
+
+
+def _largest(ratios: Sequence[float | None]) -> str:
+    known = [r for r in ratios if r is not None]
+    return f"{max(known):.2f}" if known else "(no effort limits)"

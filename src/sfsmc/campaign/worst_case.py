@@ -91,11 +91,21 @@ def write_worst_scenario(
             "effort_limits": context.effort_limits,
         },
         metrics={k: v for k, v in asdict(plan.metrics).items() if v is not None},
+        sensing=_sensing_spec(plan.sensing, int(runs["runs"][worst])),
         bounds={k: v for k, v in asdict(plan.sampling).items() if v is not None},
     )
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))
     return str(path), exact
+
+
+def _sensing_spec(sensing, run: int) -> dict[str, Any]:
+    """``[sensing]`` as the campaign resolved it, drawing run ``run``'s noise stream (empty:
+    the true state)."""
+    if sensing.is_identity:
+        return {}
+    table = {k: v for k, v in asdict(sensing).items() if v is not None}
+    return {**table, "stream": sensing.stream + run}
 
 
 def _controller_spec(law: dict[str, Any]) -> dict[str, Any]:
@@ -111,7 +121,9 @@ def _controller_spec(law: dict[str, Any]) -> dict[str, Any]:
         spec["m0"] = law["m0"]
     if law["discretization"] == "implicit":
         cap = law["velocity_cap"]  # the caps that ran, not re-derived from the run's reference
-        spec.update(velocity_cap=False if cap is None else cap, tde=law["tde"])
+        spec.update(
+            velocity_cap=False if cap is None else cap, tde=law["tde"], tde_filter=law["tde_filter"]
+        )
     return spec
 
 

@@ -6,7 +6,14 @@ import argparse
 import json
 
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
-from .options import add_robot_options, report_problems, robot_options, sampling_bar
+from .options import (
+    add_robot_options,
+    add_sensing_option,
+    report_problems,
+    robot_options,
+    sampling_bar,
+    sensing_overrides,
+)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -65,6 +72,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="the law's discretization (default: the scenario's, else implicit)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_sensing_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
     return parser
@@ -128,5 +136,6 @@ def _certify(args: argparse.Namespace, certify, progress):
         chunk_size=args.chunk_size,
         robot_options=robot_options(args),
         discretization=args.discretization,
+        sensing=sensing_overrides(args.sensing),
         progress=progress,
     )

@@ -39,6 +39,38 @@ def robot_options(args: argparse.Namespace):
     )
 
 
+def add_sensing_option(parser: argparse.ArgumentParser) -> None:
+    """``--sensing KEY=VALUE,...``: keys of ``[sensing]`` set over the scenario's."""
+    parser.add_argument(
+        "--sensing",
+        metavar="KEY=VALUE,...",
+        help="what the controller measures, over the scenario's [sensing]: e.g. "
+        "velocity=difference,delay=1,position_noise=5e-5,position_resolution=5.99e-6 "
+        "(keys: position_resolution, position_noise, velocity, filter_cutoff, "
+        "differentiator_order, differentiator_gain, delay, seed, stream)",
+    )
+
+
+def sensing_overrides(text: str | None) -> dict[str, object] | None:
+    """The ``--sensing`` pairs as a table (values read as TOML, else as plain strings)."""
+    import tomllib
+
+    from ..exceptions import ScenarioError
+
+    if text is None:
+        return None
+    table: dict[str, object] = {}
+    for pair in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise ScenarioError(f"--sensing: '{pair}' is not KEY=VALUE")
+        try:
+            table[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            table[key.strip()] = value.strip()
+    return table
+
+
 def positive(name: str, value: int | float | None) -> None:
     """Refuse ``--name`` <= 0 with one line."""
     from ..exceptions import ScenarioError

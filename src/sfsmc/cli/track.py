@@ -9,11 +9,13 @@ from pathlib import Path
 
 from .options import (
     add_robot_options,
+    add_sensing_option,
     positive,
     progress_bar,
     report_problems,
     robot_options,
     sampling_bar,
+    sensing_overrides,
 )
 
 
@@ -48,6 +50,7 @@ def add_parser(verbs) -> None:
     parser.add_argument(
         "--html", metavar="FILE", help="also write the run as one offline HTML file"
     )
+    add_sensing_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
 
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         samples=args.samples,
         rho_w=args.rho_w,
         discretization=args.discretization,
+        sensing=sensing_overrides(args.sensing),
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     check_writable(out)  # before minutes of simulation, and again when writing

@@ -54,6 +54,7 @@ Departures from the printed text, each a documented default:
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from typing import Any
@@ -89,6 +90,10 @@ class SFSMC(Controller):
         tde: Implicit law: order of the time-delay estimate, 0, 1 or 2.
         effort: Implicit law: the torque box its correction is saturated into [N m] (default
             none).
+        delay: Implicit law: samples by which the measurements it is given lag the state; its
+            prediction adds back the corrections sent since (readings item 27).
+        tde_filter: Implicit law: time constant [s] of a first-order low-pass on the
+            time-delay estimate (0: none), against measurement noise (readings item 27).
     """
 
     def __init__(
@@ -105,6 +110,8 @@ class SFSMC(Controller):
         velocity_cap: Sequence[float] | None = None,
         tde: int = 1,
         effort: Sequence[float] | None = None,
+        delay: int = 0,
+        tde_filter: float = 0.0,
     ) -> None:
         if form not in FORMS:
             raise GainError(f"controller.form = {form!r} is not one of {', '.join(FORMS)}")
@@ -130,11 +137,13 @@ class SFSMC(Controller):
             raise GainError('gains.switching = "auto" is resolved by sfsmc.design.design')
         if tde not in (0, 1, 2):
             raise GainError(f"tde = {tde!r} must be 0, 1 or 2")
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+            raise GainError(f"delay = {delay!r} must be an integer number of samples >= 0")
         n = robot.nv
         gains.check_joints(n)
         self.robot, self.gains, self.form = robot, gains, form
         self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
-        self.discretization, self.dt, self.tde = discretization, float(dt), tde
+        self.discretization, self.dt, self.tde, self.delay = discretization, float(dt), tde, delay
         self.velocity_cap = None if velocity_cap is None else np.asarray(velocity_cap, float)
         self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, float)
         c = switching_constants(gains.delta, gains.alpha, gains.r)
@@ -150,6 +159,11 @@ class SFSMC(Controller):
         params[kernels.NU1], params[kernels.NU2] = gains.nu1, gains.nu2
         params[kernels.A0], params[kernels.A1] = gains.a0, gains.a1
         params[kernels.SIGMA], params[kernels.H], params[kernels.TDE] = sigma, dt, tde
+        params[kernels.DELAY] = delay
+        if not (math.isfinite(tde_filter) and tde_filter >= 0):
+            raise GainError(f"tde_filter = {tde_filter!r} must be a time constant >= 0 [s]")
+        self.tde_filter = float(tde_filter)
+        params[kernels.TDE_GAIN] = 1.0 if tde_filter == 0 else dt / (dt + tde_filter)
         params[kernels.M0] = m0 if form == "paper" else 0.0
         tanh = gains.switching == "tanh"
         params[kernels.SWITCHING] = kernels.TANH if tanh else kernels.UNIT
@@ -243,6 +257,8 @@ class SFSMC(Controller):
         (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array."""
         if not isinstance(reference, np.ndarray) or reference.dtype != np.float64:
             reference = np.array(reference, dtype=float)
+        if reference.ndim == 3:  # (3, B, n): one reference per state
+            reference = np.ascontiguousarray(reference.reshape(3, -1))
         surface = self.surface(q, v, reference)
         config = self.robot.configuration(q)
         paper = self.form == "paper"
@@ -256,7 +272,7 @@ class SFSMC(Controller):
                 nominal = self._nominal.rnea(config, v, a_r)
                 inertia = self._nominal.crba(config)
             if self._state is None or self._state.shape[1] != v.size:
-                self._state = np.zeros((kernels.STATE_ROWS, v.size))
+                self._state = np.zeros((kernels.state_rows(self.delay), v.size))
                 self._params[kernels.STARTED] = 0.0
             kernels.sfsmc_implicit_torque(
                 surface,
