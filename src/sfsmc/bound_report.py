@@ -227,8 +227,14 @@ class BoundReport:
             "",
             f"Design: form {d.form} ({d.reason}); {d.discretization} law",
             f"  sigma used              {d.sigma:.6g}",
-            f"  eig(M^-1 M_n) in        [{d.spectrum[0]:.4g}, {d.spectrum[1]:.4g}]   "
-            "(the implicit law's estimate contracts within (0, 2); readings item 27)",
+            *(
+                [
+                    f"  eig(M^-1 M_n) in        [{d.spectrum[0]:.4g}, {d.spectrum[1]:.4g}]   "
+                    "(the implicit law's estimate contracts within (0, 2); readings item 27)"
+                ]
+                if d.discretization == "implicit"
+                else []
+            ),
             "Uncertainty bounds (eq 29, readings item 9; sampled, true vs nominal model)",
             f"  G_M, G_m                {ub.G_M:.4g}, {ub.G_m:.4g} N m   (eqs 2, 4)",
             f"  C_M, C_m                {ub.C_M:.4g}, {ub.C_m:.4g}   (eqs 2, 4)",
@@ -356,10 +362,15 @@ def bound(
         else "defaults of a bare robot name (Table 1; a0, a1 estimated by eq 29)"
     )
     first = plan.cases[0].gains
+    implicit = designs[0].discretization == "implicit"
     if first.k1 is None or first.k2 is None:
-        source += f"; k1, k2 auto for dt = {plan.simulation.dt * 1e3:g} ms"
+        source += (
+            "; k1, k2 Table 1's (the implicit law needs no cap)"
+            if implicit
+            else f"; k1, k2 auto for dt = {plan.simulation.dt * 1e3:g} ms"
+        )
     if first.rho_w is None:
-        source += "; rho_w auto"
+        source += "; rho_w Table 1's 100" if implicit else "; rho_w auto"
     certified = model_error = None
     if certify_budget is not None:
         from .certified_bounds import certify_inertia_bounds, certify_model_error_bounds

@@ -312,7 +312,7 @@ def design(
                 f"{inertia.sigma:.4f} would amplify the robust gain {inertia.amplification:.0f}x"
             )
     else:
-        reason = f"form = {form} chosen by the scenario"
+        reason = f"form = {form}, as asked"
     if form == "paper":
         sigma, l_factor = inertia.sigma, inertia.gamma1 + inertia.gamma2
         m0 = inertia.m0 if pinned_m0 is None else pinned_m0

@@ -32,9 +32,10 @@ class SFSMCGains:
         r: Power of f inside the ball; alpha + 1 unless set, 1 < r < 2 (Remark 2).
         beta: Power of the surface's Sig^beta term (eq 36), beta > 1.
         c1, c2: Diagonal surface gains C1, C2 (eq 36), positive.
-        k1, k2: Diagonal reaching-law gains K1, K2 (eq 41) [N m], positive. None (``"auto"`` in
-            TOML): Table 1's 5.0, capped per joint by :func:`sfsmc.controllers.design` where a
-            light joint sampled at dt could not follow it (``auto_reaching_gains``).
+        k1, k2: Diagonal reaching-law gains K1, K2 (eq 41) [N m; rad/s^2 in the implicit
+            inertia-shaped law], positive. None (``"auto"`` in TOML): Table 1's 5.0; for the
+            explicit law capped per joint by :func:`sfsmc.design.design` where a light joint
+            sampled at dt could not follow it (``auto_reaching_gains``).
         nu1, nu2: Reaching-law powers (eq 41), nu1 > 1 and 0 < nu2 < 1.
         a0, a1: Bound of the lumped uncertainty (eq 29) [N m], [N m s^2]; None (``"estimate"``
             in TOML): estimated from the models by
@@ -44,8 +45,9 @@ class SFSMCGains:
             :func:`sfsmc.design.design` (unit for the implicit inertia-shaped law, tanh else).
         rho_w: Slope of psi (eq 67), one number or one per joint; the paper does not give it
             for the manipulator, our default 100 is FFSMC's rho (Table 3, readings item 12).
-            None (``"auto"`` in TOML): chosen per joint by :func:`sfsmc.controllers.design` so
-            that the sampled loop stays stable (see ``auto_switching_slope``).
+            None (``"auto"`` in TOML): 100 for the implicit law; for the explicit one chosen per
+            joint by :func:`sfsmc.design.design` so that the sampled loop stays stable (see
+            ``auto_switching_slope``).
     """
 
     delta: float = 0.3

@@ -89,12 +89,17 @@ def assess(
         j = int(np.argmax(ratio))
         what = "clipped there (saturated)" if effort_limits else "applied: effort limits are off"
         warnings.append(
-            f"the command exceeded the URDF effort limits in {metrics.over_effort_fraction:.1%} "
-            f"of the samples (peak {ratio[j]:.3g}x on joint '{names[j]}'), {what}"
+            f"the command exceeded the URDF effort limits in "
+            f"{_share(metrics.over_effort_fraction)} of the samples (peak {ratio[j]:.3g}x on joint '{names[j]}'), {what}"
         )
     if metrics.window_note:
         warnings.append(metrics.window_note)
     return Verdict(tuple(failures), tuple(warnings))
+
+
+def _share(fraction: float) -> str:
+    """A fraction as a percentage that never rounds a non-zero share to 0.0 %."""
+    return f"{fraction:.1%}" if fraction == 0 or fraction >= 1e-3 else f"{fraction:.2g} (< 0.1 %)"
 
 
 @dataclass(frozen=True)

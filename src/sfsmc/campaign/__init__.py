@@ -4,7 +4,7 @@ The paper's headline (Theorem 2, eqs 46-48) is that every initial state reaches 
 |e_i| <= delta within T_max. :func:`certify` checks it on a robot: it takes the base case of
 ``sfsmc track`` (reference, disturbance, gains, form and settings, from
 :func:`sfsmc.tracking.plan_for_robot` or :func:`sfsmc.tracking.plan_from_scenario`), designs the
-controller once (:func:`sfsmc.controllers.design`: the nominal model and the bounds stay fixed),
+controller once (:func:`sfsmc.design.design`: the nominal model and the bounds stay fixed),
 then simulates N initial states on each of K true plants:
 
 * initial positions: scrambled Sobol points within the joint limits (a revolute range wider than

@@ -23,7 +23,11 @@ def add_parser(verbs) -> None:
     )
     parser.add_argument("--scenario", help="scenario TOML (robot, uncertainty, disturbance, gains)")
     parser.add_argument("--gains", help="gains TOML (Table 1 keys); default the plan's")
-    parser.add_argument("--samples", type=int, help="joint-space samples (default 4096)")
+    parser.add_argument(
+        "--samples",
+        type=int,
+        help="joint-space samples of one pass (default: rounds until the extremes converge)",
+    )
     parser.add_argument("--seed", type=int, help="sampling seed (default 0)")
     parser.add_argument(
         "--discretization",
