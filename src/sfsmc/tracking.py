@@ -90,7 +90,8 @@ def assess(
         what = "clipped there (saturated)" if effort_limits else "applied: effort limits are off"
         warnings.append(
             f"the command exceeded the URDF effort limits in "
-            f"{_share(metrics.over_effort_fraction)} of the samples (peak {ratio[j]:.3g}x on joint '{names[j]}'), {what}"
+            f"{_share(metrics.over_effort_fraction)} of the samples (peak {ratio[j]:.3g}x on "
+            f"joint '{names[j]}'), {what}"
         )
     if metrics.window_note:
         warnings.append(metrics.window_note)
