@@ -8,7 +8,13 @@ the chattering floor (the same index of the torque perfect tracking needs, tau_I
 peak commanded |tau_i| / effort_i, the settling times to delta and to 1e-3 rad, the final
 max |e_i| and the law's T_max. A run that diverges says where.
 
-Run: ``python benchmarks/laws.py`` (``--quick``: paper_2dof and UR5 only, 3 s).
+``--sensing``: the second table, UR5 and Panda under one realistic sensor (an encoder of
+2^20 counts per turn, 5e-5 rad of white noise, one sample of delay), one row per velocity
+estimator and law: IAE, ECI, chattering, the RMS velocity error the controller saw, the peak
+|tau| / effort and the saturated samples (6 s runs).
+
+Run: ``python benchmarks/laws.py`` (``--quick``: paper_2dof and UR5 only, 3 s;
+``--sensing``: the sensing table).
 """
 
 from __future__ import annotations
@@ -23,6 +29,13 @@ from sfsmc.exceptions import SimulationError
 from sfsmc.tracking import track
 
 ROBOTS = ("paper_2dof", "ur5", "panda", "z1", "xarm7")
+SENSOR = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}
+ESTIMATORS = {
+    "exact": {},
+    "difference": {},
+    "filtered": {"filter_cutoff": 50.0},
+    "differentiator": {},
+}
 
 
 def _seconds(value: float) -> str:
@@ -59,7 +72,57 @@ def _row(name: str, discretization: str, duration: float) -> list[str]:
     ]
 
 
+def _sensing_row(name: str, law: str, estimator: str) -> list[str]:
+    sensing = {**SENSOR, "velocity": estimator, **ESTIMATORS[estimator]}
+    try:
+        run = track(name, discretization=law, duration=6.0, sensing=sensing)
+    except SimulationError as error:
+        return [name, estimator, law, *["-"] * 6, str(error).split(": ", 1)[-1][:40]]
+    m = run.cases[0].metrics
+    return [
+        name,
+        estimator,
+        law,
+        f"{m.iae:.3g}",
+        f"{m.eci:.4g} ({m.eci_floor:.4g})",
+        f"{np.mean(m.chattering):.3g}",
+        f"{np.sqrt(np.mean(np.square(m.velocity_error_rms))):.3g}",
+        f"{max(m.peak_effort_ratio):.2f}",
+        f"{m.saturated_fraction:.1%}",
+        f"{max(m.final_abs_error):.2g}",
+    ]
+
+
+def sensing_table() -> str:
+    rows = [
+        _sensing_row(name, law, estimator)
+        for name in ("ur5", "panda")
+        for estimator in ESTIMATORS
+        for law in ("explicit", "implicit")
+    ]
+    header = [
+        "robot",
+        "velocity",
+        "law",
+        "IAE [rad]",
+        "ECI (floor) [N m]",
+        "chattering [N m]",
+        "v error RMS [rad/s]",
+        "max |tau|/effort",
+        "saturated",
+        "final |e| [rad]",
+    ]
+    return table(header, rows)
+
+
 def main(argv: list[str]) -> None:
+    if "--sensing" in argv:
+        print(
+            "SFSMC under 2^20 counts/turn, 5e-5 rad noise, 1 sample of delay; bare robot names, "
+            "6 s at 1 kHz (filtered: 50 Hz; differentiator: Levant, order 2, L auto)"
+        )
+        print(sensing_table())
+        return
     quick = "--quick" in argv
     robots, duration = (ROBOTS[:2], 3.0) if quick else (ROBOTS, 10.0)
     rows = [_row(name, law, duration) for name in robots for law in ("explicit", "implicit")]

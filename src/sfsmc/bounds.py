@@ -592,7 +592,7 @@ class ModelErrorBounds:
             inertia joint i presents to its own torque while the other joints move freely.
         mu_min, mu_max: The extreme eigenvalues of M^-1(q) M_hat(q) over the samples: the
             implicit law's time-delay estimate contracts while they lie in (0, 2) (readings
-            item 26).
+            item 27).
     """
 
     sigma: float
