@@ -83,6 +83,27 @@ def test_the_implicit_law_compensates_a_known_measurement_delay():
     assert np.abs(untold.e[-1]).max() > 100 * np.abs(told.e[-1]).max()
 
 
+@pytest.mark.parametrize(
+    ("name", "sensing"),
+    [
+        ("panda", {"velocity": "difference"}),
+        ("ur5", {"velocity": "filtered", "filter_cutoff": 50.0}),
+        ("paper_2dof", {"velocity": "differentiator"}),
+    ],
+)
+def test_an_estimated_velocity_still_tracks_the_default_case(name, sensing):
+    """A deadbeat step on a lagging velocity estimate alternates and saturates (Panda with a
+    backward difference: IAE 3.1 rad, 98 % saturated): the design must pick tanh switching,
+    and a TDE no faster than a velocity filter, by itself."""
+    run = track(name, duration=2.0, sensing=sensing)
+    outcome = run.cases[0]
+    assert outcome.design.gains.switching == "tanh"
+    assert outcome.metrics.saturated_fraction < 0.01
+    assert max(outcome.metrics.final_abs_error) < 1e-3
+    exact = _loop(name)[2]
+    assert exact.gains.switching == "unit"  # the true velocity keeps the set-valued sign
+
+
 def test_track_cli_records_what_the_controller_measured(capsys, tmp_path):
     out = tmp_path / "run"
     sensing = "velocity=filtered,filter_cutoff=50,delay=1,position_noise=5e-5"

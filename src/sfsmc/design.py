@@ -240,6 +240,7 @@ def design(
     m0: float | None = None,
     delay: int = 0,
     tde_filter: float = 0.0,
+    exact_velocity: bool = True,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -262,6 +263,9 @@ def design(
             sampled ones (a replay of a law designed on another plant).
         delay: Samples by which the measurements lag the state (``[sensing] delay``); the
             implicit law's prediction compensates it (readings item 27).
+        tde_filter: Time constant of the estimate's low-pass [s] (0: none).
+        exact_velocity: The law is fed the true velocity; an estimated one makes
+            ``switching = "auto"`` tanh (:func:`_switching`).
 
     Raises:
         BoundsError: The implicit law's estimate would not contract (the eigenvalues of
@@ -342,7 +346,8 @@ def design(
     if rho_w is None:
         w_typical = (a0 + sigma * uncertainty.G_M) / (1.0 - sigma)
         rho_w = tuple(auto_switching_slope(joint_inertia, w_typical, dt))
-    gains = replace(gains, a0=a0, a1=a1, rho_w=rho_w, switching=_switching(gains, form, implicit))
+    switching = _switching(gains, form, implicit, exact_velocity)
+    gains = replace(gains, a0=a0, a1=a1, rho_w=rho_w, switching=switching)
     if not implicit or velocity_cap is False:
         cap = None
     elif velocity_cap is True:
@@ -393,18 +398,23 @@ def design(
     return result
 
 
-def _switching(gains: SFSMCGains, form: str, implicit: bool) -> str:
-    """``switching = "auto"``: the set-valued sign for the implicit inertia-shaped law, tanh
-    (Remark 3) otherwise.
+def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: bool = True) -> str:
+    """``switching = "auto"``: the set-valued sign for the implicit inertia-shaped law fed the
+    true velocity, tanh (Remark 3) otherwise.
 
     The sign makes the implicit step deadbeat inside its band (S+ = 0 exactly), which needs the
     law's nominal inertia close to the true one (Lambda = M^-1 M_hat = 0.8 I for the default
     nominal model); with M0 = m0 I, Lambda = m0 M^-1 is far from I and the deadbeat corrections
-    alternate (168 N m of chattering on the paper's arm, against 0.29 with tanh).
+    alternate (168 N m of chattering on the paper's arm, against 0.29 with tanh). A deadbeat
+    step also needs the S it zeroes to be today's: an estimated velocity lags (a backward
+    difference by half a sample), and the corrections alternate the same way (Panda's default
+    case with ``velocity = "difference"``: IAE 3.1 rad, 98 % of the samples saturated, against
+    5.5e-5 rad with tanh; readings item 27).
     """
     if gains.switching != "auto":
         return gains.switching
-    return "unit" if implicit and form == "inertia_shaped" else "tanh"
+    deadbeat = implicit and form == "inertia_shaped" and exact_velocity
+    return "unit" if deadbeat else "tanh"
 
 
 #: The cap leaves this share of the velocity limit to the reference and the reaching transient.
@@ -463,11 +473,19 @@ NOISY_TDE_FILTER = 0.02
 
 
 def _tde_filter(chosen: float | None, sensing) -> float:
-    """``[controller] tde_filter``, or by default 20 ms under noisy or quantized sensing, 0 else."""
+    """``[controller] tde_filter``, or by default 20 ms under noisy or quantized sensing, else
+    the time constant 1/(2 pi f_c) of a ``filtered`` velocity, else 0 [s].
+
+    An estimate faster than the velocity it is built from reads the filter's lag as
+    uncertainty and feeds it back: Panda's default case with ``velocity = "filtered"`` at
+    50 Hz, clean, saturates 99 % of its samples (IAE 3.4 rad) unfiltered, and tracks to
+    IAE 4.4e-4 rad with 3.2 ms (readings item 27).
+    """
     if chosen is not None:
         return chosen
     noisy = sensing.position_noise > 0 or sensing.position_resolution > 0
-    return NOISY_TDE_FILTER if noisy else 0.0
+    lag = 1.0 / (2.0 * math.pi * sensing.filter_cutoff) if sensing.velocity == "filtered" else 0.0
+    return max(NOISY_TDE_FILTER if noisy else 0.0, lag)
 
 
 def design_case(plan, case) -> Design:
@@ -499,5 +517,6 @@ def design_case(plan, case) -> Design:
         m0=controller.m0,
         delay=plan.sensing.delay,
         tde_filter=_tde_filter(controller.tde_filter, plan.sensing),
+        exact_velocity=plan.sensing.velocity == "exact",
         reference_speed=speed,
     )
