@@ -1,10 +1,9 @@
 """Cost of ``sfsmc track``: one closed-loop step against the bare Pinocchio calls it makes.
 
-For each robot's default case (a bare robot name; the paper's arm in the paper's form, UR5 and
-Panda in the inertia-shaped form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls
-of the same steps made bare from a Python loop at the run's own states: one ABA per RK4 stage
-(4 per substep, 2 substeps by default), the RNEA and, for the inertia-shaped form, the
-Coriolis matrix. The ratio
+For each robot's default case (a bare robot name: the implicit law in the inertia-shaped
+form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls of the same steps made bare
+from a Python loop at the run's own states: one ABA per RK4 stage (4 per substep, 2 substeps
+by default), the RNEA and, for the inertia-shaped form, the Coriolis matrix. The ratio
 ``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
 loop's bookkeeping). Each timing is the best of 3, the two interleaved.
 

@@ -240,7 +240,12 @@ class BoundReport:
             f"  C_M, C_m                {ub.C_M:.4g}, {ub.C_m:.4g}   (eqs 2, 4)",
             f"  a0 estimated            {ub.a0:.4g} N m   (gains use {g.a0:.4g}, {d.a0_source})",
             f"  a1 estimated            {ub.a1:.4g}   (gains use {g.a1:.4g})",
-            f"  K1, K2                  {_gain_text(g.k1)}, {_gain_text(g.k2)} N m   (eq 41)",
+            f"  K1, K2                  {_gain_text(g.k1)}, {_gain_text(g.k2)} "
+            + (
+                "(F as an acceleration, eq 41; readings item 25)"
+                if d.discretization == "implicit"
+                else "N m   (eq 41)"
+            ),
             f"Fixed-time bound (eqs 46-48), gains: {self.gains_source}",
             "                          paper (eqs 47-48)  rigorous (readings 4)  "
             "tight (readings 15)",
@@ -370,7 +375,7 @@ def bound(
             else f"; k1, k2 auto for dt = {plan.simulation.dt * 1e3:g} ms"
         )
     if first.rho_w is None:
-        source += "; rho_w Table 1's 100" if implicit else "; rho_w auto"
+        source += "; rho_w 100 (readings item 7)" if implicit else "; rho_w auto"
     certified = model_error = None
     if certify_budget is not None:
         from .certified_bounds import certify_inertia_bounds, certify_model_error_bounds

@@ -10,8 +10,10 @@ fixed-time bounds (:mod:`sfsmc.fixed_time`).
   1/(1 - sigma) of eq 44 stays at most :data:`AUTO_AMPLIFICATION_LIMIT`, and the inertia-shaped
   form (readings item 14) otherwise.
 * a0, a1 left as None are estimated by eq 29 with the chosen form's sigma (readings item 9).
-* K1, K2 and rho_w left as None ("auto") are Table 1's values capped per joint for the sampling
-  period: :func:`auto_reaching_gains`, :func:`auto_switching_slope`.
+* K1, K2 and rho_w left as None ("auto"): for the explicit law, Table 1's values capped per
+  joint for the sampling period (:func:`auto_reaching_gains`, :func:`auto_switching_slope`);
+  the implicit law is stable for any gain and takes Table 1's K1 = K2 = 5 and rho_w = 100
+  uncapped (readings item 25).
 """
 
 from __future__ import annotations
@@ -446,7 +448,9 @@ def _check_contraction(robot: Robot, form: str, spectrum: tuple[float, float], t
         raise BoundsError(
             f"{robot.name}: the eigenvalues of M^-1 M_n lie in [{low:.4g}, {high:.4g}], M_n = "
             f"{nominal}: the implicit law's time-delay estimate (tde = {tde}) contracts only "
-            f"within (0, {top:.4g}); use a closer nominal model, tde = 1, or the explicit law"
+            f"within (0, {top:.4g}); use a closer nominal model"
+            + (", tde = 1" if tde == 2 else "")
+            + " or the explicit law"
         )
 
 
@@ -467,8 +471,8 @@ def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
 
 
 #: The time-delay estimate's low-pass [s] when the measurements are noisy or quantized: the
-#: one-sample estimate passes the noise of S at 1/h (readings item 27, measured in
-#: benchmarks/sensing.py).
+#: one-sample estimate passes the noise of S at 1/h (readings item 27 measures a sweep of it
+#: on UR5).
 NOISY_TDE_FILTER = 0.02
 
 

@@ -42,7 +42,8 @@ class Metrics:
             disturbance sits near it, a chattering law far above it.
         velocity_error_rms, velocity_error_max: Per joint, the RMS and the largest
             |v_measured - v| the controller saw over the run [rad/s]; empty without sensing.
-        saturated_fraction: Fraction of samples where an effort limit clipped the command.
+        saturated_fraction: Fraction of samples where the applied torque sits on an effort limit
+            (clipped by the loop, or saturated there by the law itself).
         window: (first, last) sample time of the window eqs 87-88 are taken over [s]: from
             ``start`` when the run goes beyond it, else the whole run (``window_note`` says so).
         final_abs_error: |e_i| at the last sample per joint.

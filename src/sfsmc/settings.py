@@ -26,8 +26,8 @@ DEFAULT_VELOCITY_RANGE = 1.0
 DEFAULT_MASS_RANGE = (0.9, 1.1)
 
 #: RK4 steps of the plant per control sample. Measured (benchmarks/track.py, 10 s of each bare
-#: name's default case against 16 substeps): 1 substep 3.5e-10 (paper_2dof), 2.5e-8 (UR5),
-#: 4.9e-8 rad (Panda); 2 substeps 2.1e-11, 1.5e-9, 3.0e-9 rad: a thousandth of the smallest
+#: name's default case against 16 substeps, readings item 30): 1 substep 5.5e-9 (paper_2dof),
+#: 1.4e-7 (UR5), 5.3e-7 rad (Panda); 2 substeps 3.4e-10, 8.7e-9, 3.3e-8 rad: far below the
 #: tracking error, at half the cost of 4. The paper's scenarios keep 4, as their figures do.
 DEFAULT_SUBSTEPS = 2
 

@@ -31,11 +31,12 @@ Two discretizations (``discretization``):
      tau = M_hat (a_r + u) + C_hat q_dot + g_hat (computed torque: the nominal loop is S_dot = u,
      element-wise, readings item 14).
 
-  w is eq 44's (divided by m0) in the paper's form, and in the inertia-shaped form the
-  peak-held residual of the estimate, max(0.99 w, |d_hat - d_used| / h): what the estimate
-  leaves uncompensated, which is what eq 44's w must dominate once the estimate is in the loop
-  (in the paper's form Lambda = m0 M^-1 is far from I, and a measured w feeds the estimate's
-  (I - Lambda) error back into itself: the paper's arm diverges with it).
+  w is eq 44's (divided by m0) in the paper's form and with ``tde = 0``, and in the
+  inertia-shaped form with an estimate the peak-held residual of the estimate,
+  max(0.99 w, |d_hat - d_used| / h): what the estimate leaves uncompensated, which is what
+  eq 44's w must dominate once the estimate is in the loop (in the paper's form
+  Lambda = m0 M^-1 is far from I, and a measured w feeds the estimate's (I - Lambda) error
+  back into itself: the paper's arm diverges with it).
 
 The law works on one state (n,) or a batch of states (B, n) with the same code: the arithmetic
 is :mod:`sfsmc.kernels`' and the nominal model's RNEA, CRBA and Coriolis matrix go through
@@ -169,8 +170,10 @@ class SFSMC(Controller):
         params[kernels.SWITCHING] = kernels.TANH if tanh else kernels.UNIT
         params[kernels.FORM] = kernels.PAPER if form == "paper" else kernels.SHAPED
         # eq 44's w in the paper's form (its Lambda = m0 M^-1 is far from I: a measured w would
-        # feed the estimate's (I - Lambda) error back into itself), the residual's otherwise
-        params[kernels.W_MODE] = kernels.W_EQ44 if form == "paper" else kernels.W_RESIDUAL
+        # feed the estimate's (I - Lambda) error back into itself) and without an estimate
+        # (tde = 0: no residual to measure), the residual's otherwise
+        eq44 = form == "paper" or tde == 0
+        params[kernels.W_MODE] = kernels.W_EQ44 if eq44 else kernels.W_RESIDUAL
         self._params = params
         self._unused = np.zeros((n, n))
         self._nominal = Dynamics(robot.nominal_model)
