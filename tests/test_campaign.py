@@ -89,6 +89,15 @@ def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
     )
 
 
+def test_commands_over_the_effort_limits_are_a_warning_not_a_quiet_summary(reference):
+    """paper_2dof runs with effort limits off (its robot.toml): from anywhere, the first sample
+    asks far more than the URDF's 200 N m, and the campaign must say so."""
+    s = reference.summary
+    assert s["effort_limits"] is False and s["saturated"] > 0
+    (line,) = [w for w in reference.warnings if "effort limits" in w]
+    assert f"in {s['saturated']} of {s['runs']} runs" in line and "effort limits are off" in line
+
+
 def test_local_pools_and_a_dask_local_cluster_give_identical_results(reference, tmp_path):
     from distributed import Client, LocalCluster
 

@@ -56,6 +56,19 @@ class CertifyReport:
                 f"the runs ({s['duration']:g} s) are shorter than T_max = {s['T_max']:.3f} s and "
                 "some are still outside |e_i| <= delta: the fixed-time claim is not checked"
             )
+        if s["saturated"]:
+            ratio = max((r for r in s["peak_effort_ratio"] if r is not None), default=None)
+            peak = f", peak {ratio:.3g}x" if ratio is not None else ""
+            what = "clipped there" if s.get("effort_limits") else "applied: effort limits are off"
+            out.append(
+                f"the command exceeded the URDF effort limits in {s['saturated']} of "
+                f"{s['runs']} runs{peak}, {what}"
+            )
+        if s["unplanned"]:
+            out.append(
+                f"{s['unplanned']} of {s['runs']} starts could not be planned by the online "
+                "reference (held at their start instead)"
+            )
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -171,6 +184,7 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
             }
             for r in diverged[:20]
         ],
+        "effort_limits": bool(context.effort_limits),
         "saturated": int(over.size),
         "saturated_runs": over[:100].tolist(),
         "saturated_meaning": "runs whose command exceeded the URDF effort limit at some sample ("
