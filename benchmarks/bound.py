@@ -2,12 +2,17 @@
 
 For each robot: the wall time of the inertia search (sampling + refinement) and of the
 uncertainty estimate, the number of CRBA calls the inertia search made, and the time those
-calls alone take in a bare Python loop (the Pinocchio floor). Run: ``python benchmarks/bound.py``.
+calls alone take in a bare Python loop (the Pinocchio floor). ``samples = converged`` is the
+default of ``sfsmc bound`` (rounds of doubled points until the extremes change by less than
+0.01 %; issue 13's budget: paper_2dof under 1 s, Panda under 3 s); a number is one pass of
+that many points. Estimates are cached per robot for the life of a command, so every timing
+uses a freshly loaded robot. Run: ``python benchmarks/bound.py``.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 import pinocchio as pin
@@ -31,7 +36,23 @@ class _CountingCrba:
         return getattr(pin, name)
 
 
-def crba_calls(robot, samples: int) -> int:
+def fresh(name: str):
+    """A robot loaded anew: its bounds cache is empty (the cache holds robots weakly)."""
+    return load_robot(name)
+
+
+def timed(name: str, work) -> tuple[float, object]:
+    """Best of 3 wall time of ``work(robot)`` on a fresh robot each time [s], and its result."""
+    best, result = float("inf"), None
+    for _ in range(3):
+        robot = fresh(name)
+        start = time.perf_counter()
+        result = work(robot)
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def crba_calls(robot, samples: int | None) -> int:
     counter = _CountingCrba()
     bounds.pin = counter
     try:
@@ -55,22 +76,31 @@ def crba_floor(robot, calls: int) -> float:
     return best_of(loop)
 
 
-def main(cases: list[tuple[str, int]]) -> None:
+def main(cases: list[tuple[str, int | None]]) -> None:
     rows = []
     for name, samples in cases:
-        robot = load_robot(name)
-        inertia = best_of(lambda r=robot, s=samples: bounds.estimate_inertia_bounds(r, s))
-        sigma = bounds.estimate_inertia_bounds(robot, samples).sigma
-        uncertainty = best_of(
-            lambda r=robot, s=samples, g=sigma: bounds.estimate_uncertainty_bounds(r, g, 2.9, s)
+        inertia, found = timed(name, lambda r, s=samples: bounds.estimate_inertia_bounds(r, s))
+        pass_samples = samples or bounds.DEFAULT_SAMPLES
+        uncertainty, _ = timed(
+            name,
+            lambda r, g=found.sigma, s=pass_samples: bounds.estimate_uncertainty_bounds(
+                r, g, 2.9, s
+            ),
         )
+        robot = fresh(name)
         calls = crba_calls(robot, samples)
         floor = crba_floor(robot, calls)
+        how = (
+            f"converged: {found.rounds} rounds, {found.samples} points, "
+            f"change {max(found.last_change):.1e}"
+            if samples is None
+            else str(samples)
+        )
         rows.append(
             [
                 name,
                 robot.nv,
-                samples,
+                how,
                 f"{inertia * 1e3:.0f}",
                 calls,
                 f"{floor * 1e3:.0f}",
@@ -101,6 +131,7 @@ def main(cases: list[tuple[str, int]]) -> None:
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     main(
-        [("paper_2dof", 4096), ("ur5", 4096), ("panda", 4096)]
+        [("paper_2dof", None), ("ur5", None), ("panda", None)]
+        + ([] if quick else [("paper_2dof", 4096), ("ur5", 4096), ("panda", 4096)])
         + ([] if quick else [("panda", 20000)])
     )

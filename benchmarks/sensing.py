@@ -3,9 +3,10 @@
 For each velocity estimator, the microseconds of one ``Sensor.measure`` call under the
 issue's realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), for one
 Panda run (n = 7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the
-same shape (SFSMC + 4 RK4 substeps on ABA, :func:`sfsmc.loop.simulate` and
-:func:`sfsmc.batch.simulate_batch`), measured in the same process so that the ratio holds on a
-loaded machine. The issue's budget: sensing at most 10 % of a step.
+same shape (the default case's implicit SFSMC and RK4 substeps on ABA,
+:func:`sfsmc.loop.simulate` and :func:`sfsmc.batch.simulate_batch`), measured in the same
+process so that the ratio holds on a loaded machine. The issue's budget: sensing at most 10 %
+of a step.
 
 Run: ``python benchmarks/sensing.py`` (``--quick`` for fewer calls).
 """
@@ -20,7 +21,7 @@ import numpy as np
 from _common import best_of, table
 
 from sfsmc.batch import simulate_batch
-from sfsmc.design import design
+from sfsmc.design import design_case
 from sfsmc.loop import simulate
 from sfsmc.plan import build_plan
 from sfsmc.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
@@ -48,23 +49,28 @@ def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) ->
 
 
 def step_us(batch: bool, duration: float) -> float:
-    plan = build_plan("panda", samples=512)
+    """The default case's closed-loop step (the implicit law as ``sfsmc track panda`` runs
+    it, with the true state) [us]."""
+    plan = build_plan("panda", samples=512, duration=duration)
     robot, case = plan.robot, plan.cases[0]
-    controller = design(robot, case.gains, form="paper", samples=512).controller()
-    steps = round(duration / 1e-3) + 1
+    controller = design_case(plan, case).controller()
+    sim = plan.simulation
+    options = {
+        "dt": sim.dt,
+        "substeps": sim.substeps,
+        "duration": duration,
+        "effort_limits": sim.effort_limits,
+    }
+    steps = round(duration / sim.dt) + 1
     if batch:
         q0 = np.repeat(case.q0[None], RUNS, axis=0)
 
         def run():
-            simulate_batch(
-                robot, controller, plan.reference, plan.disturbance, q0, duration=duration
-            )
+            simulate_batch(robot, controller, plan.reference, plan.disturbance, q0, **options)
     else:
 
         def run():
-            simulate(
-                robot, controller, plan.reference, plan.disturbance, case.q0, duration=duration
-            )
+            simulate(robot, controller, plan.reference, plan.disturbance, case.q0, **options)
 
     return best_of(run, repeat=3) / steps * 1e6
 

@@ -3,7 +3,8 @@
 For each robot's default case (a bare robot name: the implicit law in the inertia-shaped
 form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls of the same steps made bare
 from a Python loop at the run's own states: one ABA per RK4 stage (4 per substep, 2 substeps
-by default), the RNEA and, for the inertia-shaped form, the Coriolis matrix. The ratio
+by default), the RNEA and, for the inertia-shaped form, the nominal CRBA (the implicit law's
+M_hat) or Coriolis matrix (the explicit law's). The ratio
 ``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
 loop's bookkeeping). Each timing is the best of 3, the two interleaved.
 
@@ -59,13 +60,16 @@ def _bare_calls(plan, design, result, substeps: int) -> float:
     nominal, nominal_data = robot.nominal_model, robot.nominal_data
     configs = robot.configuration(result.q)
     shaped = design.form == "inertia_shaped"
+    implicit = design.discretization == "implicit"  # its shaped form needs M_hat, not C_hat
     stages = 4 * substeps
     start = time.perf_counter()
     for config, v, tau, a in zip(configs, result.v, result.tau, result.a_d, strict=True):
         for _ in range(stages):
             pin.aba(model, data, config, v, tau)
         pin.rnea(nominal, nominal_data, config, v, a)
-        if shaped:
+        if shaped and implicit:
+            pin.crba(nominal, nominal_data, config)
+        elif shaped:
             pin.computeCoriolisMatrix(nominal, nominal_data, config, v)
     return time.perf_counter() - start
 
@@ -83,9 +87,9 @@ def step_table(duration: float) -> str:
             bares.append(_bare_calls(plan, design, result, plan.simulation.substeps))
         steps = len(result.t)
         wall, bare = min(walls) / steps * 1e6, min(bares) / steps * 1e6
-        calls = f"{4 * plan.simulation.substeps} ABA + RNEA" + (
-            " + Coriolis" if design.form == "inertia_shaped" else ""
-        )
+        shaped = design.form == "inertia_shaped"
+        extra = "" if not shaped else " + CRBA" if design.discretization == "implicit" else " + C"
+        calls = f"{4 * plan.simulation.substeps} ABA + RNEA{extra}"
         rows.append(
             [
                 name,

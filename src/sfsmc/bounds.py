@@ -407,12 +407,15 @@ def _apart(order: np.ndarray, points: InertiaSamples, count: int) -> list[int]:
     """
     span = np.where(points.upper > points.lower, points.upper - points.lower, 1.0)
     unit = (points.q - points.lower) / span
+    ordered = unit[order]
+    alive = np.ones(len(order), dtype=bool)  # not near any sample chosen so far
     chosen: list[int] = []
-    for index in order:
-        if all(np.max(np.abs(unit[index] - unit[j])) > 0.25 for j in chosen):
-            chosen.append(int(index))
-            if len(chosen) == count:
-                return chosen
+    while len(chosen) < count and alive.any():  # greedy in order, one vector test a pick
+        first = int(np.argmax(alive))
+        chosen.append(int(order[first]))
+        alive &= np.abs(ordered - ordered[first]).max(axis=1, initial=0.0) > 0.25
+    if len(chosen) == count:
+        return chosen
     rest = [int(i) for i in order if int(i) not in chosen]
     return chosen + rest[: count - len(chosen)]
 

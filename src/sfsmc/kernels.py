@@ -362,6 +362,26 @@ def all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def any_positive_rows(flags: np.ndarray, n: int, out: np.ndarray) -> None:
+    """out[b] = any(flags[b n : (b + 1) n] > 0): per state, whether any joint's flag is set."""
+    for b in range(out.size):
+        hit = False
+        for j in range(b * n, (b + 1) * n):
+            if flags[j] > 0:
+                hit = True
+                break
+        out[b] = hit
+
+
+@njit(cache=True)
+def clip_into(x: np.ndarray, limit: np.ndarray, out: np.ndarray) -> None:
+    """out = clip(x, -limit, limit) for one state (n,) and limits (n,): np.clip's wrapper
+    costs more than the arithmetic on a 7-vector."""
+    for i in range(x.size):
+        out[i] = min(max(x[i], -limit[i]), limit[i])
+
+
+@njit(cache=True)
 def diverged_rows(
     q: np.ndarray,
     v: np.ndarray,

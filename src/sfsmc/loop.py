@@ -373,7 +373,11 @@ def simulate(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
                 f" (shape {command.shape})"
             )
-        tau = np.clip(command, -limit, limit) if clipped else command
+        if clipped:
+            tau = np.empty(n)
+            kernels.clip_into(command, limit, tau)
+        else:
+            tau = command
         qs[k], vs[k], taus[k], commanded[k] = q, v, tau, command
         diagnostics = controller.diagnostics()
         S = diagnostics.get("S")

@@ -243,8 +243,10 @@ class SFSMC(Controller):
         effort box bound its correction."""
         out = {"S": self._S}
         if self._state is not None:
-            flags = self._state[kernels.SATURATED].reshape(self._S.shape) > 0
-            out["saturated"] = np.any(flags, axis=-1)
+            n = self.robot.nv
+            saturated = np.empty(self._S.size // n, dtype=bool)
+            kernels.any_positive_rows(self._state[kernels.SATURATED], n, saturated)
+            out["saturated"] = saturated[0] if self._S.ndim == 1 else saturated
         return out
 
     def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
