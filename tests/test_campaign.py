@@ -98,6 +98,25 @@ def test_commands_over_the_effort_limits_are_a_warning_not_a_quiet_summary(refer
     assert f"in {s['saturated']} of {s['runs']} runs" in line and "effort limits are off" in line
 
 
+def test_a_settling_time_in_the_run_s_last_moments_is_flagged_not_trusted(reference):
+    """xArm7's wrist ripples around 1e-3 rad: it can dip under it at the last sample, and
+    "settled at 5.996 s of 6 s" must not read as settled."""
+    from dataclasses import replace
+
+    from sfsmc.campaign.report import CertifyReport, _distribution, format_report
+
+    d = _distribution(np.array([1.0, 5.8, 5.999, math.inf]), duration=6.0)
+    assert (d["settled"], d["never"], d["late"]) == (3, 1, 2)
+    assert reference.summary["settling_time_tolerance"]["late"] == 0  # paper_2dof settles early
+    summary = {**reference.summary}
+    summary["settling_time_tolerance"] = {**summary["settling_time_tolerance"], "late": 3}
+    late = replace(reference, summary=summary)
+    assert isinstance(late, CertifyReport)
+    assert "only in the last 5% of the run: 3" in format_report(summary)
+    words = "3 of 12 runs reached |e_i| <= 0.001 only in the last 5%"
+    assert any(words in w for w in late.warnings)
+
+
 def test_local_pools_and_a_dask_local_cluster_give_identical_results(reference, tmp_path):
     from distributed import Client, LocalCluster
 

@@ -64,6 +64,14 @@ class CertifyReport:
                 f"the command exceeded the URDF effort limits in {s['saturated']} of "
                 f"{s['runs']} runs{peak}, {what}"
             )
+        for key, what in (("settling_time_delta", "delta"), ("settling_time_tolerance", "")):
+            late = s[key].get("late", 0)
+            if late:
+                threshold = f"delta = {s['delta']:g}" if what else f"{s['tolerance']:g}"
+                out.append(
+                    f"{late} of {s['runs']} runs reached |e_i| <= {threshold} only in the last "
+                    f"{LATE_SHARE:.0%} of the run: a longer run would say whether it holds"
+                )
         if s["unplanned"]:
             out.append(
                 f"{s['unplanned']} of {s['runs']} starts could not be planned by the online "
@@ -78,13 +86,20 @@ class CertifyReport:
         return format_report(self.summary)
 
 
-def _distribution(values: np.ndarray) -> dict[str, Any]:
+#: A settling time in the last this share of the run is held for too short a time to be told
+#: apart from a ripple that crosses the threshold (xArm7's wrist at 1e-3 rad: readings item 28).
+LATE_SHARE = 0.05
+
+
+def _distribution(values: np.ndarray, duration: float | None = None) -> dict[str, Any]:
     finite = values[np.isfinite(values)]
     if finite.size == 0:
-        return {"settled": 0, "never": int(values.size)}
+        return {"settled": 0, "never": int(values.size), "late": 0}
+    late = 0 if duration is None else int(np.sum(finite > (1.0 - LATE_SHARE) * duration))
     return {
         "settled": int(finite.size),
         "never": int(values.size - finite.size),
+        "late": late,
         "min": float(finite.min()),
         "median": float(np.median(finite)),
         "p95": float(np.percentile(finite, 95)),
@@ -159,8 +174,10 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
             k: bool(v > context.duration and np.any(~np.isfinite(settle)))
             for k, v in bounds.items()
         },
-        "settling_time_delta": _distribution(settle),
-        "settling_time_tolerance": _distribution(runs["settling_time_tolerance"]),
+        "settling_time_delta": _distribution(settle, context.duration),
+        "settling_time_tolerance": _distribution(runs["settling_time_tolerance"], context.duration),
+        "late_meaning": f"settled only within the last {LATE_SHARE:.0%} of the run: held too "
+        "briefly to tell from a ripple that crosses the threshold",
         "reaching_time": _distribution(runs["reaching_time"]),
         "worst_run": worst,
         "worst_settling_time": float(settle[worst]),
@@ -245,7 +262,9 @@ def format_report(summary: dict[str, Any]) -> str:
             if d["settled"]
             else "none settled"
         )
-        lines.append(f"  settling {label:24s} {text}; never: {d['never']}")
+        late = d.get("late", 0)
+        late = f", only in the last {LATE_SHARE:.0%} of the run: {late}" if late else ""
+        lines.append(f"  settling {label:24s} {text}; never: {d['never']}{late}")
     lines.append(
         f"  worst settling time {seconds(s['worst_settling_time'])} (run {s['worst_run']}) "
         f"against T_max = {s['T_max']:.3f} s ({s['law_reading']})"
