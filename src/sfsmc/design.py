@@ -411,7 +411,7 @@ def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: boo
     step also needs the S it zeroes to be today's: an estimated velocity lags (a backward
     difference by half a sample), and the corrections alternate the same way (Panda's default
     case with ``velocity = "difference"``: IAE 3.1 rad, 98 % of the samples saturated, against
-    5.5e-5 rad with tanh; readings item 27).
+    5.5e-5 rad with tanh; readings item 32).
     """
     if gains.switching != "auto":
         return gains.switching
@@ -483,7 +483,7 @@ def _tde_filter(chosen: float | None, sensing) -> float:
     An estimate faster than the velocity it is built from reads the filter's lag as
     uncertainty and feeds it back: Panda's default case with ``velocity = "filtered"`` at
     50 Hz, clean, saturates 99 % of its samples (IAE 3.4 rad) unfiltered, and tracks to
-    IAE 4.4e-4 rad with 3.2 ms (readings item 27).
+    IAE 4.4e-4 rad with 3.2 ms (readings item 32).
     """
     if chosen is not None:
         return chosen
