@@ -85,11 +85,7 @@ def compare(
         plan.plant,
         dt=sim.dt,
         disturbance_bound=plan.disturbance.bound,
-        samples=plan.sampling.samples,
-        seed=plan.sampling.seed,
-        refine=plan.sampling.refine,
-        tolerance=plan.sampling.tolerance,
-        budget=plan.sampling.budget,
+        **plan.sampling.design_options(),
     )
     case = plan.cases[0]
     outcomes = []

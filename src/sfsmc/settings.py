@@ -134,6 +134,11 @@ class SamplingSettings:
             if not (math.isfinite(value) and value > 0):
                 raise ScenarioError(f"bounds.{key} = {value} must be > 0")
 
+    def design_options(self) -> dict[str, Any]:
+        """These settings as the keyword arguments of :func:`sfsmc.design.design` (and of the
+        comparison's design context), which take the same names."""
+        return dataclasses.asdict(self)
+
 
 @dataclass(frozen=True)
 class ControllerSettings:
