@@ -6,7 +6,10 @@ from a Python loop at the run's own states: one ABA per RK4 stage (4 per substep
 by default), the RNEA and, for the inertia-shaped form, the nominal CRBA (the implicit law's
 M_hat) or Coriolis matrix (the explicit law's). The ratio
 ``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
-loop's bookkeeping). Each timing is the best of 3, the two interleaved.
+loop's bookkeeping). The step runs the compiled plant step (:mod:`sfsmc.native`: the sample's
+RK4 with its ABA calls made from C++); ``Python step`` is the same run on the Python
+integrator (``SFSMC_NATIVE=0``), for what the compiled step buys. Each timing is the best of
+:data:`REPEATS`, the three interleaved: this VM's speed drifts by 25 % between runs.
 
 A second table measures the integrator: the largest |q - q_ref| over a 10 s run, for 1, 2, 4
 and 8 RK4 substeps against 16, on each robot's default case.
@@ -16,6 +19,7 @@ Run: ``python benchmarks/track.py`` (``--quick`` for a 0.5 s run and no substeps
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -25,10 +29,15 @@ from _common import table
 
 from sfsmc.design import design_case
 from sfsmc.loop import simulate
+from sfsmc.native import native_plant
 from sfsmc.plan import build_plan
+from sfsmc.robot import load_robot
 from sfsmc.settings import DEFAULT_SUBSTEPS
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
+
+#: Timings per robot; each figure is the best, the runs interleaved.
+REPEATS = 5
 
 
 def _case(name: str, duration: float):
@@ -74,19 +83,36 @@ def _bare_calls(plan, design, result, substeps: int) -> float:
     return time.perf_counter() - start
 
 
-def step_table(duration: float) -> str:
+def _timed_run(plan, case, design, compiled: bool) -> tuple[float, object]:
+    """Wall time of one run [s], with the compiled plant step or the Python integrator."""
+    before = os.environ.get("SFSMC_NATIVE")
+    os.environ["SFSMC_NATIVE"] = "1" if compiled else "0"
+    try:
+        start = time.perf_counter()
+        result = _run(plan, case, design)
+        return time.perf_counter() - start, result
+    finally:
+        if before is None:
+            del os.environ["SFSMC_NATIVE"]
+        else:
+            os.environ["SFSMC_NATIVE"] = before
+
+
+def step_table(duration: float, repeats: int = REPEATS) -> str:
     rows = []
     for name in ROBOTS:
         plan, case, design = _case(name, duration)
-        _run(plan, case, design)  # compile the kernels, warm the caches
-        walls, bares = [], []
-        for _ in range(3):
-            start = time.perf_counter()
-            result = _run(plan, case, design)
-            walls.append(time.perf_counter() - start)
+        for compiled in (True, False):  # compile the kernels (and the step), warm the caches
+            _timed_run(plan, case, design, compiled)
+        walls, pythons, bares = [], [], []
+        for _ in range(repeats):  # interleaved, so a slow spell of the machine hits all three
+            wall, result = _timed_run(plan, case, design, compiled=True)
+            walls.append(wall)
+            pythons.append(_timed_run(plan, case, design, compiled=False)[0])
             bares.append(_bare_calls(plan, design, result, plan.simulation.substeps))
         steps = len(result.t)
-        wall, bare = min(walls) / steps * 1e6, min(bares) / steps * 1e6
+        wall, python = min(walls) / steps * 1e6, min(pythons) / steps * 1e6
+        bare = min(bares) / steps * 1e6
         shaped = design.form == "inertia_shaped"
         extra = "" if not shaped else " + CRBA" if design.discretization == "implicit" else " + C"
         calls = f"{4 * plan.simulation.substeps} ABA + RNEA{extra}"
@@ -97,8 +123,10 @@ def step_table(duration: float) -> str:
                 design.form,
                 calls,
                 f"{wall:.1f}",
+                f"{python:.1f}",
                 f"{bare:.1f}",
                 f"{wall / bare:.2f}x",
+                f"{python / bare:.2f}x",
                 f"{duration / (min(walls)):.1f}",
             ]
         )
@@ -109,8 +137,10 @@ def step_table(duration: float) -> str:
             "form",
             "Pinocchio calls a step",
             "step us",
+            "Python step us",
             "bare calls us",
             "step / bare",
+            "Python step / bare",
             "real-time x",
         ],
         rows,
@@ -133,9 +163,12 @@ def substeps_table() -> str:
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     duration = 0.5 if quick else 2.0
+    robot = load_robot("paper_2dof")
+    if native_plant(robot.model, robot.configuration) is None:
+        sys.exit("the compiled plant step is unavailable here (see the warning): nothing to time")
     print(
         f"One closed-loop step of a bare robot name's default case, {duration:g} s at 1 kHz, "
-        f"{DEFAULT_SUBSTEPS} RK4 substeps (best of 3; pinocchio {pin.__version__})"
+        f"{DEFAULT_SUBSTEPS} RK4 substeps (best of {REPEATS}; pinocchio {pin.__version__})"
     )
     print(step_table(duration))
     if not quick:

@@ -159,7 +159,7 @@ def prepare_loop(
     h = dt / substeps
     d = np.asarray(disturbance(np.arange(2 * substeps * steps + 1) * (h / 2)), dtype=float)
     references = np.ascontiguousarray(np.stack([q_d, v_d, a_d], axis=1))
-    return LoopGrid(t, references, d.reshape(-1, n), dt, substeps)
+    return LoopGrid(t, references, np.ascontiguousarray(d.reshape(-1, n)), dt, substeps)
 
 
 def effort_box(plant: Robot | Plant, effort_limits: bool) -> np.ndarray:
@@ -205,19 +205,24 @@ class Integrator:
     Each step is the textbook RK4 of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))), with d at
     the step's start, middle and end; the stage arithmetic is :mod:`sfsmc.kernels`' (compiled)
     on one buffer holding the state and the three stages, around one ABA call per stage.
+    ``q`` and ``v`` are views of its state: a loop that advances them (``advance(k, integrator.q,
+    integrator.v, tau)``) saves copying the state in and out every sample.
     """
 
     def __init__(self, acceleration: Acceleration, grid: LoopGrid, shape: tuple[int, ...]):
         self.acceleration, self.grid = acceleration, grid
-        self._state = np.empty((8, int(np.prod(shape))))
+        self._state = np.zeros((8, int(np.prod(shape))))
         self._rows = tuple(row.reshape(shape) for row in self._state)  # views, made once
+        self.q, self.v = self._rows[:2]  # the state: a loop may work on these in place
 
     def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
         grid, acceleration, h = self.grid, self.acceleration, self.grid.h
         state, stage, combine = self._state, kernels.rk4_stage, kernels.rk4_combine
         q1, v1, q2, v2, q3, v3, q4, v4 = self._rows
-        q1[...], v1[...] = q, v
+        own = q is q1
+        if not own:
+            q1[...], v1[...] = q, v
         rows = 2 * grid.substeps
         d = grid.d[rows * k : rows * (k + 1) + 1]  # at every half step of this sample
         torque = tau + d if q.ndim == 1 else tau[None] + d[:, None]
@@ -230,7 +235,47 @@ class Integrator:
             stage(state, a3, h, 4)
             a4 = acceleration(q4, v4, torque[i + 2])
             combine(state, a1, a2, a3, a4, h)
-        q[...], v[...] = q1, v1
+        if not own:
+            q[...], v[...] = q1, v1
+
+
+class NativeIntegrator:
+    """:class:`Integrator`'s sample for one state (n,), run by the compiled step
+    (:mod:`sfsmc.native`): the same RK4 arithmetic in the same order around the same ABA, so
+    the same numbers, at one C call a sample instead of 4 ``substeps`` ABA calls and their
+    stage arithmetic from Python.
+
+    ``q`` and ``v`` are views of the state it advances: a loop that works on them directly
+    (as :func:`simulate` does) saves copying the state in and out every sample.
+    """
+
+    def __init__(self, plant, grid: LoopGrid):
+        n = grid.d.shape[1]
+        self._state, self._tau = np.zeros((2, n)), np.zeros(n)
+        self.q, self.v = self._state
+        plant.bind(self._state, self._tau, grid.d, grid.substeps, grid.h)
+        self._step = plant.step
+
+    def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
+        if q is not self.q:
+            self.q[...], self.v[...] = q, v
+        if tau is not self._tau:
+            self._tau[...] = tau
+        self._step(k)
+        if q is not self.q:
+            q[...], v[...] = self.q, self.v
+
+
+def integrator_for(plant: Robot | Plant, grid: LoopGrid) -> Integrator | NativeIntegrator:
+    """The integrator of one run: compiled where it can be (:mod:`sfsmc.native`), else Python."""
+    if isinstance(plant, Robot) and grid.d.flags.c_contiguous:
+        from .native import enabled, native_plant
+
+        compiled = native_plant(plant.model, plant.configuration) if enabled() else None
+        if compiled is not None:
+            return NativeIntegrator(compiled, grid)
+    return Integrator(plant_acceleration(plant), grid, (plant.nv,))
 
 
 def error_limits(plant: Robot | Plant) -> np.ndarray:
@@ -353,8 +398,11 @@ def simulate(
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
     clipped = bool(np.isfinite(limit).any())
-    integrator = Integrator(plant_acceleration(robot), grid, (n,))
+    stepper = integrator_for(robot, grid)
+    stepper.q[...], stepper.v[...] = q, v
+    q, v = stepper.q, stepper.v  # advanced in place, not copied in and out each sample
     unstable, error_limit = np.zeros(1, dtype=bool), error_limits(robot)
+    q_d = np.ascontiguousarray(grid.q_d)
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
@@ -373,12 +421,12 @@ def simulate(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
                 f" (shape {command.shape})"
             )
+        tau = taus[k]  # the applied torque, recorded where it is made
         if clipped:
-            tau = np.empty(n)
             kernels.clip_into(command, limit, tau)
         else:
-            tau = command
-        qs[k], vs[k], taus[k], commanded[k] = q, v, tau, command
+            tau[:] = command
+        qs[k], vs[k], commanded[k] = q, v, command
         diagnostics = controller.diagnostics()
         S = diagnostics.get("S")
         if S is not None:
@@ -390,12 +438,11 @@ def simulate(
             law_saturated[k] = saturated
         if k == steps:
             break
-        integrator.advance(k, q, v, tau)
-        if diverged(q, v, grid.references[k + 1, 0], error_limit, unstable)[0]:
+        stepper.advance(k, q, v, tau)
+        kernels.diverged_rows(q, v, q_d[k + 1], error_limit, DIVERGENCE_VELOCITY, unstable)
+        if unstable[0]:  # diverged(), without its wrapper: this is the hot path
             raise SimulationError(
-                divergence_reason(
-                    robot.joint_names, time + dt, q, v, grid.references[k + 1, 0], error_limit
-                )
+                divergence_reason(robot.joint_names, time + dt, q, v, q_d[k + 1], error_limit)
             )
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)

@@ -236,6 +236,7 @@ class SFSMC(Controller):
         self._S = np.zeros(self.robot.nv)
         self._zero = np.zeros(self.robot.nv)
         self._state: np.ndarray | None = None  # the implicit law's, made for the first states
+        self._surface_out: np.ndarray | None = None
         self._params[kernels.STARTED] = 0.0
 
     def diagnostics(self) -> dict[str, np.ndarray]:
@@ -243,10 +244,9 @@ class SFSMC(Controller):
         effort box bound its correction."""
         out = {"S": self._S}
         if self._state is not None:
-            n = self.robot.nv
-            saturated = np.empty(self._S.size // n, dtype=bool)
-            kernels.any_positive_rows(self._state[kernels.SATURATED], n, saturated)
-            out["saturated"] = saturated[0] if self._S.ndim == 1 else saturated
+            flags, saturated = self._saturation
+            kernels.any_positive_rows(flags, self.robot.nv, saturated)
+            out["saturated"] = saturated[0] if self._S.ndim == 1 else saturated.copy()
         return out
 
     def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
@@ -257,6 +257,13 @@ class SFSMC(Controller):
         kernels.surface(q, v, reference, self._surface_gains, self._constants, out)
         return out
 
+    def _surface_buffer(self, size: int) -> np.ndarray:
+        """:meth:`surface`'s (3, size) output, kept between samples (the law only reads it
+        within a call; ``_S`` is a copy)."""
+        if self._surface_out is None or self._surface_out.shape[1] != size:
+            self._surface_out = np.empty((3, size))
+        return self._surface_out
+
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
         """tau of eq 40 (explicit) or of the implicit law for states q, v of shape (n,) or
         (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array."""
@@ -264,8 +271,9 @@ class SFSMC(Controller):
             reference = np.array(reference, dtype=float)
         if reference.ndim == 3:  # (3, B, n): one reference per state
             reference = np.ascontiguousarray(reference.reshape(3, -1))
-        surface = self.surface(q, v, reference)
-        config = self.robot.configuration(q)
+        surface = self._surface_buffer(v.size)
+        kernels.surface(q, v, reference, self._surface_gains, self._constants, surface)
+        config = self.robot.configuration(q) if self.robot.has_continuous_joints else q
         paper = self.form == "paper"
         tau = np.empty(v.shape)
         if self.discretization == "implicit":
@@ -279,6 +287,9 @@ class SFSMC(Controller):
             if self._state is None or self._state.shape[1] != v.size:
                 self._state = np.zeros((kernels.state_rows(self.delay), v.size))
                 self._params[kernels.STARTED] = 0.0
+                # diagnostics' per-state flag, from the state's SATURATED row (views made once)
+                count = v.size // self.robot.nv
+                self._saturation = (self._state[kernels.SATURATED], np.empty(count, dtype=bool))
             kernels.sfsmc_implicit_torque(
                 surface,
                 nominal,
@@ -302,7 +313,7 @@ class SFSMC(Controller):
             kernels.sfsmc_torque(  # eqs 39-44, 66-67
                 surface, reference[2], nominal, coriolis, v, self._joint, self._params, tau
             )
-        self._S = surface[0].reshape(v.shape)
+        self._S = surface[0].reshape(v.shape).copy()
         return tau
 
     def __repr__(self) -> str:

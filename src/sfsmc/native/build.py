@@ -1,0 +1,215 @@
+"""Compile ``plant_step.cpp`` against the installed Pinocchio, once, and load it.
+
+The pip wheels of Pinocchio (``pin``) ship its headers and ``libpinocchio_default`` under
+``cmeel.prefix``, and ``cmeel-eigen`` ships Eigen's headers there too, so a C++ compiler is all
+the step needs. It is built on first use, not at install time, so that ``pip install`` stays a
+pure-Python install: the shared library is keyed by the source, the flags, the Pinocchio
+version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default ``~/.cache/sfsmc``). Building
+takes about 30 s; concurrent processes wait on a lock and build it once.
+
+``SFSMC_NATIVE=0`` turns the compiled step off (the loop then runs the Python integrator,
+same results).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("plant_step.cpp")
+
+#: Pinocchio's own compile definitions for its users (pinocchioTargets.cmake): the extern
+#: template declarations that make the step call the library's ABA instead of instantiating
+#: it again (seconds, not minutes, to build), and the Boost MPL limits it was built with.
+DEFINITIONS = (
+    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
+    "BOOST_MPL_LIMIT_LIST_SIZE=30",
+    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+)
+
+#: -ffp-contract=off: no fused multiply-adds, so the RK4 arithmetic rounds as numpy's does.
+FLAGS = ("-O2", "-std=c++17", "-fPIC", "-shared", "-ffp-contract=off", "-w")
+
+#: Seconds the compiler may take before the build is abandoned.
+BUILD_TIMEOUT = 600
+
+
+class NativeUnavailable(RuntimeError):
+    """The compiled step cannot be built or loaded here; the message says why."""
+
+
+def enabled() -> bool:
+    """False when ``SFSMC_NATIVE=0`` (or ``false``, ``off``, ``no``) asks for the Python step."""
+    return os.environ.get("SFSMC_NATIVE", "1").strip().lower() not in ("0", "false", "off", "no")
+
+
+def cache_dir() -> Path:
+    """Where built libraries are kept: ``$SFSMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/sfsmc``."""
+    if os.environ.get("SFSMC_CACHE_DIR"):
+        return Path(os.environ["SFSMC_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "sfsmc"
+
+
+def pinocchio_prefix() -> Path:
+    """The install prefix holding ``include/pinocchio`` and ``lib/libpinocchio_default``."""
+    import pinocchio
+
+    for parent in Path(pinocchio.__file__).resolve().parents:
+        if (parent / "include" / "pinocchio").is_dir() and any(
+            (parent / "lib").glob("libpinocchio_default.*")
+        ):
+            return parent
+    raise NativeUnavailable(
+        f"no Pinocchio headers and library found above {pinocchio.__file__} "
+        "(the pip wheel 'pin' ships them under cmeel.prefix)"
+    )
+
+
+def compiler() -> str:
+    """The C++ compiler: ``$CXX``, else c++, g++ or clang++ on the PATH."""
+    for name in (os.environ.get("CXX"), "c++", "g++", "clang++"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    raise NativeUnavailable("no C++ compiler found (set CXX, or install g++)")
+
+
+def build_command(prefix: Path, source: Path, output: Path, cxx: str) -> list[str]:
+    """The compiler's command line for the step."""
+    include, lib = prefix / "include", prefix / "lib"
+    eigen = include / "eigen3"
+    if not (eigen / "Eigen" / "Core").is_file():
+        eigen = Path("/usr/include/eigen3")
+    if not (eigen / "Eigen" / "Core").is_file():
+        raise NativeUnavailable(
+            f"no Eigen headers in {include / 'eigen3'} (pip install cmeel-eigen) "
+            "or /usr/include/eigen3"
+        )
+    return [
+        cxx,
+        *FLAGS,
+        *(f"-D{name}" for name in DEFINITIONS),
+        f"-I{include}",
+        f"-I{eigen}",
+        str(source),
+        "-o",
+        str(output),
+        f"-L{lib}",
+        f"-Wl,-rpath,{lib}",
+        "-lpinocchio_default",
+    ]
+
+
+def library_path(prefix: Path, cxx: str) -> Path:
+    """The cached library's path: keyed by everything the build depends on."""
+    import pinocchio
+
+    key = hashlib.sha256()
+    for part in (SOURCE.read_bytes(), " ".join(FLAGS + DEFINITIONS).encode()):
+        key.update(part)
+    for part in (pinocchio.__version__, str(prefix), cxx, sys.platform):
+        key.update(part.encode())
+    return cache_dir() / f"plant_step-{key.hexdigest()[:16]}.so"
+
+
+@contextlib.contextmanager
+def _exclusive(lock: Path):
+    """Hold an exclusive lock on ``lock`` (other processes building the same library wait)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock; the build still replaces the file atomically
+        yield
+        return
+    with open(lock, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def build(prefix: Path, cxx: str, output: Path) -> None:
+    """Compile the step to ``output`` (atomically: a half-written library is never loaded)."""
+    output.parent.mkdir(parents=True, exist_ok=True)
+    with _exclusive(output.with_suffix(".lock")):
+        if output.exists():  # another process built it while this one waited
+            return
+        print(
+            f"sfsmc: compiling the plant's RK4 step against Pinocchio, once (about 30 s; "
+            f"kept in {output.parent})",
+            file=sys.stderr,
+            flush=True,
+        )
+        with tempfile.TemporaryDirectory(dir=output.parent) as work:
+            staged = Path(work) / output.name
+            try:
+                done = subprocess.run(
+                    build_command(prefix, SOURCE, staged, cxx),
+                    capture_output=True,
+                    text=True,
+                    timeout=BUILD_TIMEOUT,
+                    check=False,
+                )
+            except subprocess.TimeoutExpired:
+                raise NativeUnavailable(
+                    f"compiling {SOURCE.name} took more than {BUILD_TIMEOUT} s"
+                ) from None
+            if done.returncode != 0:
+                errors = [line for line in done.stderr.splitlines() if "error" in line]
+                first = (errors or done.stderr.splitlines() or ["no output"])[0]
+                raise NativeUnavailable(f"compiling {SOURCE.name} failed: {first.strip()}")
+            os.replace(staged, output)
+
+
+@functools.cache
+def load() -> ctypes.CDLL:
+    """The compiled step, built if need be.
+
+    Raises:
+        NativeUnavailable: Turned off, no compiler, no headers, a failed build or load.
+    """
+    if not enabled():
+        raise NativeUnavailable("turned off by SFSMC_NATIVE=0")
+    prefix, cxx = pinocchio_prefix(), compiler()
+    path = library_path(prefix, cxx)
+    if not path.exists():
+        try:
+            build(prefix, cxx, path)
+        except OSError as error:
+            raise NativeUnavailable(f"cannot build in {path.parent}: {error}") from None
+    try:
+        library = ctypes.CDLL(str(path))
+    except OSError as error:
+        raise NativeUnavailable(f"cannot load {path}: {error}") from None
+    return _declare(library)
+
+
+def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
+    pointer, integer = ctypes.c_void_p, ctypes.c_int
+    library.sfsmc_last_error.restype = ctypes.c_char_p
+    library.sfsmc_last_error.argtypes = []
+    library.sfsmc_plant_new.restype = pointer
+    library.sfsmc_plant_new.argtypes = [integer] + [pointer] * 7
+    library.sfsmc_plant_free.restype = None
+    library.sfsmc_plant_free.argtypes = [pointer]
+    library.sfsmc_plant_nv.restype = integer
+    library.sfsmc_plant_nv.argtypes = [pointer]
+    library.sfsmc_plant_aba.restype = integer
+    library.sfsmc_plant_aba.argtypes = [pointer] * 5
+    library.sfsmc_plant_advance.restype = integer
+    library.sfsmc_plant_advance.argtypes = [pointer] * 4 + [integer, ctypes.c_double]
+    library.sfsmc_plant_bind.restype = None
+    library.sfsmc_plant_bind.argtypes = [pointer] * 4 + [integer, ctypes.c_double]
+    library.sfsmc_plant_step.restype = integer
+    library.sfsmc_plant_step.argtypes = [pointer, ctypes.c_long]
+    return library
