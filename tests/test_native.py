@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 from sfsmc.design import design_case
-from sfsmc.exceptions import SfsmcWarning
+from sfsmc.exceptions import SfsmcWarning, SimulationError
 from sfsmc.loop import Integrator, NativeIntegrator, integrator_for, prepare_loop, simulate
 from sfsmc.native import build, native_plant
 from sfsmc.native import plant as native_module
@@ -114,6 +114,20 @@ def test_advance_refuses_buffers_of_the_wrong_shape():
         plant.advance(state, tau, np.zeros((4, 2)), 2, 5e-4)
     with pytest.raises(ValueError, match="state must be"):
         plant.advance(np.zeros((2, 3)), tau, d, 2, 5e-4)
+
+
+def test_step_refuses_a_sample_outside_the_bound_run():
+    """The hot path is one C call on bound buffers; a sample past them is refused, not read."""
+    robot = cached_robot("paper_2dof")
+    plant = native_plant(robot.model, robot.configuration)
+    state, tau, d = np.zeros((2, 2)), np.ones(2), np.zeros((2 * 2 * 3 + 1, 2))  # 3 samples
+    plant.bind(state, tau, d, 2, 5e-4)
+    plant.step(2)  # the last one
+    assert np.all(np.isfinite(state)) and np.any(state != 0)
+    with pytest.raises(SimulationError, match="sample 3 is outside the bound run"):
+        plant.step(3)
+    with pytest.raises(ValueError, match="not 2 x 2 substeps"):
+        plant.bind(state, tau, np.zeros((12, 2)), 2, 5e-4)
 
 
 def test_a_joint_kind_it_does_not_rebuild_falls_back_quietly(recwarn):

@@ -11,8 +11,9 @@ run and a batch call the same code; results go to ``out`` arrays owned by the ca
 The formulas are the paper's: f and h of eqs 30 and 32 (the inner branch for |x| < delta),
 the surface of eq 36 and the e-part of its derivative (eq 37 with the factor beta, readings
 item 3), the reaching law of eq 41, the robust gain of eq 44 and the switching of eqs 42-43 or
-66-67 (tanh, readings item 7). ``tests/test_kernels.py`` checks every kernel against the numpy
-functions of :mod:`sfsmc.switching` and against :func:`sfsmc.loop.rk4_step`.
+66-67 (tanh, readings item 7). They are checked through what calls them: the law against the
+paper's closed-loop identities, eqs 38 and 45 (``tests/test_sfsmc.py``), the RK4 step against
+MuJoCo (``tests/test_mujoco.py``) and against the compiled plant step (``tests/test_native.py``).
 """
 
 from __future__ import annotations
@@ -189,8 +190,10 @@ def sfsmc_implicit_torque(
     params: np.ndarray,
     state: np.ndarray,
     tau: np.ndarray,
-) -> None:
-    """The implicit SFSMC law (:mod:`sfsmc.controllers.sfsmc`), one row (state) at a time.
+) -> bool:
+    """The implicit SFSMC law (:mod:`sfsmc.controllers.sfsmc`), one row (state) at a time;
+    returns whether any row's command was saturated (a single state's flag, without a second
+    pass over ``state[SATURATED]``).
 
     Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
     estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
@@ -227,6 +230,7 @@ def sfsmc_implicit_torque(
     u_free = np.empty(n)
     u = np.empty(n)
     shift = np.empty(n)
+    any_saturated = False
     for row in range(S.shape[0] // n):
         first = row * n
         speed2, gap2 = 0.0, 0.0
@@ -321,6 +325,9 @@ def sfsmc_implicit_torque(
             # the measurement of the next sample is the S of d samples back moved by the
             # correction sent then (the nominal loop, Lambda = I)
             state[EXPECTED, i] = S[i] + state[HISTORY + delay, i]
+            if state[SATURATED, i] > 0:
+                any_saturated = True
+    return any_saturated
 
 
 @njit(cache=True)
@@ -353,15 +360,6 @@ def rk4_combine(
 
 
 @njit(cache=True)
-def all_finite(x: np.ndarray) -> bool:
-    """Every entry finite (a cheaper np.all(np.isfinite(x)) for small arrays)."""
-    for value in x.reshape(-1):  # noqa: SIM110 - a plain loop compiles in numba
-        if not math.isfinite(value):
-            return False
-    return True
-
-
-@njit(cache=True)
 def any_positive_rows(flags: np.ndarray, n: int, out: np.ndarray) -> None:
     """out[b] = any(flags[b n : (b + 1) n] > 0): per state, whether any joint's flag is set."""
     for b in range(out.size):
@@ -374,11 +372,16 @@ def any_positive_rows(flags: np.ndarray, n: int, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def clip_into(x: np.ndarray, limit: np.ndarray, out: np.ndarray) -> None:
-    """out = clip(x, -limit, limit) for one state (n,) and limits (n,): np.clip's wrapper
-    costs more than the arithmetic on a 7-vector."""
+def clip_into(x: np.ndarray, limit: np.ndarray, out: np.ndarray) -> bool:
+    """out = clip(x, -limit, limit) for one state (n,) and limits (n,, inf for none); whether
+    every x was finite. One call for what np.clip and np.isfinite would cost more than the
+    arithmetic on a 7-vector."""
+    finite = True
     for i in range(x.size):
+        if not math.isfinite(x[i]):
+            finite = False
         out[i] = min(max(x[i], -limit[i]), limit[i])
+    return finite
 
 
 @njit(cache=True)

@@ -397,12 +397,11 @@ def simulate(
         q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
-    clipped = bool(np.isfinite(limit).any())
     stepper = integrator_for(robot, grid)
     stepper.q[...], stepper.v[...] = q, v
     q, v = stepper.q, stepper.v  # advanced in place, not copied in and out each sample
     unstable, error_limit = np.zeros(1, dtype=bool), error_limits(robot)
-    q_d = np.ascontiguousarray(grid.q_d)
+    q_d, references = np.ascontiguousarray(grid.q_d), grid.references
     qs, vs = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
@@ -411,21 +410,17 @@ def simulate(
     for k in range(steps + 1):
         time = grid.t[k]
         if sensor is None:
-            command = np.asarray(controller(time, q, v, grid.reference(k)), dtype=float)
+            command = np.asarray(controller(time, q, v, references[k]), dtype=float)
         else:  # the controller sees the measurements only
             q_seen[k], v_seen[k] = sensor.measure(q, v)
-            command = controller(time, q_seen[k], v_seen[k], grid.reference(k))
+            command = controller(time, q_seen[k], v_seen[k], references[k])
             command = np.asarray(command, dtype=float)
-        if command.shape != (n,) or not kernels.all_finite(command):
+        tau = taus[k]  # the applied torque, recorded where it is made (limit inf: a copy)
+        if command.shape != (n,) or not kernels.clip_into(command, limit, tau):
             raise SimulationError(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
                 f" (shape {command.shape})"
             )
-        tau = taus[k]  # the applied torque, recorded where it is made
-        if clipped:
-            kernels.clip_into(command, limit, tau)
-        else:
-            tau[:] = command
         qs[k], vs[k], commanded[k] = q, v, command
         diagnostics = controller.diagnostics()
         S = diagnostics.get("S")

@@ -243,10 +243,12 @@ class SFSMC(Controller):
         """``S`` (eq 36); the implicit law also reports ``saturated``: per state, whether the
         effort box bound its correction."""
         out = {"S": self._S}
-        if self._state is not None:
-            flags, saturated = self._saturation
-            kernels.any_positive_rows(flags, self.robot.nv, saturated)
-            out["saturated"] = saturated[0] if self._S.ndim == 1 else saturated.copy()
+        if self._state is not None and self._S.ndim == 1:
+            out["saturated"] = self._any_saturated  # the kernel's own answer for one state
+        elif self._state is not None:
+            saturated = np.empty(self._S.size // self.robot.nv, dtype=bool)
+            kernels.any_positive_rows(self._state[kernels.SATURATED], self.robot.nv, saturated)
+            out["saturated"] = saturated
         return out
 
     def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
@@ -287,10 +289,7 @@ class SFSMC(Controller):
             if self._state is None or self._state.shape[1] != v.size:
                 self._state = np.zeros((kernels.state_rows(self.delay), v.size))
                 self._params[kernels.STARTED] = 0.0
-                # diagnostics' per-state flag, from the state's SATURATED row (views made once)
-                count = v.size // self.robot.nv
-                self._saturation = (self._state[kernels.SATURATED], np.empty(count, dtype=bool))
-            kernels.sfsmc_implicit_torque(
+            self._any_saturated = kernels.sfsmc_implicit_torque(
                 surface,
                 nominal,
                 inertia,

@@ -209,7 +209,7 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_advance.restype = integer
     library.sfsmc_plant_advance.argtypes = [pointer] * 4 + [integer, ctypes.c_double]
     library.sfsmc_plant_bind.restype = None
-    library.sfsmc_plant_bind.argtypes = [pointer] * 4 + [integer, ctypes.c_double]
+    library.sfsmc_plant_bind.argtypes = [pointer] * 4 + [ctypes.c_long, integer, ctypes.c_double]
     library.sfsmc_plant_step.restype = integer
     library.sfsmc_plant_step.argtypes = [pointer, ctypes.c_long]
     return library

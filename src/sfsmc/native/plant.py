@@ -10,7 +10,6 @@ joints), so an ABI mismatch falls back to Python instead of giving wrong numbers
 
 from __future__ import annotations
 
-import functools
 import warnings
 import weakref
 
@@ -100,11 +99,19 @@ class NativePlant:
         _check_buffer("state", state, (2, self.nv))
         _check_buffer("tau", tau, (self.nv,))
         _check_buffer("d", d, (len(d), self.nv))
+        if substeps < 1 or (len(d) - 1) % (2 * substeps):
+            raise ValueError(f"d has {len(d)} rows: not 2 x {substeps} substeps x K + 1")
         self._bound = (state, tau, d)
         self._library.sfsmc_plant_bind(
-            self._handle, state.ctypes.data, tau.ctypes.data, d.ctypes.data, substeps, h
+            self._handle, state.ctypes.data, tau.ctypes.data, d.ctypes.data, len(d), substeps, h
         )
-        self.step = functools.partial(self._call, self._library.sfsmc_plant_step, self._handle)
+        function, handle, failed = self._library.sfsmc_plant_step, self._handle, self._failed
+
+        def step(k: int) -> None:  # one Python frame around the C call: the hot path
+            if function(handle, k):
+                failed()
+
+        self.step = step
 
     def step(self, k: int) -> None:
         """Sample k to k + 1 on the bound buffers (the loop's hot path: one C call)."""
@@ -112,8 +119,11 @@ class NativePlant:
 
     def _call(self, function, *args) -> None:
         if function(*args):
-            reason = self._library.sfsmc_last_error().decode(errors="replace")
-            raise SimulationError(f"Pinocchio's ABA failed in the compiled step: {reason}")
+            self._failed()
+
+    def _failed(self) -> None:
+        reason = self._library.sfsmc_last_error().decode(errors="replace")
+        raise SimulationError(f"Pinocchio's ABA failed in the compiled step: {reason}")
 
 
 def _check_buffer(name: str, array: np.ndarray, shape: tuple[int, ...]) -> None:

@@ -49,6 +49,7 @@ struct Plant {
   double* state = nullptr;
   const double* torque = nullptr;
   const double* disturbance = nullptr;
+  long disturbance_rows = 0;
   int substeps = 0;
   double h = 0.0;
 };
@@ -209,22 +210,28 @@ int sfsmc_plant_advance(void* plant, double* state, const double* tau, const dou
 }
 
 // Bind the buffers of a run: the (2, nv) state, the nv held torques, the disturbance at every
-// half step of the run (2 substeps K + 1 rows of nv), the RK4 substeps and step h. The caller
-// keeps them alive, unmoved, while it calls sfsmc_plant_step.
+// half step of the run (rows = 2 substeps K + 1 rows of nv), the RK4 substeps and step h. The
+// caller keeps them alive, unmoved, while it calls sfsmc_plant_step.
 void sfsmc_plant_bind(void* plant, double* state, const double* torque, const double* disturbance,
-                      int substeps, double h) {
+                      long rows, int substeps, double h) {
   Plant& p = *static_cast<Plant*>(plant);
   p.state = state;
   p.torque = torque;
   p.disturbance = disturbance;
+  p.disturbance_rows = rows;
   p.substeps = substeps;
   p.h = h;
 }
 
 // Sample k to k + 1 on the bound buffers (sfsmc_plant_advance with d at sample k's rows).
+// Returns 1 for a k whose rows lie outside the bound disturbance.
 int sfsmc_plant_step(void* plant, long k) {
   Plant& p = *static_cast<Plant*>(plant);
-  const double* d = p.disturbance + 2 * p.substeps * k * p.model.nv;
+  if (p.state == nullptr || k < 0 || 2L * p.substeps * (k + 1) + 1 > p.disturbance_rows) {
+    last_error = "sample " + std::to_string(k) + " is outside the bound run";
+    return 1;
+  }
+  const double* d = p.disturbance + 2L * p.substeps * k * p.model.nv;
   return sfsmc_plant_advance(plant, p.state, p.torque, d, p.substeps, p.h);
 }
 
