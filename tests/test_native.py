@@ -7,6 +7,8 @@ integrator (``SFSMC_NATIVE=0``), bit for bit where the arithmetic is the same.
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -159,3 +161,24 @@ def test_a_failed_build_warns_once_and_the_run_still_works(tmp_path, monkeypatch
         assert not list((tmp_path / "cache").glob("*.so"))  # nothing half-built was kept
     finally:
         build.load.cache_clear()  # the next test loads the real library again
+
+
+def test_a_damaged_cached_library_is_built_again(tmp_path, monkeypatch):
+    """A library in the cache that does not load (a crash mid-copy, a disk error) is replaced
+    by a new build (here a copy of the real one, to spare the suite 30 s of compiling)."""
+    real = build.library_path(build.pinocchio_prefix(), build.compiler())
+    build.load()  # the real library exists
+    monkeypatch.setenv("SFSMC_CACHE_DIR", str(tmp_path))
+    path = build.library_path(build.pinocchio_prefix(), build.compiler())
+    path.write_bytes(b"not a shared library")
+    builds = []
+    monkeypatch.setattr(
+        build, "build", lambda prefix, cxx, output: builds.append(shutil.copy(real, output))
+    )
+    build.load.cache_clear()
+    try:
+        assert build.load().sfsmc_plant_step is not None
+        assert [str(built) for built in builds] == [str(path)]
+        assert path.read_bytes() == real.read_bytes()
+    finally:
+        build.load.cache_clear()

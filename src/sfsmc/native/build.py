@@ -182,16 +182,20 @@ def load() -> ctypes.CDLL:
         raise NativeUnavailable("turned off by SFSMC_NATIVE=0")
     prefix, cxx = pinocchio_prefix(), compiler()
     path = library_path(prefix, cxx)
-    if not path.exists():
+    for attempt in (1, 2):  # a library that does not load (a damaged cache) is built again
+        if not path.exists():
+            try:
+                build(prefix, cxx, path)
+            except OSError as error:
+                raise NativeUnavailable(f"cannot build in {path.parent}: {error}") from None
         try:
-            build(prefix, cxx, path)
-        except OSError as error:
-            raise NativeUnavailable(f"cannot build in {path.parent}: {error}") from None
-    try:
-        library = ctypes.CDLL(str(path))
-    except OSError as error:
-        raise NativeUnavailable(f"cannot load {path}: {error}") from None
-    return _declare(library)
+            return _declare(ctypes.CDLL(str(path)))
+        except (OSError, AttributeError) as error:
+            if attempt == 2:
+                raise NativeUnavailable(f"cannot load {path}: {error}") from None
+            with contextlib.suppress(OSError):
+                path.unlink()
+    raise AssertionError("unreachable")
 
 
 def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
