@@ -1,15 +1,16 @@
 """Throughput of ``sfsmc certify``: batched closed loops against one-at-a-time ``simulate()``.
 
 For paper_2dof, UR5 and Panda (each robot's default case of ``sfsmc track``, ``form = auto``),
-runs per second of the same closed loops (dt = 1 ms, 4 RK4 substeps, initial states within
-0.2 rad of the start):
+runs per second of the same closed loops (dt = 1 ms, ``DEFAULT_SUBSTEPS`` RK4 substeps as
+``certify`` runs, initial states within 0.2 rad of the start; the simulate() runs use the compiled
+plant step, the batches ``Integrator`` around their ABA calls):
 
 * ``simulate()``: one run at a time, in one process, and in a pool of 2 processes;
 * ``batch``: :func:`sfsmc.batch.simulate_batch` on B runs, with one ``pin.aba`` call per run
   (``loop``), with ``abaInParallel`` on 1 thread and on 2 threads, and 2 processes each running
   one batch (what ``certify`` does on 2 cores);
-* ``ABA floor``: the ABA calls alone that the same work needs (16 per run and sample), timed
-  as a ``pin.aba`` loop and as ``abaInParallel`` on 1 thread: no controller, no integrator.
+* ``ABA floor``: the ABA calls alone that the same work needs (4 per substep, run and sample),
+  timed as a ``pin.aba`` loop and as ``abaInParallel`` on 1 thread: no controller, no integrator.
 
 Run: ``python benchmarks/certify.py`` (``--quick`` for shorter runs).
 """
@@ -24,8 +25,13 @@ import numpy as np
 import pinocchio as pin
 from _common import best_of, table
 
+from sfsmc.settings import DEFAULT_SUBSTEPS
+
 ROBOTS = ("paper_2dof", "ur5", "panda")
 BATCH = 100
+
+#: RK4 substeps of every run: what certify runs for a bare robot name.
+SUBSTEPS = DEFAULT_SUBSTEPS
 
 
 def _setup(name: str):
@@ -65,6 +71,7 @@ def one_at_a_time(name: str, count: int, duration: float) -> float:
             plan.disturbance,
             q0[b],
             v0[b],
+            substeps=SUBSTEPS,
             duration=duration,
         )
     return time.perf_counter() - start
@@ -83,6 +90,7 @@ def batched(name: str, duration: float, backend: str = "auto", threads: int = 1)
         plan.disturbance,
         q0,
         v0,
+        substeps=SUBSTEPS,
         duration=duration,
         backend=backend,
         threads=threads,
@@ -99,7 +107,10 @@ def in_processes(pool, function, name: str, *args) -> float:
 
 
 def _warm(name: str) -> None:
+    """Set up ``name`` in a worker and load what its first run would (compiled code)."""
     _cached(name)
+    one_at_a_time(name, 1, 0.01)
+    batched(name, 0.01)
 
 
 def aba_floor(name: str, runs: int, duration: float) -> tuple[float, float]:
@@ -118,7 +129,7 @@ def aba_floor(name: str, runs: int, duration: float) -> tuple[float, float]:
     def parallel():
         pin.abaInParallel(1, pool, configs.T, v.T, tau.T)
 
-    calls = runs * round(duration / 1e-3) * 16  # samples x 4 substeps x 4 RK4 stages
+    calls = runs * round(duration / 1e-3) * 4 * SUBSTEPS  # samples x substeps x 4 RK4 stages
     per_call = [best_of(f, repeat=5) / BATCH for f in (loop, parallel)]
     return per_call[0] * calls, per_call[1] * calls
 
@@ -133,6 +144,8 @@ def main(quick: bool = False) -> None:
     with concurrent.futures.ProcessPoolExecutor(2, mp_context=context) as pool:
         for name in ROBOTS:
             plan, _, info, *_ = _cached(name)
+            one_at_a_time(name, 1, 0.01)  # load the compiled kernels and step: not timed
+            batched(name, 0.01)
             single = single_runs / one_at_a_time(name, single_runs, duration)
             single_x2 = (
                 2 * single_runs / in_processes(pool, one_at_a_time, name, single_runs, duration)
@@ -161,7 +174,7 @@ def main(quick: bool = False) -> None:
                 ]
             )
     print(
-        f"sfsmc certify: runs per second, {duration:g} s runs at 1 kHz, 4 RK4 substeps, "
+        f"sfsmc certify: runs per second, {duration:g} s runs at 1 kHz, {SUBSTEPS} RK4 substeps, "
         f"batch of {BATCH} (pinocchio {pin.__version__})"
     )
     print(
@@ -186,7 +199,8 @@ def main(quick: bool = False) -> None:
         )
     )
     print(
-        "batch parallel = abaInParallel/rneaInParallel on 1 thread; ABA floor = the 16 ABA calls "
+        "batch parallel = abaInParallel/rneaInParallel on 1 thread; ABA floor = the "
+        f"{4 * SUBSTEPS} ABA calls "
         "per run and sample alone, no controller, no integrator (1 core)."
     )
 
