@@ -373,7 +373,7 @@ def any_positive_rows(flags: np.ndarray, n: int, out: np.ndarray) -> None:
 
 @njit(cache=True)
 def clip_into(x: np.ndarray, limit: np.ndarray, out: np.ndarray) -> bool:
-    """out = clip(x, -limit, limit) for one state (n,) and limits (n,, inf for none); whether
+    """out = clip(x, -limit, limit) for one state (n,) and limits (n,), inf for none; whether
     every x was finite. One call for what np.clip and np.isfinite would cost more than the
     arithmetic on a 7-vector."""
     finite = True
