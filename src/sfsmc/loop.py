@@ -11,7 +11,9 @@ What one run (:func:`simulate`) and a batch (:func:`sfsmc.batch.simulate_batch`)
 here: the preparation (:func:`prepare_loop`: settings, sizes, the reference and disturbance on
 the time grid), the step between two samples (:class:`Integrator`) and the divergence check
 (:func:`diverged`, :func:`divergence_reason`). The step is element-wise in q and v, so it
-advances (n,) and (B, n) states alike.
+advances (n,) and (B, n) states alike. One run takes the compiled form of the same step where
+it can (:class:`NativeIntegrator`, :mod:`sfsmc.native`: the sample in C++, the same numbers);
+:func:`integrator_for` chooses.
 """
 
 from __future__ import annotations
