@@ -30,7 +30,7 @@ ROBOTS = ("paper_2dof", "so100", "talos_left_arm", "ur5", "panda", "kinova")
 def test_the_compiled_step_builds_and_loads_here():
     """The test machine has a compiler and Pinocchio's headers: the fast path is the one run."""
     library = build.load()
-    assert library.sfsmc_plant_nv is not None
+    assert library.sfsmc_plant_step is not None
     robot = cached_robot("ur5")
     assert native_plant(robot.model, robot.configuration) is not None
 

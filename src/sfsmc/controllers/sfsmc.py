@@ -251,11 +251,13 @@ class SFSMC(Controller):
             out["saturated"] = saturated
         return out
 
-    def surface(self, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
+    def surface(
+        self, q: np.ndarray, v: np.ndarray, reference, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """(S, rate, a_r), a (3, B n) array: S of eq 36, the e-part of S_dot, (C1 B(e) + beta
         C2 D^(beta-1)(e)) e_dot (eq 37, readings item 3), and a_r = a_d - rate, for states
-        (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9)."""
-        out = np.empty((3, v.size))
+        (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9). Written to ``out`` if given."""
+        out = np.empty((3, v.size)) if out is None else out
         kernels.surface(q, v, reference, self._surface_gains, self._constants, out)
         return out
 
@@ -273,8 +275,7 @@ class SFSMC(Controller):
             reference = np.array(reference, dtype=float)
         if reference.ndim == 3:  # (3, B, n): one reference per state
             reference = np.ascontiguousarray(reference.reshape(3, -1))
-        surface = self._surface_buffer(v.size)
-        kernels.surface(q, v, reference, self._surface_gains, self._constants, surface)
+        surface = self.surface(q, v, reference, self._surface_buffer(v.size))
         config = self.robot.configuration(q) if self.robot.has_continuous_joints else q
         paper = self.form == "paper"
         tau = np.empty(v.shape)

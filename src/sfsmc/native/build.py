@@ -206,8 +206,6 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_new.argtypes = [integer] + [pointer] * 7
     library.sfsmc_plant_free.restype = None
     library.sfsmc_plant_free.argtypes = [pointer]
-    library.sfsmc_plant_nv.restype = integer
-    library.sfsmc_plant_nv.argtypes = [pointer]
     library.sfsmc_plant_aba.restype = integer
     library.sfsmc_plant_aba.argtypes = [pointer] * 5
     library.sfsmc_plant_advance.restype = integer

@@ -150,8 +150,6 @@ void* sfsmc_plant_new(int njoints, const int* kinds, const int* parents, const d
 
 void sfsmc_plant_free(void* plant) { delete static_cast<Plant*>(plant); }
 
-int sfsmc_plant_nv(void* plant) { return static_cast<Plant*>(plant)->model.nv; }
-
 // q_ddot = ABA(q, v, tau) at joint positions q (nv); a (nv) is written. Returns 0.
 int sfsmc_plant_aba(void* plant, const double* q, const double* v, const double* tau, double* a) {
   Plant& p = *static_cast<Plant*>(plant);
