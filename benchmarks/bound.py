@@ -18,12 +18,12 @@ import numpy as np
 import pinocchio as pin
 from _common import best_of, table
 
-from sfsmc import bounds
-from sfsmc.robot import load_robot
+from sfsmc.model import bounds
+from sfsmc.model.robot import load_robot
 
 
 class _CountingCrba:
-    """Stands in for the pinocchio module inside sfsmc.bounds and counts CRBA calls."""
+    """Stands in for the pinocchio module inside sfsmc.model.bounds and counts CRBA calls."""
 
     def __init__(self) -> None:
         self.calls = 0

@@ -19,13 +19,13 @@ import numpy as np
 import pinocchio as pin
 from _common import best_of, table
 
-from sfsmc.bounds import estimate_inertia_bounds, sampling_box
-from sfsmc.certified_bounds import (
+from sfsmc.model.bounds import estimate_inertia_bounds, sampling_box
+from sfsmc.model.certified_bounds import (
     certify_inertia_bounds,
     certify_model_error_bounds,
 )
-from sfsmc.inertia_polynomial import robot_inertia_polynomial
-from sfsmc.robot import load_robot
+from sfsmc.model.inertia_polynomial import robot_inertia_polynomial
+from sfsmc.model.robot import load_robot
 
 
 def crba_floor(robot, calls: int) -> float:

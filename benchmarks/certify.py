@@ -6,7 +6,8 @@ runs per second of the same closed loops (dt = 1 ms, ``DEFAULT_SUBSTEPS`` RK4 su
 plant step, the batches ``Integrator`` around their ABA calls):
 
 * ``simulate()``: one run at a time, in one process, and in a pool of 2 processes;
-* ``batch``: :func:`sfsmc.batch.simulate_batch` on B runs, with one ``pin.aba`` call per run
+* ``batch``: :func:`sfsmc.simulation.batch.simulate_batch` on B runs, with one ``pin.aba`` call per
+  run
   (``loop``), with ``abaInParallel`` on 1 thread and on 2 threads, and 2 processes each running
   one batch (what ``certify`` does on 2 cores);
 * ``ABA floor``: the ABA calls alone that the same work needs (4 per substep, run and sample),
@@ -35,8 +36,8 @@ SUBSTEPS = DEFAULT_SUBSTEPS
 
 
 def _setup(name: str):
-    from sfsmc.design import design_case
-    from sfsmc.plan import build_plan
+    from sfsmc.cases.case import design_case
+    from sfsmc.cases.plan import build_plan
 
     plan = build_plan(name)
     case = plan.cases[0]
@@ -59,7 +60,7 @@ def _cached(name: str):
 
 def one_at_a_time(name: str, count: int, duration: float) -> float:
     """Wall time of ``count`` simulate() runs [s] (in the calling process)."""
-    from sfsmc.loop import simulate
+    from sfsmc.simulation.loop import simulate
 
     plan, controller, _, q0, v0 = _cached(name)
     start = time.perf_counter()
@@ -79,7 +80,7 @@ def one_at_a_time(name: str, count: int, duration: float) -> float:
 
 def batched(name: str, duration: float, backend: str = "auto", threads: int = 1) -> float:
     """Wall time of one batch of BATCH runs [s] (in the calling process)."""
-    from sfsmc.batch import simulate_batch
+    from sfsmc.simulation.batch import simulate_batch
 
     plan, controller, _, q0, v0 = _cached(name)
     start = time.perf_counter()

@@ -25,8 +25,8 @@ import sys
 import numpy as np
 from _common import table
 
+from sfsmc.cases.track import track
 from sfsmc.exceptions import SimulationError
-from sfsmc.tracking import track
 
 ROBOTS = ("paper_2dof", "ur5", "panda", "z1", "xarm7")
 SENSOR = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}

@@ -20,7 +20,7 @@ from pathlib import Path
 from _common import table
 
 from sfsmc.campaign.certify import certify
-from sfsmc.plan import build_plan
+from sfsmc.cases.plan import build_plan
 
 ROBOTS = ("ur5", "panda")
 

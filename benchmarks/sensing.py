@@ -1,12 +1,11 @@
 """Cost of the sensing chain per control sample, against the closed-loop step it adds to.
 
-For each velocity estimator, the microseconds of one ``Sensor.measure`` call under the
-issue's realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), for one
-Panda run (n = 7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the
-same shape (the default case's implicit SFSMC and RK4 substeps on ABA,
-:func:`sfsmc.loop.simulate` and :func:`sfsmc.batch.simulate_batch`), measured in the same
-process so that the ratio holds on a loaded machine. The issue's budget: sensing at most 10 %
-of a step.
+For each velocity estimator, the microseconds of one ``Sensor.measure`` call under the issue's
+realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), for one Panda run (n =
+7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the same shape (the
+default case's implicit SFSMC and RK4 substeps on ABA, :func:`sfsmc.simulation.loop.simulate` and
+:func:`sfsmc.simulation.batch.simulate_batch`), measured in the same process so that the ratio holds
+on a loaded machine. The issue's budget: sensing at most 10 % of a step.
 
 Run: ``python benchmarks/sensing.py`` (``--quick`` for fewer calls).
 """
@@ -20,11 +19,11 @@ import time
 import numpy as np
 from _common import best_of, table
 
-from sfsmc.batch import simulate_batch
-from sfsmc.design import design_case
-from sfsmc.loop import simulate
-from sfsmc.plan import build_plan
-from sfsmc.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
+from sfsmc.cases.case import design_case
+from sfsmc.cases.plan import build_plan
+from sfsmc.simulation.batch import simulate_batch
+from sfsmc.simulation.loop import simulate
+from sfsmc.simulation.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
 
 RUNS = 100
 REALISTIC = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}

@@ -1,15 +1,15 @@
 """Cost of ``sfsmc track``: one closed-loop step against the bare Pinocchio calls it makes.
 
-For each robot's default case (a bare robot name: the implicit law in the inertia-shaped
-form), a 2 s run at 1 kHz is timed, and so are the Pinocchio calls of the same steps made bare
-from a Python loop at the run's own states: one ABA per RK4 stage (4 per substep, 2 substeps
-by default), the RNEA and, for the inertia-shaped form, the nominal CRBA (the implicit law's
-M_hat) or Coriolis matrix (the explicit law's). The ratio
-``step / bare`` is what sfsmc adds around Pinocchio (the law, the integrator's arithmetic, the
-loop's bookkeeping). The step runs the compiled plant step (:mod:`sfsmc.native`: the sample's
-RK4 with its ABA calls made from C++); ``Python step`` is the same run on the Python
-integrator (``SFSMC_NATIVE=0``), for what the compiled step buys. Each timing is the best of
-:data:`REPEATS`, the three interleaved: this VM's speed drifts by 25 % between runs.
+For each robot's default case (a bare robot name: the implicit law in the inertia-shaped form), a 2
+s run at 1 kHz is timed, and so are the Pinocchio calls of the same steps made bare from a Python
+loop at the run's own states: one ABA per RK4 stage (4 per substep, 2 substeps by default), the RNEA
+and, for the inertia-shaped form, the nominal CRBA (the implicit law's M_hat) or Coriolis matrix
+(the explicit law's). The ratio ``step / bare`` is what sfsmc adds around Pinocchio (the law, the
+integrator's arithmetic, the loop's bookkeeping). The step runs the compiled plant step
+(:mod:`sfsmc.simulation.plant_step`: the sample's RK4 with its ABA calls made from C++); ``Python
+step`` is the same run on the Python integrator (``SFSMC_NATIVE=0``), for what the compiled step
+buys. Each timing is the best of :data:`REPEATS`, the three interleaved: this VM's speed drifts by
+25 % between runs.
 
 A second table measures the integrator: the largest |q - q_ref| over a 10 s run, for 1, 2, 4
 and 8 RK4 substeps against 16, on each robot's default case.
@@ -27,12 +27,12 @@ import numpy as np
 import pinocchio as pin
 from _common import table
 
-from sfsmc.design import design_case
-from sfsmc.loop import simulate
-from sfsmc.native import native_plant
-from sfsmc.plan import build_plan
-from sfsmc.robot import load_robot
+from sfsmc.cases.case import design_case
+from sfsmc.cases.plan import build_plan
+from sfsmc.model.robot import load_robot
 from sfsmc.settings import DEFAULT_SUBSTEPS
+from sfsmc.simulation.loop import simulate
+from sfsmc.simulation.plant_step import native_plant
 
 ROBOTS = ("paper_2dof", "ur5", "panda")
 

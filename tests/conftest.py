@@ -6,7 +6,7 @@ import functools
 
 import pytest
 
-from sfsmc.robot import load_robot
+from sfsmc.model.robot import load_robot
 
 
 @functools.cache

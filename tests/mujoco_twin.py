@@ -1,4 +1,4 @@
-"""A MuJoCo model of a :class:`sfsmc.robot.Robot`, built from the same URDF, for cross-checks.
+"""A MuJoCo model of a :class:`sfsmc.model.robot.Robot`, built from the same URDF, for cross-checks.
 
 MuJoCo shares no rigid-body code with Pinocchio (its own URDF parser, composite-rigid-body
 M(q), recursive Newton-Euler bias, sparse LDL^T forward dynamics), so agreement with it tests
@@ -34,7 +34,7 @@ import numpy as np
 from lxml import etree
 from scipy.spatial.transform import Rotation
 
-from sfsmc.robot import Robot
+from sfsmc.model.robot import Robot
 
 #: MuJoCo's mjMINVAL: it refuses a moving body with a principal inertia below this [kg m^2].
 MJ_MINVAL = 1e-15

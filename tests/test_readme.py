@@ -33,7 +33,7 @@ def test_python_block_runs_as_written(index, tmp_path, monkeypatch):
 
 
 def test_the_scenario_is_valid_as_written(tmp_path):
-    from sfsmc.plan import build_plan
+    from sfsmc.cases.plan import build_plan
 
     (source,) = _blocks("toml")
     path = tmp_path / "ur5_sensed.toml"
@@ -73,7 +73,7 @@ def test_the_cli_tour_names_only_verbs_and_options_that_exist(capsys):
 
 
 def test_the_robots_the_readme_lists_are_the_ones_the_cli_knows():
-    from sfsmc.robot_sources import known_robot_names
+    from sfsmc.model.sources import known_robot_names
 
     listed = re.search(r"`sfsmc\s+robots` lists `([^`]+)`", README)
     assert listed, "the README no longer lists the known robots"

@@ -8,7 +8,12 @@ differently, and each such place says why ("readings item N").
 The flow, one value handed on at each arrow::
 
     scenario / robot name ──▶ Plan ──▶ Design ──▶ Law ──▶ Loop ──▶ Result ──▶ outputs
-    (sfsmc.plan)            (sfsmc.design) (controllers) (sfsmc.loop, sfsmc.batch)
+                 sfsmc.cases       sfsmc.control      sfsmc.simulation     sfsmc.cases
+
+The subpackages are layers; a module imports only from its own layer or those below it
+(``tests/test_layers.py`` reads every import and says which line breaks the rule)::
+
+    cli ─▶ campaign, viz ─▶ cases ─▶ simulation ─▶ control ─▶ model ─▶ exceptions, settings, specs
 
 The names below are imported on first use, so ``import sfsmc`` (and ``sfsmc --help``) costs
 no Pinocchio, SciPy or matplotlib.
@@ -19,40 +24,41 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.2.0"
+from .version import __version__ as __version__
 
 #: Public name -> the module that defines it.
 _EXPORTS = {
-    "BoundReport": "bound_report",
+    "BoundReport": "cases.bound",
     "CertifyReport": "campaign",
-    "CompareRun": "comparison",
-    "Design": "design",
-    "InertiaBounds": "bounds",
-    "Metrics": "metrics",
-    "Plan": "plan",
-    "Robot": "robot",
-    "SFSMCGains": "gains",
-    "Scenario": "scenario",
-    "SettlingBounds": "fixed_time",
+    "CompareRun": "cases.compare",
+    "Design": "control.design",
+    "InertiaBounds": "model.bounds",
+    "Metrics": "cases.metrics",
+    "Plan": "cases.plan",
+    "Robot": "model.robot",
+    "SFSMCGains": "control.gains",
+    "Scenario": "cases.scenario",
+    "SettlingBounds": "control.fixed_time",
     "SfsmcError": "exceptions",
-    "SimulationResult": "results",
-    "TrackRun": "tracking",
-    "Uncertainty": "uncertainty",
-    "UncertaintyBounds": "bounds",
-    "bound": "bound_report",
-    "build_plan": "plan",
+    "SimulationResult": "simulation.results",
+    "TrackRun": "cases.track",
+    "Uncertainty": "model.uncertainty",
+    "UncertaintyBounds": "model.bounds",
+    "bound": "cases.bound",
+    "build_plan": "cases.plan",
     "certify": "campaign",
-    "compare": "comparison",
-    "compute_metrics": "metrics",
-    "estimate_inertia_bounds": "bounds",
-    "estimate_uncertainty_bounds": "bounds",
-    "load_robot": "robot",
-    "load_scenario": "scenario",
-    "resolve_robot": "robot_sources",
-    "settling_bounds": "fixed_time",
-    "simulate": "loop",
-    "simulate_batch": "batch",
-    "track": "tracking",
+    "compare": "cases.compare",
+    "compute_metrics": "cases.metrics",
+    "design_case": "cases.case",
+    "estimate_inertia_bounds": "model.bounds",
+    "estimate_uncertainty_bounds": "model.bounds",
+    "load_robot": "model.robot",
+    "load_scenario": "cases.scenario",
+    "resolve_robot": "model.sources",
+    "settling_bounds": "control.fixed_time",
+    "simulate": "simulation.loop",
+    "simulate_batch": "simulation.batch",
+    "track": "cases.track",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -31,10 +31,10 @@ DEFAULT_MASS_RANGE = (0.9, 1.1)
 #: tracking error, at half the cost of 4. The paper's scenarios keep 4, as their figures do.
 DEFAULT_SUBSTEPS = 2
 
-#: How the law is sampled (:mod:`sfsmc.discretization`).
+#: How the law is sampled (:mod:`sfsmc.control.discretization`).
 DISCRETIZATIONS = ("implicit", "explicit")
 
-#: The forms of SFSMC (:mod:`sfsmc.controllers.sfsmc`); ``auto`` lets the design choose.
+#: The forms of SFSMC (:mod:`sfsmc.control.controllers.sfsmc`); ``auto`` lets the design choose.
 FORMS = ("auto", "paper", "inertia_shaped")
 
 
@@ -80,7 +80,7 @@ class SimulationSettings:
 
 @dataclass(frozen=True)
 class MetricsSettings:
-    """``[metrics]``: the window and thresholds of the indices (:mod:`sfsmc.metrics`).
+    """``[metrics]``: the window and thresholds of the indices (:mod:`sfsmc.cases.metrics`).
 
     Attributes:
         start: Eqs 87-88 are taken over t >= start [s] (the paper: 2 s).
@@ -105,7 +105,7 @@ class MetricsSettings:
 
 @dataclass(frozen=True)
 class SamplingSettings:
-    """``[bounds]``: how the joint space is sampled for the bounds (:mod:`sfsmc.bounds`).
+    """``[bounds]``: how the joint space is sampled for the bounds (:mod:`sfsmc.model.bounds`).
 
     Attributes:
         samples: Quasi-random joint positions of one round; None (the default) samples and
@@ -135,7 +135,8 @@ class SamplingSettings:
                 raise ScenarioError(f"bounds.{key} = {value} must be > 0")
 
     def design_options(self) -> dict[str, Any]:
-        """These settings as the keyword arguments of :func:`sfsmc.design.design` (and of the
+        """These settings as the keyword arguments of :func:`sfsmc.control.design.design` (and of
+        the
         comparison's design context), which take the same names."""
         return dataclasses.asdict(self)
 
@@ -146,10 +147,11 @@ class ControllerSettings:
 
     Attributes:
         kind: ``sfsmc`` (``track`` runs SFSMC; other controllers are for ``compare``).
-        form: ``auto``, ``paper`` or ``inertia_shaped`` (:func:`sfsmc.design.design`).
+        form: ``auto``, ``paper`` or ``inertia_shaped`` (:func:`sfsmc.control.design.design`).
         paper_literal: Drop the factor beta of eqs 37 and 39, as printed (readings item 3).
         discretization: ``implicit`` (the consistent discretization of the reaching law,
-            :mod:`sfsmc.discretization`) or ``explicit`` (the paper's law held over a sample).
+            :mod:`sfsmc.control.discretization`) or ``explicit`` (the paper's law held over a
+            sample).
         velocity_cap: Implicit law: cap the e-part of the surface at the joint's URDF velocity
             limit (readings item 26); default on; or the caps P_i themselves [rad/s], one per
             joint (``certify``'s worst_case.toml pins them).

@@ -1,7 +1,8 @@
 """Validation of scenario tables: one-line messages that name the key, the value and the rule.
 
-Shared by the spec builders of :mod:`sfsmc.trajectories` and :mod:`sfsmc.disturbances`, so that
-their messages read the same (``reference.duration = -1 must be > 0``).
+Shared by the spec builders of :mod:`sfsmc.simulation.references` and
+:mod:`sfsmc.simulation.disturbances`, so that their messages read the same (``reference.duration =
+-1 must be > 0``).
 """
 
 from __future__ import annotations

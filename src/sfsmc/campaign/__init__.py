@@ -1,24 +1,24 @@
 """``sfsmc certify``: the fixed-time claim checked over many initial states and plant draws.
 
-The paper's headline (Theorem 2, eqs 46-48) is that every initial state reaches the ball
-|e_i| <= delta within T_max. :func:`certify` checks it on a robot: it takes the base case of
-``sfsmc track`` (reference, disturbance, gains, form and settings, from
-:func:`sfsmc.tracking.plan_for_robot` or :func:`sfsmc.tracking.plan_from_scenario`), designs the
-controller once (:func:`sfsmc.design.design`: the nominal model and the bounds stay fixed),
-then simulates N initial states on each of K true plants:
+The paper's headline (Theorem 2, eqs 46-48) is that every initial state reaches the ball |e_i| <=
+delta within T_max. :func:`certify` checks it on a robot: it takes the base case of ``sfsmc track``
+(reference, disturbance, gains, form and settings, from :func:`sfsmc.cases.track.plan_for_robot` or
+:func:`sfsmc.cases.track.plan_from_scenario`), designs the controller once
+(:func:`sfsmc.control.design.design`: the nominal model and the bounds stay fixed), then simulates N
+initial states on each of K true plants:
 
 * initial positions: scrambled Sobol points within the joint limits (a revolute range wider than
-  a turn cut to one turn, as :func:`sfsmc.bounds.sampling_box`); velocities uniform in
+  a turn cut to one turn, as :func:`sfsmc.model.bounds.sampling_box`); velocities uniform in
   [-velocity_range, velocity_range] [rad/s] (the same Sobol sequence, seeded);
 * plant draws: draw 0 is the URDF itself; draws 1..K-1 scale every link's mass and inertia of the
   TRUE model by a factor uniform in ``mass_range`` (seeded), the nominal model unchanged
-  (:func:`sfsmc.batch.scale_model_masses`).
+  (:func:`sfsmc.simulation.batch.scale_model_masses`).
 
-Runs are split into chunks of consecutive runs on one plant draw; a chunk carries its own
-inputs, so its result depends on nothing else: not on the executor, the number of workers, nor
-the order chunks finish in. Each chunk runs as one batch (:func:`sfsmc.batch.simulate_batch`) on
-an executor: a local pool of worker processes (default; a worker that dies is replaced and only
-its chunk is retried), any :class:`concurrent.futures.Executor`, or a Dask cluster
+Runs are split into chunks of consecutive runs on one plant draw; a chunk carries its own inputs, so
+its result depends on nothing else: not on the executor, the number of workers, nor the order chunks
+finish in. Each chunk runs as one batch (:func:`sfsmc.simulation.batch.simulate_batch`) on an
+executor: a local pool of worker processes (default; a worker that dies is replaced and only its
+chunk is retried), any :class:`concurrent.futures.Executor`, or a Dask cluster
 (``dask.distributed.Client`` or ``"dask://HOST:PORT"``; Dask itself reschedules the tasks of a
 worker that dies). Every finished chunk is written at once to ``out/chunks/chunk-NNNNN.npz``, so an
 interrupted campaign keeps what it finished and ``resume=True`` completes it.
@@ -28,6 +28,9 @@ the rest of the run: the ball T_max bounds, assuming ideal sliding (S = 0 once r
 the ball convergence is only asymptotic (the settling time to a tolerance is reported beside
 it), and with tanh switching S only reaches a neighbourhood of 0. A run that never settles
 within the simulated duration counts as not within any T_max.
+
+Imports: :mod:`sfsmc.cases` and every layer below it; never :mod:`sfsmc.viz` or
+:mod:`sfsmc.cli` (``tests/test_layers.py``).
 """
 
 from ..exceptions import CampaignError, ScenarioError

@@ -75,8 +75,8 @@ def certify(
 
     Args:
         target: A robot (name, folder or URDF) or a scenario (TOML path or bundled name); its
-            base case (:mod:`sfsmc.tracking`) gives reference, disturbance, gains, form, settings.
-            A scenario's first case is used.
+            base case (:mod:`sfsmc.cases.track`) gives reference, disturbance, gains, form,
+            settings. A scenario's first case is used.
         initial_states: N, sampled as :func:`sample_initial_states`.
         uncertainty_draws: K true plants (:func:`sample_mass_factors`); runs = N K.
         seed: Seeds the samples and the draws (the design uses the plan's own seed).
@@ -88,7 +88,7 @@ def certify(
             chunks that have no file yet.
         duration: Simulated time per run [s]; default :func:`default_duration`.
         velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
-        robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.plan.RobotOptions`).
+        robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.cases.plan.RobotOptions`).
         discretization: ``implicit`` or ``explicit`` over the target's.
         sensing: Keys of ``[sensing]`` over the target's (what the controllers measure; run r
             draws noise stream r, whatever the chunks).
@@ -154,9 +154,9 @@ def certify(
 
 
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
-    from ..design import design_case
-    from ..plan import build_plan
-    from ..rundir import check_writable, default_run_directory
+    from ..cases.case import design_case
+    from ..cases.plan import build_plan
+    from ..cases.rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
 
     plan = build_plan(
@@ -269,7 +269,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         out, plan, context, runs, summary["worst_run"]
     )
     summary["histogram"] = str(plot_histogram(runs, sfsmc_design, context, out / "histogram.png"))
-    from ..serialize import jsonable
+    from ..cases.serialize import jsonable
 
     summary = jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -38,7 +38,7 @@ RUN_FIELDS = (
 class CampaignContext:
     """What a worker needs to rebuild the closed loop: plain values only (picklable, hashable).
 
-    The plan is shipped as what rebuilds it (:attr:`sfsmc.plan.Plan.rebuild`, as JSON) and
+    The plan is shipped as what rebuilds it (:attr:`sfsmc.cases.plan.Plan.rebuild`, as JSON) and
     the design (gains with a0, a1, K1, K2, rho_w fixed, sigma, m0, form) as its values, made
     once by the caller, so workers never re-estimate bounds and all run the same controller.
     """
@@ -95,8 +95,8 @@ _LOOPS: dict[CampaignContext, tuple[Any, ...]] = {}
 def closed_loop(context: CampaignContext) -> tuple[Any, ...]:
     """(plan, controller, plants by mass factor) of ``context``, built once per process."""
     if context not in _LOOPS:
-        from ..controllers.sfsmc import SFSMC
-        from ..plan import rebuild_plan
+        from ..cases.plan import rebuild_plan
+        from ..control.controllers.sfsmc import SFSMC
 
         plan = rebuild_plan(json.loads(context.plan))
         controller = SFSMC.from_values(plan.robot, json.loads(context.law))
@@ -111,7 +111,7 @@ def _references(plan, chunk: Chunk) -> tuple[Any, np.ndarray]:
     (the initial velocity carries the joint out before it can brake) holds that start instead,
     and is flagged in ``unplanned``."""
     from ..exceptions import ScenarioError
-    from ..trajectories import Quintic
+    from ..simulation.references import Quintic
 
     unplanned = np.zeros(len(chunk.runs), dtype=bool)
     if plan.online is None:
@@ -131,7 +131,7 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
 
     Pure in its arguments: the same chunk gives the same arrays on any worker.
     """
-    from ..batch import scale_model_masses, simulate_batch
+    from ..simulation.batch import scale_model_masses, simulate_batch
 
     start = time.perf_counter()
     plan, controller, plants = closed_loop(context)

@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from ..fixed_time import T_MAX_MEANING
-from ..sensing import describe_sensing
-from ..serialize import NULL_MEANING
+from ..cases.serialize import NULL_MEANING
+from ..control.fixed_time import T_MAX_MEANING
+from ..simulation.sensing import describe_sensing
 from .chunks import CampaignContext
 
 SETTLING_MEANING = (
@@ -115,7 +115,7 @@ def worst_run(runs: dict[str, np.ndarray]) -> int:
 
 
 def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput):
-    from ..tracking import versions
+    from ..version import versions
 
     settling = sfsmc_design.settling
     settle = runs["settling_time_delta"]

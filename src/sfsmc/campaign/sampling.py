@@ -21,13 +21,13 @@ def sample_initial_states(
     """``count`` initial states: positions within the joint limits, velocities in +-range.
 
     One scrambled Sobol sequence of dimension 2n (seeded): the first n coordinates scaled into
-    :func:`sfsmc.bounds.sampling_box` (the limits, a range wider than a turn cut to one turn)
+    :func:`sfsmc.model.bounds.sampling_box` (the limits, a range wider than a turn cut to one turn)
     [rad or m], or, with ``position_range``, into ``center`` +- position_range clipped into
     that box; the last n into [-velocity_range, velocity_range] [rad/s or m/s].
     """
     from scipy.stats import qmc
 
-    from ..bounds import sampling_box
+    from ..model.bounds import sampling_box
 
     n = robot.nv
     speed = _velocity_range(velocity_range, n)

@@ -23,8 +23,8 @@ def write_worst_scenario(
     second URDF: the same law on a plant rebuilt from text, equal to the drawn one to rounding.
     Returns (path, exact): exact is False for such a rebuilt plant.
     """
-    from ..scenario import read_toml
-    from ..uncertainty import scale_link_inertias
+    from ..cases.scenario import read_toml
+    from ..model.uncertainty import scale_link_inertias
 
     robot = plan.robot
     scenario_path = plan.scenario

@@ -9,6 +9,9 @@ exit status 2; warnings become ``sfsmc: warning: ...`` lines. Anything else is a
 (``sfsmc: internal error: ...``) and exit status 3, the traceback with ``--debug``. Ctrl-C is
 ``sfsmc: interrupted`` and status 130; SIGTERM unwinds the same way (status 143), so a run
 directory being written is removed, never left half-written.
+
+Imports: any layer (it is the top one); each verb imports its heavy modules inside ``run``
+(``tests/test_layers.py``).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ VERBS = (bound, track, compare, view, certify, robots)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from ..version import __version__
 
     parser = argparse.ArgumentParser(
         prog="sfsmc",

@@ -49,10 +49,10 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..bound_report import bound
+    from ..cases.bound import bound
+    from ..cases.scenario import load_gains
+    from ..cases.serialize import jsonable
     from ..exceptions import ScenarioError
-    from ..scenario import load_gains
-    from ..serialize import jsonable
 
     positive("samples", args.samples)
     positive("certify-bounds", args.certify_bounds)

@@ -31,12 +31,12 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analyses import run_analysis
-    from ..comparison import compare
+    from ..cases.analyses import run_analysis
+    from ..cases.compare import compare
+    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.scenario import load_scenario
+    from ..cases.serialize import jsonable
     from ..exceptions import ScenarioError
-    from ..rundir import check_writable, default_run_directory
-    from ..scenario import load_scenario
-    from ..serialize import jsonable
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_run_directory(scenario.name)

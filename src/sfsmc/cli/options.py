@@ -27,8 +27,9 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
 
 
 def robot_options(args: argparse.Namespace):
-    """The :class:`sfsmc.plan.RobotOptions` of the parsed ``--srdf/--lock/--keep``, or None."""
-    from ..plan import RobotOptions
+    """The :class:`sfsmc.cases.plan.RobotOptions` of the parsed ``--srdf/--lock/--keep``, or
+    None."""
+    from ..cases.plan import RobotOptions
 
     if not (args.srdf or args.lock or args.keep):
         return None
@@ -82,7 +83,7 @@ def positive(name: str, value: int | float | None) -> None:
 @contextlib.contextmanager
 def sampling_bar(enabled: bool) -> Iterator[None]:
     """A progress bar on stderr for the bounds' joint-space sampling (one per pass)."""
-    from ..bounds import reporting
+    from ..model.bounds import reporting
 
     if not enabled:
         yield

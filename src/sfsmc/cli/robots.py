@@ -14,7 +14,7 @@ def add_parser(verbs) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..exceptions import SfsmcError
-    from ..robot_sources import EXAMPLE_ROBOTS, known_robot_names, resolve_robot
+    from ..model.sources import EXAMPLE_ROBOTS, known_robot_names, resolve_robot
 
     names = known_robot_names()
     if args.json:

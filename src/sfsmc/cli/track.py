@@ -56,10 +56,10 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..plan import build_plan
-    from ..rundir import check_writable, default_run_directory
-    from ..serialize import jsonable
-    from ..tracking import track
+    from ..cases.plan import build_plan
+    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.serialize import jsonable
+    from ..cases.track import track
 
     positive("samples", args.samples)
     plan = build_plan(

@@ -1,6 +1,6 @@
 """See a run move: Meshcat in the browser, live from a server or as one offline HTML file.
 
-A robot is drawn from :meth:`sfsmc.robot.Robot.visual_model` (``package://`` meshes resolved,
+A robot is drawn from :meth:`sfsmc.model.robot.Robot.visual_model` (``package://`` meshes resolved,
 locked joints welded): meshes and primitives through Pinocchio's ``MeshcatVisualizer``; a robot
 without visual geometry gets its kinematics drawn instead (a ball at each joint, a rod from
 each joint to the next, a small triad per joint frame). A stored run plays as a
@@ -24,6 +24,9 @@ The modules: :mod:`~sfsmc.viz.scene` (paths, colours, camera), :mod:`~sfsmc.viz.
 :mod:`~sfsmc.viz.animation` (a run's motion), :mod:`~sfsmc.viz.live` (:class:`LiveViewer`),
 :mod:`~sfsmc.viz.runs` (:func:`load_run`, :func:`view_run`) and :mod:`~sfsmc.viz.html`
 (:func:`export_html`).
+
+Imports: :mod:`sfsmc.cases` and every layer below it; never :mod:`sfsmc.campaign` or
+:mod:`sfsmc.cli` (``tests/test_layers.py``).
 """
 
 from .animation import _check_result as _check_result

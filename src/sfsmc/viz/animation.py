@@ -26,8 +26,8 @@ from .scene import (
 )
 
 if TYPE_CHECKING:
-    from ..results import SimulationResult
-    from ..robot import Robot
+    from ..model.robot import Robot
+    from ..simulation.results import SimulationResult
 
 
 def check_playback(speed: float, fps: float) -> None:

@@ -17,7 +17,7 @@ from ..exceptions import ScenarioError
 from .scene import SKELETON_RGBA
 
 if TYPE_CHECKING:
-    from ..robot import Robot
+    from ..model.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ class RobotDrawing:
     """A robot's visual model and the Meshcat nodes drawn from it.
 
     Args:
-        robot: The robot; its :meth:`~sfsmc.robot.Robot.visual_model` is drawn.
+        robot: The robot; its :meth:`~sfsmc.model.robot.Robot.visual_model` is drawn.
     """
 
     def __init__(self, robot: Robot) -> None:

@@ -34,8 +34,8 @@ from .runs import Run, open_run
 from .windows import _RecordingWindow, _visualizer
 
 if TYPE_CHECKING:
-    from ..results import SimulationResult
-    from ..robot import Robot
+    from ..model.robot import Robot
+    from ..simulation.results import SimulationResult
 
 
 def export_html(
@@ -52,7 +52,7 @@ def export_html(
 
     Args:
         source: A run directory, a :class:`~sfsmc.viz.runs.Run`, or a
-            :class:`~sfsmc.results.SimulationResult` (then give ``robot``).
+            :class:`~sfsmc.simulation.results.SimulationResult` (then give ``robot``).
         path: The file to create; an existing file is never overwritten, and nothing is left
             behind when writing fails.
         robot: The robot of ``source`` when it is a result.
@@ -70,7 +70,7 @@ def export_html(
             result without a robot.
         MissingFileError, RunFileError: A run directory that cannot be read.
     """
-    from ..results import SimulationResult
+    from ..simulation.results import SimulationResult
 
     path = Path(path)
     check_playback(speed, fps)

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..controllers.controller import Controller, ReferenceSample
+from ..control.controllers.controller import Controller, ReferenceSample
 from ..exceptions import ScenarioError
 from .animation import _check_result, _compose
 from .drawing import RobotDrawing
@@ -14,8 +14,8 @@ from .scene import ROBOT_PATH, _place_camera
 from .windows import _ServerWindow, _visualizer
 
 if TYPE_CHECKING:
-    from ..results import SimulationResult
-    from ..robot import Robot
+    from ..model.robot import Robot
+    from ..simulation.results import SimulationResult
 
 
 class LiveViewer:

@@ -25,8 +25,8 @@ from .animation import _check_result, check_playback
 from .live import LiveViewer
 
 if TYPE_CHECKING:
-    from ..results import SimulationResult
-    from ..robot import Robot
+    from ..model.robot import Robot
+    from ..simulation.results import SimulationResult
 
 #: Keys of ``summary.json``'s ``robot_source`` (written by ``track`` and ``compare``).
 ROBOT_SOURCE_KEYS = ("name", "urdf", "srdf", "lock", "keep", "gravity", "package_dirs")
@@ -158,7 +158,7 @@ def load_trajectory(path: Path) -> SimulationResult:
     Raises:
         RunFileError: Empty, truncated, corrupted, an array missing, or arrays that do not fit.
     """
-    from ..results import SimulationResult
+    from ..simulation.results import SimulationResult
 
     try:
         size = path.stat().st_size
@@ -220,8 +220,8 @@ def _kind(value: Any) -> str:
 
 def _run_robot(summary: dict[str, Any], summary_file: Path) -> Robot:
     """The run's robot: from ``robot_source`` when recorded, else as older runs allow."""
-    from ..robot import load_robot
-    from ..scenario import load_scenario
+    from ..cases.scenario import load_scenario
+    from ..model.robot import load_robot
 
     if summary.get("robot_source") is not None:
         return _robot_from_source(summary["robot_source"], summary_file)
@@ -256,8 +256,8 @@ def _run_robot(summary: dict[str, Any], summary_file: Path) -> Robot:
 
 def _robot_from_source(spec: Any, summary_file: Path) -> Robot:
     """The robot of ``summary.json``'s ``robot_source`` object (see :data:`ROBOT_SOURCE_KEYS`)."""
-    from ..robot import load_robot
-    from ..robot_sources import RobotSource
+    from ..model.robot import load_robot
+    from ..model.sources import RobotSource
 
     where = f"{summary_file}: robot_source"
     if not isinstance(spec, dict):

@@ -1,0 +1,201 @@
+"""``sfsmc compare``: several controllers on the same plant, reference, disturbance and start.
+
+A comparison scenario lists its controllers as ``[[controllers]]`` tables (``kind``, ``label``,
+``gains``) and the paper's published numbers as ``[paper.<label>]`` tables (``iae``, ``eci``);
+:func:`compare` simulates each and :func:`compare_table` prints the layout of the paper's
+Tables 2, 4 and 5 with our value beside the paper's. The plant is the scenario's robot, or
+``plant = "sip"`` for the single inverted pendulum of Section IV.B.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..control.controllers import DesignContext
+from ..control.registry import build_controller
+from ..exceptions import SimulationError
+from ..model.robot import Robot
+from ..simulation.results import SimulationResult
+from ..version import versions
+from .case import simulate_case
+from .metrics import Metrics
+from .plan import ControllerEntry, Plan, build_plan, robot_source
+from .serialize import NULL_MEANING
+from .track import Progress
+from .verdict import Verdict, assess
+
+
+@dataclass(frozen=True)
+class CompareOutcome:
+    """One controller of a comparison, simulated and measured; a runaway has no result and
+    ``verdict.failures`` says when and how it diverged."""
+
+    entry: ControllerEntry
+    result: SimulationResult | None
+    metrics: Metrics | None
+    controller: str
+    verdict: Verdict = field(default_factory=Verdict)
+
+    @property
+    def diverged(self) -> bool:
+        return self.result is None
+
+
+@dataclass(frozen=True)
+class CompareRun:
+    """Every controller of a comparison on the same case: what ``sfsmc compare`` prints."""
+
+    plan: Plan
+    outcomes: tuple[CompareOutcome, ...]
+
+    def __str__(self) -> str:
+        return compare_table(self.plan, list(self.outcomes))
+
+    def summary(self) -> dict[str, Any]:
+        return compare_summary(self.plan, list(self.outcomes))
+
+    @property
+    def tracked(self) -> bool:
+        """No controller diverged."""
+        return not any(o.verdict.failures for o in self.outcomes)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """(controller label, text) of every failure, then every warning."""
+        failures = [(o.entry.label, f) for o in self.outcomes for f in o.verdict.failures]
+        return failures + [(o.entry.label, w) for o in self.outcomes for w in o.verdict.warnings]
+
+    def write(self, out: Path) -> Path:
+        """summary.json, table.txt and overlay figures (Figs. 4-6, 10-12), written atomically."""
+        from .rundir import write_compare_run
+
+        return write_compare_run(self, Path(out))
+
+
+def compare(
+    target: str | Path | Plan, *, progress: Progress | None = None, **overrides: Any
+) -> CompareRun:
+    """Build and simulate every controller of a comparison scenario on the same case.
+
+    ``overrides`` are those of :func:`sfsmc.cases.plan.build_plan` (``duration``, ``seed``, ...).
+    """
+    plan = (
+        target if isinstance(target, Plan) else build_plan(target, purpose="compare", **overrides)
+    )
+    sim, met = plan.simulation, plan.metrics
+    context = DesignContext(
+        plan.plant,
+        dt=sim.dt,
+        disturbance_bound=plan.disturbance.bound,
+        **plan.sampling.design_options(),
+    )
+    case = plan.cases[0]
+    outcomes = []
+    for entry in plan.controllers:
+        controller = build_controller(entry.kind, entry.gains, context)
+        callback = progress(entry.label, sim.steps) if progress is not None else None
+        try:
+            result, metrics = simulate_case(
+                plan, controller, case.q0, case.v0, delta=met.delta, progress=callback
+            )
+        except SimulationError as error:  # a runaway is a row of the table, not the end of it
+            verdict = Verdict(failures=(str(error),))
+            outcomes.append(CompareOutcome(entry, None, None, repr(controller), verdict))
+            continue
+        verdict = assess(
+            plan.plant, metrics, duration=sim.duration, effort_limits=sim.effort_limits
+        )
+        outcomes.append(CompareOutcome(entry, result, metrics, repr(controller), verdict))
+    return CompareRun(plan, tuple(outcomes))
+
+
+def _published(plan: Plan, label: str, key: str) -> float | None:
+    row = plan.paper.get(label, {})
+    value = row.get(key) if isinstance(row, dict) else None
+    return float(value) if isinstance(value, int | float) else None
+
+
+def compare_table(plan: Plan, outcomes: list[CompareOutcome]) -> str:
+    """The paper's Table 2/4/5 layout, our values beside the paper's."""
+
+    def cell(value: float | None, fmt: str) -> str:
+        return "—" if value is None else format(value, fmt)
+
+    header = (
+        f"{'controller':12s} {'IAE (eq 87)':>12s} {'paper':>11s} {'ECI (eq 88)':>12s} "
+        f"{'paper':>9s} {'ECI floor':>10s} {'settle 1e-3':>12s} {'max|tau|':>10s} "
+        f"{'chatter':>9s}"
+    )
+    lines = [
+        f"{plan.name}: {getattr(plant := plan.plant, 'name', repr(plant))}, "
+        f"{plan.simulation.duration:g} s at dt = {plan.simulation.dt * 1e3:g} ms; "
+        f"indices over t >= {plan.metrics.start:g} s",
+        header,
+        "-" * len(header),
+    ]
+    for o in outcomes:
+        if o.diverged:
+            lines.append(f"{o.entry.label:12s} DIVERGED: {o.verdict.failures[0]}")
+            continue
+        m = o.metrics
+        settle = (
+            "never"
+            if math.isinf(m.settling_time_tolerance)
+            else (f"{m.settling_time_tolerance:.3f} s")
+        )
+        paper_iae = cell(_published(plan, o.entry.label, "iae"), "11.4e")
+        paper_eci = cell(_published(plan, o.entry.label, "eci"), "9.4f")
+        lines.append(
+            f"{o.entry.label:12s} {m.iae:12.4e} {paper_iae:>11s}"
+            f" {m.eci:12.4f} {paper_eci:>9s}"
+            f" {m.eci_floor:10.4f} {settle:>12s} {max(m.max_abs_torque):10.4g}"
+            f" {max(m.chattering):9.3g}"
+        )
+    lines.append(
+        "IAE is eq 87 (an RMS error, readings item 10); ECI floor: the ECI of exact inverse "
+        "dynamics along the reference; chatter: max over joints of mean |tau_k - tau_k-1|."
+    )
+    return "\n".join(lines)
+
+
+def compare_summary(plan: Plan, outcomes: list[CompareOutcome]) -> dict[str, Any]:
+    robot = plan.plant if isinstance(plan.plant, Robot) else None
+    case = plan.cases[0]
+    return {
+        "name": plan.name,
+        "description": plan.description,
+        "plant": getattr(plan.plant, "name", repr(plan.plant)),
+        "robot": robot.name if robot else None,
+        "robot_source": robot_source(robot) if robot else None,
+        "scenario": {
+            "scenario": str(plan.scenario) if plan.scenario else None,
+            "urdf": str(robot.source.urdf) if robot else None,
+        },
+        "joints": list(plan.plant.joint_names),
+        "seed": plan.seed,
+        "initial_state": {"q": case.q0.tolist(), "v": case.v0.tolist()},
+        "simulation": _fields(plan.simulation),
+        "metrics_settings": _fields(plan.metrics),
+        "controllers": {
+            o.entry.label: {
+                "kind": o.entry.kind,
+                "gains": dict(o.entry.gains),
+                "controller": o.controller,
+                "diverged": o.diverged,
+                "metrics": o.metrics.to_dict() if o.metrics is not None else None,
+                "problems": o.verdict.to_dict(),
+                "paper": plan.paper.get(o.entry.label),
+            }
+            for o in outcomes
+        },
+        "versions": versions(),
+        "null": NULL_MEANING,
+    }
+
+
+def _fields(settings: Any) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return asdict(settings)

@@ -1,0 +1,691 @@
+"""The plan: everything a command runs, resolved once from a scenario or a bare robot name.
+
+::
+
+    scenario / robot name ──▶ Plan ──▶ Design ──▶ Law ──▶ Loop ──▶ Result ──▶ outputs
+
+:func:`build_plan` turns what the user typed (a scenario file or bundled scenario name, a URDF
+path, a robot folder, a ``robots/`` or example-robot-data name) into one :class:`Plan` of frozen
+values: the robot (or closed-form plant), the reference, the disturbance, the cases to run
+(gains and initial state), the controller, simulation, metrics and sampling settings. ``bound``,
+``track``, ``compare``, ``certify`` and certify's workers all build their case here, so a setting
+is added once, here, and read where it is used. Overrides (``--duration``, ``--seed``, ...) are
+applied while building, so what depends on them (a seeded disturbance, say) is built with them;
+:attr:`Plan.rebuild` holds what :func:`build_plan` needs to build the same plan again in another
+process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control.gains import SFSMCGains
+from ..exceptions import ScenarioError
+from ..model.plant import PLANTS, Plant
+from ..model.robot import Robot, load_robot
+from ..settings import (
+    ControllerSettings,
+    MetricsSettings,
+    SamplingSettings,
+    SimulationSettings,
+    check_seed,
+    from_table,
+)
+from ..simulation.disturbances import (
+    Disturbance,
+    NoDisturbance,
+    default_disturbance,
+    disturbance_from_spec,
+)
+from ..simulation.online_reference import online_reference
+from ..simulation.references import Quintic, Reference, reference_from_spec
+from ..simulation.sensing import SensingSettings, first_measurement
+from .scenario import Scenario, find_scenario, load_scenario
+
+__all__ = [
+    "Case",
+    "ControllerEntry",
+    "Plan",
+    "RobotOptions",
+    "build_plan",
+    "classify_target",
+    "default_move",
+    "rebuild_plan",
+    "robot_source",
+]
+
+PURPOSES = ("track", "bound", "compare")
+
+#: The default move of a bare robot: from the start pose by these offsets [rad], in 3 s.
+DEFAULT_MOVE = 0.5
+DEFAULT_MOVE_TIME = 3.0
+DEFAULT_INITIAL_OFFSET = -0.1
+
+_INITIAL_KEYS = ("q", "v")
+_VARIANT_KEYS = ("label", "gains", "initial_state")
+_ENTRY_KEYS = ("kind", "label", "gains")
+
+
+@dataclass(frozen=True, eq=False)
+class Case:
+    """One closed-loop run of a plan: its label, gains and initial state [rad, rad/s]."""
+
+    label: str
+    gains: SFSMCGains
+    q0: np.ndarray
+    v0: np.ndarray
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One controller of a comparison: registry kind, table label, gains table."""
+
+    kind: str
+    label: str
+    gains: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class RobotOptions:
+    """How the robot is loaded (:func:`sfsmc.model.robot.load_robot`), from the CLI or a
+    scenario."""
+
+    srdf: str | None = None
+    gravity: tuple[float, ...] | None = None
+    lock: tuple[str, ...] | None = None
+    keep: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A resolved, validated case; see the module docstring.
+
+    Attributes:
+        name: The case's name (the scenario's, or the robot's for a bare name).
+        plant: The robot (true and nominal models) or a closed-form plant (``compare``).
+        cases: The runs of ``track`` (one, or one per ``[[variants]]``); ``compare`` and
+            ``certify`` use the first case's initial state.
+        controllers: The ``[[controllers]]`` of a comparison (empty otherwise).
+        seed: Seeds everything random in the case (a noise disturbance; the bounds sampling
+            unless ``[bounds].seed`` is given).
+        paper: Published numbers to print beside ours.
+        scenario: The scenario file, or None for a bare robot name.
+        rebuild: Plain values (JSON) from which :func:`rebuild_plan` builds this plan again.
+        resolved: The case as resolved, for summary.json.
+        sensing: What the controller measures (``[sensing]``; a differentiator's ``"auto"``
+            gain resolved); the default is the true state.
+        online: The ``[reference]`` table of ``kind = "online"`` (a reference planned from
+            each run's measured initial state, :meth:`reference_from`), else None.
+    """
+
+    name: str
+    plant: Robot | Plant
+    reference: Reference
+    disturbance: Disturbance
+    cases: tuple[Case, ...]
+    controller: ControllerSettings
+    simulation: SimulationSettings
+    metrics: MetricsSettings
+    sampling: SamplingSettings
+    seed: int
+    description: str = ""
+    controllers: tuple[ControllerEntry, ...] = ()
+    paper: Mapping[str, Any] = field(default_factory=dict)
+    scenario: Path | None = None
+    rebuild: Mapping[str, Any] = field(default_factory=dict)
+    resolved: Mapping[str, Any] = field(default_factory=dict)
+    sensing: SensingSettings = field(default_factory=SensingSettings)
+    online: Mapping[str, Any] | None = None
+
+    def reference_from(self, q0: np.ndarray, v0: np.ndarray, stream: int = 0) -> Reference:
+        """The reference of a run that starts at (q0, v0) and draws noise stream ``stream``:
+        for ``kind = "online"``, planned by ruckig from the first measurement of that state
+        (:func:`sfsmc.simulation.online_reference.online_reference`); else :attr:`reference`."""
+        if self.online is None:
+            return self.reference
+        from ..simulation.online_reference import online_reference
+
+        q_seen, v_seen = first_measurement(self.sensing, self.simulation.dt, q0, v0, stream)
+        return online_reference(self.online, q_seen, v_seen, self.robot)
+
+    @property
+    def robot(self) -> Robot:
+        """The plant as a :class:`Robot` (a closed-form plant has no URDF)."""
+        if not isinstance(self.plant, Robot):
+            raise ScenarioError(f"{self.name}: the plant {self.plant!r} is not a URDF robot")
+        return self.plant
+
+    def replace(self, **changes: Any) -> Plan:
+        """A copy with some fields changed (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+
+def classify_target(target: str | Path) -> tuple[str, Path | str]:
+    """``("scenario", path)`` or ``("robot", target)`` for what the user typed.
+
+    A ``.toml`` file, or a bare name of a bundled scenario, is a scenario; anything else (a URDF
+    file, a robot folder, a robot name) is a robot. Only the suffix decides for a file, so a
+    URDF is never read as TOML.
+    """
+    text = str(target)
+    path = Path(text).expanduser()
+    if path.is_file():
+        return ("scenario", path) if path.suffix.lower() == ".toml" else ("robot", text)
+    if path.is_dir() or path.suffix.lower() in (".urdf", ".xml"):
+        return "robot", text
+    found = find_scenario(text)
+    return ("scenario", found) if found is not None else ("robot", text)
+
+
+def build_plan(
+    target: str | Path | Scenario | Robot,
+    *,
+    purpose: str = "track",
+    robot_options: RobotOptions | None = None,
+    gains: SFSMCGains | None = None,
+    duration: float | None = None,
+    form: str | None = None,
+    seed: int | None = None,
+    samples: int | None = None,
+    rho_w: float | None = None,
+    discretization: str | None = None,
+    sensing: Mapping[str, Any] | None = None,
+) -> Plan:
+    """Resolve ``target`` into a :class:`Plan` for ``purpose`` (``track``, ``bound``, ``compare``).
+
+    Args:
+        target: A scenario (TOML path, bundled name or :class:`Scenario`), or a robot (URDF
+            path, robot folder, known name, or a loaded :class:`Robot`).
+        purpose: ``compare`` needs a scenario with ``[[controllers]]``; ``track`` and ``bound``
+            refuse one (and a closed-form plant), pointing at ``sfsmc compare``.
+        robot_options: ``--srdf``, ``--lock``, ``--keep`` (over the scenario's).
+        gains: Replace the base gains (``--gains FILE``); variants still apply theirs on top.
+        duration, form, seed, samples, rho_w, discretization: Overrides of
+            ``[simulation].duration``, ``[controller].form``, the seed, ``[bounds].samples``,
+            every case's rho_w and ``[controller].discretization``.
+        sensing: Keys of ``[sensing]`` set over the scenario's (``--sensing``).
+
+    Raises:
+        ScenarioError, MissingFileError, RobotNotFoundError, ModelFileError: Bad input, one line.
+    """
+    if purpose not in PURPOSES:
+        raise ValueError(f"purpose = {purpose!r} is not one of {', '.join(PURPOSES)}")
+    if seed is not None:
+        check_seed(seed, "--seed")
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)):
+        raise ScenarioError(f"--samples = {samples!r} must be an integer >= 1")
+    overrides = {
+        "duration": duration,
+        "form": form,
+        "seed": seed,
+        "samples": samples,
+        "rho_w": rho_w,
+        "discretization": discretization,
+        "sensing": dict(sensing) if sensing else None,
+    }
+    rebuild: dict[str, Any] = {
+        "purpose": purpose,
+        **{k: v for k, v in overrides.items() if v is not None},
+    }
+    if robot_options is not None:
+        rebuild["robot_options"] = dataclasses.asdict(robot_options)
+    if gains is not None:
+        rebuild["gains"] = gains.to_dict()
+    if isinstance(target, Robot):
+        return _plan_for_robot(target, target.name, overrides, gains, rebuild)
+    if isinstance(target, Scenario):
+        scenario = target
+    else:
+        kind, where = classify_target(target)
+        if kind == "robot":
+            if purpose == "compare":
+                raise ScenarioError(
+                    f"{target}: compare needs a comparison scenario ([[controllers]]), not a robot"
+                )
+            options = robot_options or RobotOptions()
+            robot = load_robot(
+                where,
+                srdf=options.srdf,
+                gravity=options.gravity,
+                lock=options.lock,
+                keep=options.keep,
+            )
+            name = _rebuild_target(str(where))
+            return _plan_for_robot(robot, name, overrides, gains, {**rebuild, "target": name})
+        scenario = load_scenario(where)
+    if scenario.path is not None:
+        rebuild["target"] = str(scenario.path.resolve())
+    return _plan_from_scenario(scenario, purpose, robot_options, overrides, gains, rebuild)
+
+
+def rebuild_plan(spec: Mapping[str, Any]) -> Plan:
+    """The plan :attr:`Plan.rebuild` describes, built again (certify's workers do this)."""
+    spec = dict(spec)
+    if "target" not in spec:
+        raise ScenarioError("this plan was built from a scenario in memory and cannot be rebuilt")
+    target = spec.pop("target")
+    options = spec.pop("robot_options", None)
+    gains = spec.pop("gains", None)
+    return build_plan(
+        target,
+        robot_options=RobotOptions(**_tuples(options)) if options is not None else None,
+        gains=SFSMCGains.from_mapping(gains) if gains is not None else None,
+        **spec,
+    )
+
+
+def _tuples(values: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+
+
+def default_effort_limits(plant: Robot | Plant) -> bool:
+    """Whether the command is clipped at the efforts when the scenario does not say.
+
+    The robot folder's ``robot.toml`` decides (``effort_limits = false`` for the paper's robots:
+    its laws exceed their URDF's 200 N m, and its figures need them to); otherwise the limits
+    are on when the URDF declares any (every example-robot-data arm).
+    """
+    if not isinstance(plant, Robot):
+        return False
+    chosen = plant.source.defaults.get("effort_limits")
+    return bool(np.isfinite(plant.effort_limit).any()) if chosen is None else chosen
+
+
+def _with_effort_limits(simulation: SimulationSettings, plant: Robot | Plant) -> SimulationSettings:
+    if simulation.effort_limits is not None:
+        return simulation
+    return dataclasses.replace(simulation, effort_limits=default_effort_limits(plant))
+
+
+def _rebuild_target(target: str) -> str:
+    """A robot target that names the same robot from any working directory."""
+    path = Path(target).expanduser()
+    return str(path.resolve()) if path.exists() else target
+
+
+# -- a bare robot -------------------------------------------------------------------------------
+def default_move(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A bare robot's case: start pose, goal and initial position, all inside the limits.
+
+    The start pose is the neutral pose clipped into the limits shrunk by 10 % of each range;
+    the goal moves every joint by 0.5 rad (alternating sign, or back where that would leave the
+    shrunk box); the arm starts 0.1 rad off the start pose so the reaching phase shows. The move
+    must stay within reach: where following it (the true plant's inverse dynamics along the
+    quintic, sampled) would take more than :data:`REACH_MARGIN` of a joint's effort limit, or
+    its speed more than that share of the velocity limit, the move is halved, up to 4 times.
+    """
+    span = robot.upper - robot.lower
+    inner_lo, inner_hi = robot.lower + 0.1 * span, robot.upper - 0.1 * span
+    start = np.clip(np.zeros(robot.nv), inner_lo, inner_hi)
+    signs = np.where(np.arange(robot.nv) % 2 == 0, 1.0, -1.0)
+    for halving in range(5):
+        move = DEFAULT_MOVE / 2**halving
+        goal = start + signs * move
+        outside = (goal < inner_lo) | (goal > inner_hi)
+        goal[outside] = (start - signs * move)[outside]
+        goal = np.clip(goal, inner_lo, inner_hi)
+        if _within_reach(robot, start, goal):
+            break
+    initial = np.clip(start + DEFAULT_INITIAL_OFFSET, inner_lo, inner_hi)
+    return start, goal, initial
+
+
+#: The default move asks at most this share of each joint's effort and velocity limits.
+REACH_MARGIN = 0.5
+
+
+def _within_reach(robot: Robot, start: np.ndarray, goal: np.ndarray) -> bool:
+    times = np.linspace(0.0, DEFAULT_MOVE_TIME, 61)
+    q, v, a = Quintic(start=start, goal=goal, duration=DEFAULT_MOVE_TIME).evaluate(times)
+    torque = np.array([robot.inverse_dynamics(*row) for row in zip(q, v, a, strict=True)])
+    velocity_limit = np.asarray(robot.model.velocityLimit, dtype=float)
+    speed_limit = np.where(velocity_limit > 0, velocity_limit, np.inf)  # 0: none given
+    return bool(
+        np.all(np.abs(torque).max(axis=0) <= REACH_MARGIN * robot.effort_limit)
+        and np.all(np.abs(v).max(axis=0) <= REACH_MARGIN * speed_limit)
+    )
+
+
+def _plan_for_robot(
+    robot: Robot,
+    target: str,
+    overrides: Mapping[str, Any],
+    gains: SFSMCGains | None,
+    rebuild: dict[str, Any],
+) -> Plan:
+    """The default case of a bare robot name (documented in the README).
+
+    A quintic move of 0.5 rad per joint in 3 s from the (clipped) neutral pose, the arm starting
+    0.1 rad off it at rest; Table 1 gains with a0, a1 estimated by eq 29 from the robot's own
+    models, K1, K2 and rho_w ``"auto"`` (Table 1's for the implicit law, capped per joint for
+    the sampling period for the explicit one), ``switching = "auto"`` (the set-valued sign for
+    the implicit inertia-shaped law, tanh else); the robot's default uncertainty; eq 72
+    generalised to n joints and scaled to the efforts; 10 s at 1 kHz, 2 RK4 substeps;
+    ``form = auto``, the implicit law.
+    """
+    start, goal, initial = default_move(robot)
+    reference = Quintic(start=start, goal=goal, duration=DEFAULT_MOVE_TIME)
+    controller = ControllerSettings(
+        **_present({"form": overrides["form"], "discretization": overrides["discretization"]})
+    )
+    base = gains or SFSMCGains(a0=None, a1=None, rho_w=None, k1=None, k2=None, switching="auto")
+    base = _with_rho_w(base, overrides["rho_w"])
+    seed = overrides["seed"] if overrides["seed"] is not None else 0
+    simulation = _with_effort_limits(
+        SimulationSettings(**_present({"duration": overrides["duration"]})), robot
+    )
+    sampling = SamplingSettings(seed=seed, **_present({"samples": overrides["samples"]}))
+    base.check_joints(robot.nv)
+    case = Case("sfsmc", base, initial, np.zeros(robot.nv))
+    sensing = _sensing({}, overrides["sensing"], robot, simulation, reference, robot.name)
+    resolved = {
+        "scenario": None,
+        "target": target,
+        "robot": robot.name,
+        "urdf": str(robot.source.urdf),
+        "reference": {
+            "kind": "quintic",
+            "start": start.tolist(),
+            "goal": goal.tolist(),
+            "duration": DEFAULT_MOVE_TIME,
+        },
+        "disturbance": {"kind": "default"},
+        "initial_state": {"q": initial.tolist(), "v": [0.0] * robot.nv},
+        "gains": base.to_dict(),
+        "defaults": "bare robot name: see sfsmc.cases.plan.build_plan",
+    }
+    rebuild.setdefault("target", target)
+    return Plan(
+        name=robot.name,
+        plant=robot,
+        reference=reference,
+        disturbance=default_disturbance(robot.nv, robot.effort_limit),
+        cases=(case,),
+        controller=controller,
+        simulation=simulation,
+        metrics=MetricsSettings(),
+        sampling=sampling,
+        seed=seed,
+        description=robot.source.description,
+        rebuild=rebuild,
+        resolved={**resolved, "sensing": dataclasses.asdict(sensing)},
+        sensing=sensing,
+    )
+
+
+# -- a scenario ---------------------------------------------------------------------------------
+def _plan_from_scenario(
+    scenario: Scenario,
+    purpose: str,
+    robot_options: RobotOptions | None,
+    overrides: Mapping[str, Any],
+    gains: SFSMCGains | None,
+    rebuild: dict[str, Any],
+) -> Plan:
+    where = str(scenario.path or scenario.name)
+    comparison = bool(scenario.controllers or scenario.plant or scenario.analysis)
+    if purpose == "compare":
+        if scenario.analysis:
+            raise ScenarioError(f"{where}: an analysis scenario has no closed loop to plan")
+        if not scenario.controllers:
+            raise ScenarioError(f"{where}: a comparison needs [[controllers]] tables")
+    elif comparison:
+        raise ScenarioError(
+            f"{where}: a comparison or analysis scenario; run it with `sfsmc compare`"
+        )
+    seed = scenario.seed if overrides["seed"] is None else overrides["seed"]
+    plant = _load_plant(scenario, robot_options)
+    n = plant.nv
+    simulation = from_table(SimulationSettings, scenario.simulation, f"{where}: simulation")
+    if overrides["duration"] is not None:
+        simulation = dataclasses.replace(simulation, duration=float(overrides["duration"]))
+    simulation = _with_effort_limits(simulation, plant)
+    metrics = from_table(MetricsSettings, scenario.metrics, f"{where}: metrics")
+    if purpose == "compare" and metrics.delta is None:
+        metrics = dataclasses.replace(metrics, delta=0.3)  # the paper's delta for every row
+    sampling = from_table(SamplingSettings, {"seed": seed, **scenario.bounds}, f"{where}: bounds")
+    if overrides["seed"] is not None:
+        sampling = dataclasses.replace(sampling, seed=seed)
+    if overrides["samples"] is not None:
+        sampling = dataclasses.replace(sampling, samples=overrides["samples"])
+    controller_table = dict(scenario.controller)
+    for key in ("form", "discretization"):
+        if overrides[key] is not None:
+            controller_table[key] = overrides[key]
+    controller = from_table(ControllerSettings, controller_table, f"{where}: controller")
+    online = scenario.reference if scenario.reference.get("kind") == "online" else None
+    if online is not None:
+        if not isinstance(plant, Robot):
+            raise ScenarioError(f"{where}: reference kind = 'online' needs a URDF robot")
+        q0, v0 = _initial_state(
+            scenario.initial_state, n, f"{where}: initial_state", default_move(plant)[0]
+        )
+        sensing = _sensing(scenario.sensing, overrides["sensing"], plant, simulation, None, where)
+        q_seen, v_seen = first_measurement(sensing, simulation.dt, q0, v0)
+        reference = online_reference(online, q_seen, v_seen, plant, where=f"{where}: reference")
+    elif scenario.reference:
+        reference = reference_from_spec(scenario.reference, n, scenario.base_dir)
+    elif purpose == "compare":
+        raise ScenarioError(f"{where}: a comparison needs a [reference]")
+    elif isinstance(plant, Robot):
+        start, goal, _ = default_move(plant)
+        reference = Quintic(start=start, goal=goal, duration=DEFAULT_MOVE_TIME)
+    else:
+        raise ScenarioError(f"{where}: a closed-form plant needs a [reference]")
+    q0, v0 = _initial_state(
+        scenario.initial_state, n, f"{where}: initial_state", reference.evaluate(0.0)[0]
+    )
+    if online is None:
+        sensing = _sensing(
+            scenario.sensing, overrides["sensing"], plant, simulation, reference, where
+        )
+    base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
+    cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
+    plan_rebuild = {**rebuild}
+    if scenario.path is None:
+        plan_rebuild.pop("target", None)
+    return Plan(
+        name=scenario.name,
+        plant=plant,
+        reference=reference,
+        disturbance=_disturbance(scenario, plant, seed),
+        cases=cases,
+        controller=controller,
+        simulation=simulation,
+        metrics=metrics,
+        sampling=sampling,
+        seed=seed,
+        description=scenario.description,
+        controllers=_entries(scenario, where) if purpose == "compare" else (),
+        paper=scenario.paper,
+        scenario=scenario.path.resolve() if scenario.path else None,
+        rebuild=plan_rebuild,
+        resolved={
+            "scenario": str(scenario.path.resolve()) if scenario.path else None,
+            "robot": getattr(plant, "name", repr(plant)),
+            "urdf": str(plant.source.urdf) if isinstance(plant, Robot) else None,
+            "reference": scenario.reference or {"kind": "quintic (default move)"},
+            "disturbance": scenario.disturbance or {"kind": "default"},
+            "initial_state": {"q": q0.tolist(), "v": v0.tolist()},
+            "variants": scenario.variants,
+            "gains": base.to_dict(),
+            "sensing": dataclasses.asdict(sensing),
+        },
+        sensing=sensing,
+        online=online,
+    )
+
+
+def _load_plant(scenario: Scenario, options: RobotOptions | None) -> Robot | Plant:
+    """The scenario's closed-form plant (``plant = "sip"``) or its robot."""
+    if scenario.plant:
+        if scenario.plant not in PLANTS:
+            raise ScenarioError(
+                f"{scenario.path}: unknown plant '{scenario.plant}' (accepted: "
+                f"{', '.join(PLANTS)}; or give a robot)"
+            )
+        return PLANTS[scenario.plant]()
+    if options is None:
+        return scenario.load_robot()
+    if not scenario.robot:
+        raise ScenarioError(f"{scenario.path or scenario.name}: names no robot")
+    return load_robot(
+        scenario.robot,
+        srdf=options.srdf or scenario.srdf,
+        gravity=options.gravity or scenario.gravity,
+        lock=options.lock if options.lock is not None else scenario.lock,
+        keep=[*options.keep, *scenario.keep],
+        uncertainty=scenario.uncertainty,
+    )
+
+
+def _sensing(
+    table: Mapping[str, Any],
+    override: Mapping[str, Any] | None,
+    plant: Robot | Plant,
+    simulation: SimulationSettings,
+    reference: Reference | None,
+    where: str,
+) -> SensingSettings:
+    """``[sensing]`` with the ``--sensing`` keys over it, a differentiator's ``"auto"`` gain
+    resolved from the robot's acceleration bound along the reference."""
+    merged = {**table, **(override or {})}
+    if not merged:
+        return SensingSettings()
+    settings = SensingSettings.from_mapping(merged, f"{where}: sensing")
+    if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
+        return settings
+    if not isinstance(plant, Robot):
+        raise ScenarioError(
+            f"{where}: sensing.differentiator_gain = 'auto' needs a URDF robot; give L"
+        )
+    times = None if reference is None else np.linspace(0.0, simulation.duration, 2001)
+    return settings.resolve_gain(plant, simulation.dt, reference, times)
+
+
+def _disturbance(scenario: Scenario, plant: Robot | Plant, seed: int) -> Disturbance:
+    """The scenario's d(t); a closed-form plant carries its own (the SIP's eq 91), so none.
+
+    The default (no table, or ``kind = "default"``) is eq 72 on n joints scaled to the robot's
+    effort limits (:func:`sfsmc.simulation.disturbances.default_disturbance`).
+    """
+    n = plant.nv
+    effort = plant.effort_limit if isinstance(plant, Robot) else None
+    if not scenario.disturbance:
+        return NoDisturbance(n) if scenario.plant else default_disturbance(n, effort)
+    return disturbance_from_spec(scenario.disturbance, n, seed, effort=effort)
+
+
+def _cases(
+    scenario: Scenario,
+    base: SFSMCGains,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    n: int,
+    where: str,
+    rho_w: float | None,
+) -> tuple[Case, ...]:
+    cases = []
+    for i, variant in enumerate(scenario.variants or [{}]):
+        vwhere = f"{where}: variants[{i}]"
+        unknown = sorted(set(variant) - set(_VARIANT_KEYS))
+        if unknown:
+            raise ScenarioError(
+                f"{vwhere}: unknown key '{unknown[0]}' (accepted: {', '.join(_VARIANT_KEYS)})"
+            )
+        gains = base
+        if "gains" in variant:
+            merged = {**_gain_fields(base), **variant["gains"]}
+            gains = _with_rho_w(SFSMCGains.from_mapping(merged, where=f"{vwhere}.gains"), rho_w)
+        gains.check_joints(n)
+        initial = variant.get("initial_state", {})
+        vq0, vv0 = _initial_state(initial, n, vwhere, q0)
+        if "v" not in initial:  # the scenario's [initial_state] v, not zero
+            vv0 = v0
+        label = str(variant.get("label", "sfsmc" if not scenario.variants else f"case{i + 1}"))
+        cases.append(Case(label, gains, vq0, vv0))
+    labels = [c.label for c in cases]
+    if len(set(labels)) != len(labels):
+        raise ScenarioError(f"{where}: variant labels must be unique, got {labels}")
+    return tuple(cases)
+
+
+def _entries(scenario: Scenario, where: str) -> tuple[ControllerEntry, ...]:
+    from ..control.controllers import CONTROLLERS
+
+    entries = []
+    for i, table in enumerate(scenario.controllers):
+        unknown = sorted(set(table) - set(_ENTRY_KEYS))
+        if unknown:
+            raise ScenarioError(
+                f"{where}: controllers[{i}]: unknown key '{unknown[0]}' (accepted: "
+                f"{', '.join(_ENTRY_KEYS)})"
+            )
+        kind = table.get("kind")
+        if kind not in CONTROLLERS:
+            raise ScenarioError(
+                f"{where}: controllers[{i}]: unknown controller '{kind}' (accepted: "
+                f"{', '.join(sorted(CONTROLLERS))})"
+            )
+        gains = table.get("gains", {})
+        if not isinstance(gains, dict):
+            raise ScenarioError(f"{where}: controllers[{i}].gains must be a table")
+        entries.append(ControllerEntry(kind, str(table.get("label", kind)), dict(gains)))
+    labels = [e.label for e in entries]
+    if len(set(labels)) != len(labels):
+        raise ScenarioError(f"{where}: controller labels must be unique, got {labels}")
+    return tuple(entries)
+
+
+# -- small helpers ------------------------------------------------------------------------------
+def _present(values: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _with_rho_w(gains: SFSMCGains, rho_w: float | None) -> SFSMCGains:
+    return gains if rho_w is None else dataclasses.replace(gains, rho_w=rho_w)
+
+
+def _gain_fields(gains: SFSMCGains) -> dict[str, Any]:
+    return {f.name: getattr(gains, f.name) for f in dataclasses.fields(gains)}
+
+
+def _vector(value: Any, n: int, where: str) -> np.ndarray:
+    if isinstance(value, bool) or not isinstance(value, list | tuple | int | float):
+        raise ScenarioError(f"{where} = {value!r} must be a number or a list of {n} numbers")
+    array = np.array(value if isinstance(value, list | tuple) else [value] * n, dtype=float)
+    if array.shape != (n,):
+        raise ScenarioError(f"{where} has {array.size} entries but the robot has {n} joints")
+    if not np.all(np.isfinite(array)):
+        raise ScenarioError(f"{where} = {array.tolist()} must be finite")
+    return array
+
+
+def _initial_state(
+    spec: Mapping[str, Any], n: int, where: str, default_q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    unknown = sorted(set(spec) - set(_INITIAL_KEYS))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key '{unknown[0]}' (accepted: q, v)")
+    q0 = _vector(spec["q"], n, f"{where}.q") if "q" in spec else np.asarray(default_q, float)
+    v0 = _vector(spec["v"], n, f"{where}.v") if "v" in spec else np.zeros(n)
+    return q0, v0
+
+
+def robot_source(robot: Robot) -> dict[str, Any]:
+    """How to load ``robot`` again (summary.json's ``robot_source``; the viewer reads it)."""
+    return {
+        "name": robot.name,
+        "urdf": str(Path(robot.source.urdf).resolve()),
+        "srdf": str(Path(robot.source.srdf).resolve()) if robot.source.srdf else None,
+        "lock": list(robot.locked_joints),
+        "keep": [],
+        "gravity": robot.gravity.tolist(),
+        "package_dirs": [str(Path(p).resolve()) for p in robot.source.package_dirs],
+    }

@@ -1,0 +1,199 @@
+"""Run directories: their layout, created whole or not at all, never over what exists.
+
+Every command that writes results (``track``, ``compare``) fills a temporary folder beside the
+target and renames it into place only when everything is written, so an error or an interrupt
+leaves nothing half-written, and an existing path is refused before any work is done.
+
+Layout (this module is its one owner; the viewer reads runs through :func:`trajectory_files`):
+
+* ``track``: ``summary.json``, and per case ``trajectory.npz`` with the figures
+  ``positions.png``, ``errors.png``, ``torques.png``, ``sliding.png``, at the top for one case
+  or in a folder per case label (plus overlay ``errors.png`` and ``torques.png``) for several;
+* ``compare``: ``summary.json``, ``table.txt``, one ``trajectory-<label>.npz`` per controller
+  and the overlays ``errors.png``, ``positions.png``, ``torques.png``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from ..exceptions import ScenarioError
+
+
+def refuse_existing(out: Path) -> None:
+    """Raise if ``out`` exists: sfsmc never overwrites what the user has."""
+    if out.exists():
+        raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
+
+
+def check_writable(out: Path) -> None:
+    """Refuse, before any work, an ``out`` that exists or that cannot be created.
+
+    The nearest existing ancestor must be a folder in which a folder can be made (probed with
+    a temporary folder, removed at once: read-only file systems, /proc and missing permissions
+    all fail here, not after minutes of simulation).
+    """
+    refuse_existing(out)
+    ancestor = out.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ScenarioError(f"{out}: cannot be created: {ancestor} is not a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".sfsmc-probe.", dir=ancestor)
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise ScenarioError(f"{out}: cannot write in {ancestor} ({reason})") from None
+    os.rmdir(probe)
+
+
+def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
+    """``runs/<name>-<timestamp>``, with a numeric suffix if that exists already."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    candidate = root / f"{name}-{stamp}"
+    suffix = 1
+    while candidate.exists():
+        candidate = root / f"{name}-{stamp}-{suffix}"
+        suffix += 1
+    return candidate
+
+
+#: The file that marks a staging folder as sfsmc's, with the pid of the process writing it.
+STAGING_MARK = ".sfsmc-staging"
+
+
+@contextlib.contextmanager
+def staged_directory(out: Path) -> Iterator[Path]:
+    """Yield a temporary folder that becomes ``out`` when the block completes.
+
+    On any exception (Ctrl-C and SIGTERM included: the CLI turns it into one) the folder is
+    removed and ``out`` is never created. A staging folder left by a process that was killed
+    outright (SIGKILL, a power cut) is removed by the next run writing beside it.
+    """
+    refuse_existing(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out.parent)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run is an ordinary folder
+    mark = staging / STAGING_MARK
+    try:
+        mark.write_text(f"{os.getpid()}\n")
+        yield staging
+        mark.unlink()
+        os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def remove_stale_staging(folder: Path) -> list[Path]:
+    """Remove the staging folders in ``folder`` whose writing process no longer runs.
+
+    Only folders that carry :data:`STAGING_MARK` are considered, so nothing of the user's is
+    touched. Returns the folders removed.
+    """
+    removed = []
+    for candidate in folder.glob(".*"):
+        mark = candidate / STAGING_MARK
+        if not mark.is_file():
+            continue
+        try:
+            pid = int(mark.read_text().strip())
+        except (OSError, ValueError):
+            continue
+        if not _running(pid):
+            shutil.rmtree(candidate, ignore_errors=True)
+            removed.append(candidate)
+    return removed
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+SUMMARY = "summary.json"
+TRAJECTORY = "trajectory.npz"
+
+
+def trajectory_files(run_dir: Path, summary: dict[str, Any]) -> dict[str, Path]:
+    """The trajectory file of each case (``track``) or controller (``compare``) of a run."""
+    if "controllers" in summary:
+        return {
+            label: run_dir / f"trajectory-{label}.npz"
+            for label, entry in summary["controllers"].items()
+            if not (isinstance(entry, dict) and entry.get("diverged"))
+        }
+    labels = list(summary.get("cases", {}))
+    if len(labels) <= 1:
+        return {labels[0] if labels else "run": run_dir / TRAJECTORY}
+    return {label: run_dir / label / TRAJECTORY for label in labels}
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    """``payload`` as plain JSON (numpy values, paths, non-finite floats converted)."""
+    import json
+
+    from .serialize import jsonable
+
+    path.write_text(json.dumps(jsonable(payload), indent=2))
+
+
+def write_track_run(run, out: Path) -> Path:
+    """The run directory of a :class:`sfsmc.cases.track.TrackRun`, written atomically."""
+    from .figures import plot_overlay, write_run_plots
+
+    plan = run.plan
+    with staged_directory(out) as staging:
+        several = len(run.cases) > 1
+        for o in run.cases:
+            folder = staging / o.case.label if several else staging
+            folder.mkdir(exist_ok=True)
+            o.result.save(folder / TRAJECTORY)
+            write_run_plots(
+                o.result,
+                folder,
+                delta=o.case.gains.delta,
+                effort_limit=plan.robot.effort_limit,
+                zoom_after=plan.metrics.start,
+            )
+        if several:
+            results = {o.case.label: o.result for o in run.cases}
+            zoom = plan.metrics.start
+            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
+            plot_overlay(results, staging / "torques.png", signal="tau")
+        write_json(staging / SUMMARY, run.summary())
+    return out
+
+
+def write_compare_run(run, out: Path) -> Path:
+    """The run directory of a :class:`sfsmc.cases.compare.CompareRun`, written atomically."""
+    from .figures import plot_overlay
+
+    with staged_directory(out) as staging:
+        results = {o.entry.label: o.result for o in run.outcomes if not o.diverged}
+        zoom = run.plan.metrics.start
+        if results:  # every controller may have diverged
+            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
+            plot_overlay(results, staging / "positions.png", signal="q")
+            plot_overlay(results, staging / "torques.png", signal="tau")
+        for o in run.outcomes:
+            if not o.diverged:
+                o.result.save(staging / f"trajectory-{o.entry.label}.npz")
+        (staging / "table.txt").write_text(str(run) + "\n")
+        write_json(staging / SUMMARY, run.summary())
+    return out

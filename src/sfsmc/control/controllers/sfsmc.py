@@ -1,0 +1,299 @@
+"""The singularity-free fixed-time sliding mode controller (SFSMC), eqs 36-44, on n joints.
+
+Two forms share the surface (eq 36), the reaching law (eq 41) and the robust term (eqs 42-44):
+
+* ``paper``: the paper's law with the constant M0 = m0 I of eq 25 and the nominal C0 q_dot + g0
+  (one RNEA call a step). Its sigma (eq 28) is the spread of M's eigenvalues, close to 1 on real
+  arms (readings item 14), where the robust gain 1/(1 - sigma) explodes.
+* ``inertia_shaped``: the nominal model's own M_hat(q), C_hat, g_hat (readings item 14). The
+  explicit law is the Slotine-Li form ``tau = M_hat qdd_r + C_hat qd_r + g_hat + tau0 + tau1``
+  with ``qd_r = qd_d - C1 F(e) - C2 Sig^beta(e)`` (S = q_dot - qd_r), ``qdd_r = qdd_d - (C1 B(e)
+  + beta C2 D^(beta-1)(e)) e_dot``; then ``M_hat S_dot + C_hat S = tau0 + tau1 + rho`` and, with
+  M_hat_dot - 2 C_hat skew, eqs 52-58 hold with E = I - M_hat M^-1.
+
+Two discretizations (``discretization``):
+
+* ``explicit``: the law above evaluated at the sample and held (the paper's, eqs 40-44).
+* ``implicit`` (readings items 25-28), in both forms, per joint and sample h. With F written
+  as an acceleration, F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (m_n = m0 in the paper's form,
+  whose K and w are torques; 1 in the inertia-shaped form, whose K and w are accelerations):
+
+  1. S of eq 36, its e-part C1 f(e) + C2 sig^beta(e) capped at P_i (the joint's URDF velocity
+     limit less the reference's speed, 80 %: the surface asks for a feasible speed) and
+     a_r = qdd_d - d/dt(e-part) (eq 37, 0 where capped);
+  2. the lumped uncertainty of the last sample, d_hat = S - (S_(k-1) + h u_(k-1)) (time-delay
+     estimation, Hsia and Gao 1990; ``tde`` 2 extrapolates 2 d_hat_k - d_hat_(k-1));
+  3. S+ solving S+ + h F(S+) = S (:func:`sfsmc.control.discretization.implicit_root`: one root, no
+     overshoot, S+ = 0 exactly in the band |S| <= h w for unit switching, whatever the gains);
+  4. u = (S+ - S)/h - d_hat/h, saturated so that tau stays within the efforts (exactly for
+     M0 = m0 I; with M_hat, one Jacobi pass over its coupling);
+  5. tau = m0 (a_r + u) + C0 q_dot + g0 (paper; this is eq 40 with tau0 + tau1 = -F(S+) m0) or
+     tau = M_hat (a_r + u) + C_hat q_dot + g_hat (computed torque: the nominal loop is S_dot = u,
+     element-wise, readings item 14).
+
+  w is eq 44's (divided by m0) in the paper's form and with ``tde = 0``, and in the
+  inertia-shaped form with an estimate the peak-held residual of the estimate,
+  max(0.99 w, |d_hat - d_used| / h): what the estimate leaves uncompensated, which is what
+  eq 44's w must dominate once the estimate is in the loop (in the paper's form
+  Lambda = m0 M^-1 is far from I, and a measured w feeds the estimate's (I - Lambda) error
+  back into itself: the paper's arm diverges with it).
+
+The law works on one state (n,) or a batch of states (B, n) with the same code: the arithmetic is
+:mod:`sfsmc.control.sfsmc_step`' and the nominal model's RNEA, CRBA and Coriolis matrix go through
+:class:`sfsmc.model.dynamics.Dynamics`, which batches them. :mod:`sfsmc.control.design` chooses the
+form, the discretization's settings and the gains; :meth:`sfsmc.control.design.Design.controller`
+builds this class.
+
+Departures from the printed text, each a documented default:
+* eq 37 drops the factor beta of d/dt Sig^beta(e); eq 39 needs it (readings item 3), so it is
+  kept unless ``paper_literal=True``.
+* psi of eq 67 is computed as tanh(rho_w S / 2), element-wise (readings item 7).
+* the implicit law's unit switching is the element-wise set-valued sign, not b(S) = S / ||S||
+  of eq 43 (the implicit solve needs an element-wise F; -w sum |S_i| <= -w ||S|| in eq 52).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+
+from ...exceptions import BoundsError, GainError
+from ...model.dynamics import Dynamics
+from ...model.robot import Robot
+from ...settings import DISCRETIZATIONS
+from .. import sfsmc_step
+from ..gains import SFSMCGains
+from ..switching import switching_constants
+from .controller import Controller, register
+
+FORMS = ("paper", "inertia_shaped")
+
+
+@register("sfsmc")
+class SFSMC(Controller):
+    """SFSMC (eqs 36-44) for an n-joint robot, on one state or a batch of states.
+
+    Args:
+        robot: Supplies the nominal model (C0, g0, or M_hat, C_hat, g_hat).
+        gains: Table 1 gains, every one set (see :func:`sfsmc.control.design.design` for "auto").
+        sigma: The bound ||E|| <= sigma of eq 27 for the chosen form; must be < 1.
+        form: ``paper`` or ``inertia_shaped`` (module docstring).
+        m0: The scalar of M0 = m0 I (eq 25) [kg m^2]; needed by the paper's form.
+        paper_literal: Drop the factor beta in eqs 37 and 39, as printed.
+        discretization: ``explicit`` (the paper's sampled law) or ``implicit``.
+        dt: Sampling period [s] (the implicit law's step h).
+        velocity_cap: Implicit law: P_i per joint [rad/s] (inf: none), or None.
+        tde: Implicit law: order of the time-delay estimate, 0, 1 or 2.
+        effort: Implicit law: the torque box its correction is saturated into [N m] (default
+            none).
+        delay: Implicit law: samples by which the measurements it is given lag the state; its
+            prediction adds back the corrections sent since (readings item 27).
+        tde_filter: Implicit law: time constant [s] of a first-order low-pass on the
+            time-delay estimate (0: none), against measurement noise (readings item 27).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        gains: SFSMCGains,
+        *,
+        sigma: float,
+        form: str = "paper",
+        m0: float | None = None,
+        paper_literal: bool = False,
+        discretization: str = "explicit",
+        dt: float = 1e-3,
+        velocity_cap: Sequence[float] | None = None,
+        tde: int = 1,
+        effort: Sequence[float] | None = None,
+        delay: int = 0,
+        tde_filter: float = 0.0,
+    ) -> None:
+        if form not in FORMS:
+            raise GainError(f"controller.form = {form!r} is not one of {', '.join(FORMS)}")
+        if discretization not in DISCRETIZATIONS:
+            raise GainError(
+                f"controller.discretization = {discretization!r} is not one of "
+                f"{', '.join(DISCRETIZATIONS)}"
+            )
+        if not 0 <= sigma < 1:
+            raise BoundsError(
+                f"sigma = {sigma:.4g} breaks sigma < 1 (eq 28): the nominal model is too far "
+                "from the plant for the robust term of eq 44"
+            )
+        if form == "paper" and not (m0 is not None and m0 > 0):
+            raise GainError(f"m0 = {m0} must be > 0 for the paper's form (eq 25)")
+        for name in ("a0", "a1", "k1", "k2", "rho_w"):
+            if getattr(gains, name) is None:
+                raise GainError(
+                    f'gains.{name} must be set ("auto"/"estimate" are resolved by '
+                    "sfsmc.control.design.design)"
+                )
+        if gains.switching == "auto":
+            raise GainError('gains.switching = "auto" is resolved by sfsmc.control.design.design')
+        if tde not in (0, 1, 2):
+            raise GainError(f"tde = {tde!r} must be 0, 1 or 2")
+        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
+            raise GainError(f"delay = {delay!r} must be an integer number of samples >= 0")
+        n = robot.nv
+        gains.check_joints(n)
+        self.robot, self.gains, self.form = robot, gains, form
+        self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
+        self.discretization, self.dt, self.tde, self.delay = discretization, float(dt), tde, delay
+        self.velocity_cap = None if velocity_cap is None else np.asarray(velocity_cap, float)
+        self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, float)
+        c = switching_constants(gains.delta, gains.alpha, gains.r)
+        beta_factor = 1.0 if paper_literal else gains.beta  # readings item 3
+        cap = np.full(n, np.inf) if self.velocity_cap is None else self.velocity_cap
+        # the kernels' packed parameters (sfsmc.control.sfsmc_step)
+        self._surface_gains = np.array([gains.vector("c1", n), gains.vector("c2", n), cap])
+        self._constants = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r, gains.beta, beta_factor])
+        self._joint = np.array(
+            [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n)]
+        )
+        params = np.zeros(sfsmc_step.PARAMS)
+        params[sfsmc_step.NU1], params[sfsmc_step.NU2] = gains.nu1, gains.nu2
+        params[sfsmc_step.A0], params[sfsmc_step.A1] = gains.a0, gains.a1
+        params[sfsmc_step.SIGMA], params[sfsmc_step.H], params[sfsmc_step.TDE] = sigma, dt, tde
+        params[sfsmc_step.DELAY] = delay
+        if not (math.isfinite(tde_filter) and tde_filter >= 0):
+            raise GainError(f"tde_filter = {tde_filter!r} must be a time constant >= 0 [s]")
+        self.tde_filter = float(tde_filter)
+        params[sfsmc_step.TDE_GAIN] = 1.0 if tde_filter == 0 else dt / (dt + tde_filter)
+        params[sfsmc_step.M0] = m0 if form == "paper" else 0.0
+        tanh = gains.switching == "tanh"
+        params[sfsmc_step.SWITCHING] = sfsmc_step.TANH if tanh else sfsmc_step.UNIT
+        params[sfsmc_step.FORM] = sfsmc_step.PAPER if form == "paper" else sfsmc_step.SHAPED
+        # eq 44's w in the paper's form (its Lambda = m0 M^-1 is far from I: a measured w would
+        # feed the estimate's (I - Lambda) error back into itself) and without an estimate
+        # (tde = 0: no residual to measure), the residual's otherwise
+        eq44 = form == "paper" or tde == 0
+        params[sfsmc_step.W_MODE] = sfsmc_step.W_EQ44 if eq44 else sfsmc_step.W_RESIDUAL
+        self._params = params
+        self._unused = np.zeros((n, n))
+        self._nominal = Dynamics(robot.nominal_model)
+        self.reset()
+
+    GAINS: Mapping[str, Any] = {
+        **{f.name: f.default for f in fields(SFSMCGains)},
+        "form": "auto",
+        "paper_literal": False,
+        "discretization": "explicit",
+    }
+
+    @classmethod
+    def from_values(cls, robot: Robot, values: Mapping[str, Any]) -> SFSMC:
+        """The law of :meth:`sfsmc.control.design.Design.law_values` (plain values) on ``robot``."""
+        values = dict(values)
+        gains = SFSMCGains.from_mapping(values.pop("gains"))
+        return cls(robot, gains, **values)
+
+    def batched(self, backend: str = "auto", threads: int = 1) -> SFSMC:
+        """This law for (B, n) states: a copy with its own nominal-model data and state.
+
+        ``backend`` and ``threads`` choose how batches reach Pinocchio
+        (:class:`sfsmc.model.dynamics.Dynamics`). The copy shares nothing mutable with this one, so
+        batches may run in threads side by side.
+        """
+        law = copy.copy(self)
+        law._params = self._params.copy()
+        law._nominal = Dynamics(self.robot.nominal_model, backend, threads)
+        law.reset()
+        return law
+
+    def reset(self) -> None:
+        self._S = np.zeros(self.robot.nv)
+        self._zero = np.zeros(self.robot.nv)
+        self._state: np.ndarray | None = None  # the implicit law's, made for the first states
+        self._surface_out: np.ndarray | None = None
+        self._params[sfsmc_step.STARTED] = 0.0
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """``S`` (eq 36); the implicit law also reports ``saturated``: per state, whether the
+        effort box bound its correction."""
+        out = {"S": self._S}
+        if self._state is not None and self._S.ndim == 1:
+            out["saturated"] = self._any_saturated  # the kernel's own answer for one state
+        elif self._state is not None:
+            saturated = np.empty(self._S.size // self.robot.nv, dtype=bool)
+            sfsmc_step.any_positive_rows(
+                self._state[sfsmc_step.SATURATED], self.robot.nv, saturated
+            )
+            out["saturated"] = saturated
+        return out
+
+    def surface(
+        self, q: np.ndarray, v: np.ndarray, reference, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(S, rate, a_r), a (3, B n) array: S of eq 36, the e-part of S_dot, (C1 B(e) + beta
+        C2 D^(beta-1)(e)) e_dot (eq 37, readings item 3), and a_r = a_d - rate, for states
+        (n,) or (B, n); e = q - q_d, e_dot = v - v_d (eq 9). Written to ``out`` if given."""
+        out = np.empty((3, v.size)) if out is None else out
+        sfsmc_step.surface(q, v, reference, self._surface_gains, self._constants, out)
+        return out
+
+    def _surface_buffer(self, size: int) -> np.ndarray:
+        """:meth:`surface`'s (3, size) output, kept between samples (the law only reads it
+        within a call; ``_S`` is a copy)."""
+        if self._surface_out is None or self._surface_out.shape[1] != size:
+            self._surface_out = np.empty((3, size))
+        return self._surface_out
+
+    def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
+        """tau of eq 40 (explicit) or of the implicit law for states q, v of shape (n,) or
+        (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array."""
+        if not isinstance(reference, np.ndarray) or reference.dtype != np.float64:
+            reference = np.array(reference, dtype=float)
+        if reference.ndim == 3:  # (3, B, n): one reference per state
+            reference = np.ascontiguousarray(reference.reshape(3, -1))
+        surface = self.surface(q, v, reference, self._surface_buffer(v.size))
+        config = self.robot.configuration(q) if self.robot.has_continuous_joints else q
+        paper = self.form == "paper"
+        tau = np.empty(v.shape)
+        if self.discretization == "implicit":
+            if paper:  # base = m0 a_r + C0 q_dot + g0 (-eta of eq 39)
+                zero = self._zero if v.ndim == 1 else np.zeros_like(v)
+                nominal, inertia = self._nominal.rnea(config, v, zero), self._unused
+            else:  # base = M_hat a_r + C_hat q_dot + g_hat, and M_hat for the box
+                a_r = surface[2].reshape(v.shape)
+                nominal = self._nominal.rnea(config, v, a_r)
+                inertia = self._nominal.crba(config)
+            if self._state is None or self._state.shape[1] != v.size:
+                self._state = np.zeros((sfsmc_step.state_rows(self.delay), v.size))
+                self._params[sfsmc_step.STARTED] = 0.0
+            self._any_saturated = sfsmc_step.sfsmc_implicit_torque(
+                surface,
+                nominal,
+                inertia,
+                v,
+                self._joint,
+                self.effort,
+                self._params,
+                self._state,
+                tau,
+            )
+            self._params[sfsmc_step.STARTED] = 1.0
+        else:
+            if paper:  # eta of eq 39 uses C0 q_dot + g0: one RNEA call with zero acceleration
+                zero = self._zero if v.ndim == 1 else np.zeros_like(v)
+                nominal, coriolis = self._nominal.rnea(config, v, zero), self._unused
+            else:  # M_hat a_r + C_hat v_r + g_hat = rnea(q, v, a_r) + C_hat (v_r - v), = -S
+                a_r = surface[2].reshape(v.shape)
+                nominal = self._nominal.rnea(config, v, a_r)
+                coriolis = self._nominal.coriolis(config, v)
+            sfsmc_step.sfsmc_torque(  # eqs 39-44, 66-67
+                surface, reference[2], nominal, coriolis, v, self._joint, self._params, tau
+            )
+        self._S = surface[0].reshape(v.shape).copy()
+        return tau
+
+    def __repr__(self) -> str:
+        return (
+            f"SFSMC(form={self.form!r}, discretization={self.discretization!r}, "
+            f"sigma={self.sigma:.4g}, switching={self.gains.switching!r})"
+        )

@@ -1,0 +1,518 @@
+"""The design of SFSMC for one robot: bounds, form, gains, sigma and T_max, decided once.
+
+``sfsmc bound`` prints a :class:`Design` and ``sfsmc track`` runs the controller it builds, so
+for the same input the two report the same form, gains, sigma and T_max. :func:`design`
+estimates the bounds the law needs (:mod:`sfsmc.model.bounds`, cached per robot, samples and seed),
+chooses the form, resolves the gains left as ``"auto"`` or ``"estimate"`` and evaluates the
+fixed-time bounds (:mod:`sfsmc.control.fixed_time`).
+
+* ``form = "auto"`` takes the paper's constant-M0 form while its amplification
+  1/(1 - sigma) of eq 44 stays at most :data:`AUTO_AMPLIFICATION_LIMIT`, and the inertia-shaped
+  form (readings item 14) otherwise.
+* a0, a1 left as None are estimated by eq 29 with the chosen form's sigma (readings item 9).
+* K1, K2 and rho_w left as None ("auto"): for the explicit law, Table 1's values capped per
+  joint for the sampling period (:func:`auto_reaching_gains`, :func:`auto_switching_slope`);
+  the implicit law is stable for any gain and takes Table 1's K1 = K2 = 5 and rho_w = 100
+  uncapped (readings item 25).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import BoundsError, GainError
+from ..model.bounds import (
+    DEFAULT_BUDGET,
+    DEFAULT_SAMPLES,
+    DEFAULT_TOLERANCE,
+    InertiaBounds,
+    ModelErrorBounds,
+    UncertaintyBounds,
+    estimate_inertia_bounds,
+    estimate_model_error_bounds,
+    estimate_uncertainty_bounds,
+    sampling_box,
+)
+from ..model.robot import Robot
+from .controllers.controller import DesignContext, check_gains
+from .controllers.sfsmc import DISCRETIZATIONS, FORMS, SFSMC
+from .fixed_time import ImplicitBounds, SettlingBounds, implicit_bounds, settling_bounds
+from .gains import SFSMCGains
+
+#: ``auto`` picks the paper's form while 1/(1 - sigma) stays below this (readings item 14).
+AUTO_AMPLIFICATION_LIMIT = 10.0
+
+#: Largest slope ``rho_w = "auto"`` picks: FFSMC's rho (Table 3, readings item 12).
+RHO_W_MAX = 100.0
+
+#: ``k1 = k2 = "auto"``: Table 1's value where the joint allows it [N m].
+K_TABLE1 = 5.0
+#: The K2 term may make S chatter by at most this much in a sampled loop [rad/s].
+S_CHATTER = 1e-2
+#: The K1 term must stay stable in a sampled loop up to this |S| [rad/s].
+S_FAST = 2.0
+
+
+def auto_switching_slope(
+    joint_inertia: np.ndarray, w_typical: float, dt: float, rho_max: float = RHO_W_MAX
+) -> np.ndarray:
+    """Per-joint slope of psi (eq 67) that a loop sampled every ``dt`` seconds can follow.
+
+    Near S = 0 the robust term -w psi(rho, S) acts as a damper of gain k_i = w rho_i / 2 on
+    joint i, whose own torque sees an inertia of at least m_i = min_q 1/(M^-1(q))_ii.
+    Sampled with a zero-order hold, that loop stays well damped while k_i dt / m_i <= 1/2,
+    i.e. rho_i <= m_i / (w dt). The paper gives no rho_w for the manipulator; its arm at 1 kHz
+    allows more than FFSMC's rho = 100, but a real arm's light wrist (M_ii ~ 0.01 kg m^2)
+    allows far less, and rho_w = 100 there diverges.
+    """
+    slope = np.asarray(joint_inertia, dtype=float) / (max(w_typical, 1e-12) * dt)
+    return np.minimum(slope, rho_max)
+
+
+def auto_reaching_gains(
+    joint_inertia: np.ndarray, dt: float, nu1: float, nu2: float, k_max: float = K_TABLE1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint K1, K2 of eq 41 that a loop sampled every ``dt`` seconds can follow.
+
+    On a joint of inertia m_i the discrete reaching law S+ = S - dt/m_i (K1 sig^nu1(S) +
+    K2 sig^nu2(S)) has two limits. The K2 term (nu2 < 1) has infinite slope at 0 and settles
+    into a chatter of amplitude about (K2 dt / (2 m_i))^(1/(1-nu2)); keeping it under
+    ``S_CHATTER`` gives K2 <= 2 m_i S_CHATTER^(1-nu2) / dt. The K1 term (nu1 > 1) has a slope
+    growing with |S| and turns unstable once K1 nu1 |S|^(nu1-1) dt / m_i > 1; keeping it stable
+    up to ``S_FAST`` gives K1 <= m_i / (nu1 S_FAST^(nu1-1) dt). On the paper's arm (m_i ~ 5
+    kg m^2) neither cap binds and Table 1's 5.0 stays; on a real arm's wrist they do, and
+    T_max (eq 47, smallest K) grows accordingly.
+    """
+    m = np.asarray(joint_inertia, dtype=float)
+    k2 = np.minimum(k_max, 2.0 * m * S_CHATTER ** (1.0 - nu2) / dt)
+    k1 = np.minimum(k_max, m / (nu1 * S_FAST ** (nu1 - 1.0) * dt))
+    return k1, k2
+
+
+def with_auto_reaching_gains(gains: SFSMCGains, joint_inertia: np.ndarray, dt: float) -> SFSMCGains:
+    """``gains`` with K1, K2 left as ``"auto"`` (None) set by :func:`auto_reaching_gains`."""
+    if gains.k1 is not None and gains.k2 is not None:
+        return gains
+    k1, k2 = auto_reaching_gains(joint_inertia, dt, gains.nu1, gains.nu2)
+    return replace(
+        gains,
+        k1=tuple(k1) if gains.k1 is None else gains.k1,
+        k2=tuple(k2) if gains.k2 is None else gains.k2,
+    )
+
+
+@dataclass(frozen=True)
+class Design:
+    """Everything :func:`design` decided and measured; :meth:`controller` builds the law.
+
+    Attributes:
+        form: ``paper`` or ``inertia_shaped``; reason: why (one line).
+        sigma: The bound ||E|| <= sigma of eq 27 for the form (readings items 9, 14).
+        m0: M0 = m0 I of eq 25 [kg m^2] (paper form), else None.
+        a0, a1: Eq 29's bounds used by eq 44 [N m], [N m s^2]; a0_source: given or estimated.
+        gains: Every gain resolved (no None left).
+        inertia, model_error, uncertainty: The sampled bounds.
+        settling: T_max by each reading (eqs 46-48, readings items 4, 15).
+        dt: The sampling period the auto gains were chosen for [s].
+        paper_literal: Eqs 37, 39 as printed (readings item 3).
+    """
+
+    form: str
+    reason: str
+    sigma: float
+    m0: float | None
+    a0: float
+    a1: float
+    a0_source: str
+    gains: SFSMCGains
+    inertia: InertiaBounds
+    model_error: ModelErrorBounds
+    uncertainty: UncertaintyBounds
+    settling: SettlingBounds
+    dt: float
+    paper_literal: bool
+    robot: Robot = field(repr=False, compare=False)
+    discretization: str = "explicit"
+    velocity_cap: tuple[float, ...] | None = None
+    tde: int = 0
+    effort: tuple[float, ...] | None = None
+    delay: int = 0
+    tde_filter: float = 0.0
+    spectrum: tuple[float, float] = (math.nan, math.nan)
+    implicit: ImplicitBounds | None = None
+
+    @property
+    def t_max(self) -> float:
+        """T_max of the law that runs: eqs 46-48 for the explicit law (the paper's), the bound
+        as shipped for the implicit one (readings item 28) [s]."""
+        return self.settling.T_max if self.implicit is None else self.implicit.T_max
+
+    @property
+    def amplification(self) -> float:
+        """The factor 1/(1 - sigma) on the switching gain of eq 44."""
+        return 1.0 / (1.0 - self.sigma)
+
+    def controller(self) -> SFSMC:
+        """The SFSMC law of this design, on the robot it was designed for."""
+        return SFSMC(
+            self.robot,
+            self.gains,
+            sigma=self.sigma,
+            form=self.form,
+            m0=self.m0,
+            paper_literal=self.paper_literal,
+            discretization=self.discretization,
+            dt=self.dt,
+            velocity_cap=self.velocity_cap,
+            tde=self.tde,
+            effort=self.effort,
+            delay=self.delay,
+            tde_filter=self.tde_filter,
+        )
+
+    def law_values(self) -> dict[str, Any]:
+        """The controller's constructor values as plain JSON (certify ships them to workers)."""
+        return {
+            "gains": self.gains.to_dict(),
+            "sigma": self.sigma,
+            "form": self.form,
+            "m0": self.m0,
+            "paper_literal": self.paper_literal,
+            "discretization": self.discretization,
+            "dt": self.dt,
+            "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
+            "tde": self.tde,
+            "effort": list(self.effort) if self.effort else None,
+            "delay": self.delay,
+            "tde_filter": self.tde_filter,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "form": self.form,
+            "form_reason": self.reason,
+            "sigma": self.sigma,
+            "amplification": self.amplification,
+            "m0": self.m0,
+            "a0": self.a0,
+            "a1": self.a1,
+            "a0_a1_source": self.a0_source,
+            "gains": self.gains.to_dict(),
+            "inertia": self.inertia.to_dict(),
+            "model_error": self.model_error.to_dict(),
+            "uncertainty": self.uncertainty.to_dict(),
+            "settling": self.settling.to_dict(),
+            "dt": self.dt,
+            "paper_literal": self.paper_literal,
+            "discretization": self.discretization,
+            "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
+            "tde": self.tde,
+            "effort": list(self.effort) if self.effort else None,
+            "delay": self.delay,
+            "tde_filter": self.tde_filter,
+            "spectrum_Minv_Mn": list(self.spectrum),
+            "T_max_law": self.t_max,
+            "implicit": self.implicit.to_dict() if self.implicit else None,
+        }
+
+
+def design(
+    robot: Robot,
+    gains: SFSMCGains,
+    *,
+    form: str = "auto",
+    disturbance_bound: float = 0.0,
+    samples: int | None = None,
+    seed: int = 0,
+    refine: bool = True,
+    tolerance: float = DEFAULT_TOLERANCE,
+    budget: float = DEFAULT_BUDGET,
+    paper_literal: bool = False,
+    dt: float = 1e-3,
+    discretization: str = "implicit",
+    velocity_cap: bool | Sequence[float] = True,
+    tde: int = 1,
+    effort: Sequence[float] | None = None,
+    reference_speed: Sequence[float] | None = None,
+    sigma: float | None = None,
+    m0: float | None = None,
+    delay: int = 0,
+    tde_filter: float = 0.0,
+    exact_velocity: bool = True,
+) -> Design:
+    """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
+
+    Args:
+        robot: The robot (true plant for the bounds, nominal model for the law).
+        gains: Table 1 gains; None entries are resolved (``"auto"``, ``"estimate"``).
+        form: ``auto``, ``paper`` or ``inertia_shaped``.
+        disturbance_bound: d_M of eq 1 [N m], for a0 (eq 29).
+        samples, seed, refine, tolerance, budget: Joint-space sampling of the bounds
+            (``[bounds]``; samples None converges,
+            :func:`sfsmc.model.bounds.estimate_inertia_bounds`).
+        paper_literal: Eqs 37 and 39 as printed. dt: Sampling period the auto gains are chosen for
+        [s]. discretization: ``implicit`` (default) or ``explicit`` (the paper's sampled law).
+        velocity_cap, tde, effort: The implicit law's (:mod:`sfsmc.control.controllers.sfsmc`): cap
+        the
+            surface's e-part at the URDF velocity limits (or at the given P_i [rad/s]), the
+            time-delay estimate's order, the torque box [N m] its correction saturates into
+            (None: none).
+        reference_speed: max_t |qd_d,i(t)| [rad/s], which the cap leaves room for.
+        sigma, m0: Pinned values of eq 28's sigma and eq 25's m0 (paper form) instead of the
+            sampled ones (a replay of a law designed on another plant).
+        delay: Samples by which the measurements lag the state (``[sensing] delay``); the
+            implicit law's prediction compensates it (readings item 27).
+        tde_filter: Time constant of the estimate's low-pass [s] (0: none).
+        exact_velocity: The law is fed the true velocity; an estimated one makes
+            ``switching = "auto"`` tanh (:func:`_switching`).
+
+    Raises:
+        BoundsError: The implicit law's estimate would not contract (the eigenvalues of
+            M^-1 M_n outside (0, 2), or (0, 4/3) for ``tde = 2``), or sigma >= 1.
+    """
+    if form not in ("auto", *FORMS):
+        raise GainError(f"controller.form = {form!r} is not one of auto, {', '.join(FORMS)}")
+    if discretization not in DISCRETIZATIONS:
+        raise GainError(
+            f"controller.discretization = {discretization!r} is not one of "
+            f"{', '.join(DISCRETIZATIONS)}"
+        )
+    implicit = discretization == "implicit"
+    pinned_sigma, pinned_m0 = sigma, m0
+    gains.check_joints(robot.nv)
+    inertia = estimate_inertia_bounds(
+        robot, samples=samples, seed=seed, refine=refine, tolerance=tolerance, budget=budget
+    )
+    model_error = estimate_model_error_bounds(robot, samples=inertia.samples, seed=seed)
+    joint_inertia = np.array(model_error.joint_inertia_min_nominal)
+    if implicit:  # stable for any gain size: Table 1's, uncapped (readings item 25)
+        gains = replace(
+            gains,
+            k1=K_TABLE1 if gains.k1 is None else gains.k1,
+            k2=K_TABLE1 if gains.k2 is None else gains.k2,
+            rho_w=RHO_W_MAX if gains.rho_w is None else gains.rho_w,
+        )
+    else:
+        gains = with_auto_reaching_gains(gains, joint_inertia, dt)
+    if form == "auto":
+        if implicit:
+            form = "inertia_shaped"
+            reason = (
+                "auto: the inertia-shaped form for the implicit law (readings item 27): its "
+                "time-delay estimate works on Lambda = M^-1 M_hat, close to I, where M0 = m0 I "
+                f"spreads it over [{1 - inertia.sigma:.3g}, {1 + inertia.sigma:.3g}]"
+            )
+        elif inertia.amplification <= AUTO_AMPLIFICATION_LIMIT:
+            form = "paper"
+            reason = (
+                f"auto: the paper's constant-M0 form, as its sigma = {inertia.sigma:.3f} keeps "
+                f"the robust gain factor 1/(1 - sigma) = {inertia.amplification:.3g} moderate"
+            )
+        else:
+            form = "inertia_shaped"
+            reason = (
+                f"auto: the inertia-shaped form (readings item 14), as the paper's sigma = "
+                f"{inertia.sigma:.4f} would amplify the robust gain {inertia.amplification:.0f}x"
+            )
+    else:
+        reason = f"form = {form}, as asked"
+    if form == "paper":
+        sigma, l_factor = inertia.sigma, inertia.gamma1 + inertia.gamma2
+        m0 = inertia.m0 if pinned_m0 is None else pinned_m0
+        spectrum = (m0 / inertia.lambda_max, m0 / inertia.lambda_min)  # eqs 25-28
+    else:
+        sigma, l_factor = model_error.sigma, model_error.l
+        if pinned_m0 is not None:
+            raise GainError("m0 is the paper form's M0 = m0 I (eq 25); this law is inertia-shaped")
+        m0 = None
+        spectrum = (model_error.mu_min, model_error.mu_max)
+    if pinned_sigma is not None:
+        sigma = pinned_sigma
+    if implicit and tde:
+        _check_contraction(robot, form, spectrum, tde)
+    if implicit and tde == 2 and delay > 0:
+        raise GainError(
+            f"tde = 2 with a measurement delay of {delay} samples: the extrapolated estimate "
+            "does not contract behind a delay (readings item 27); use tde = 1"
+        )
+    uncertainty = estimate_uncertainty_bounds(
+        robot, sigma, disturbance_bound, samples=samples or DEFAULT_SAMPLES, seed=seed
+    )
+    a0 = uncertainty.a0 if gains.a0 is None else gains.a0
+    a1 = uncertainty.a1 if gains.a1 is None else gains.a1
+    source = "gains" if gains.a0 is not None and gains.a1 is not None else "estimated (eq 29)"
+    rho_w = gains.rho_w
+    if rho_w is None:
+        w_typical = (a0 + sigma * uncertainty.G_M) / (1.0 - sigma)
+        rho_w = tuple(auto_switching_slope(joint_inertia, w_typical, dt))
+    switching = _switching(gains, form, implicit, exact_velocity)
+    gains = replace(gains, a0=a0, a1=a1, rho_w=rho_w, switching=switching)
+    if not implicit or velocity_cap is False:
+        cap = None
+    elif velocity_cap is True:
+        cap = _velocity_cap(robot, reference_speed)
+    else:
+        cap = tuple(float(x) for x in velocity_cap)
+        if len(cap) != robot.nv:
+            raise GainError(
+                f"velocity_cap has {len(cap)} entries; {robot.name} has {robot.nv} joints"
+            )
+    bounds = None
+    if implicit:
+        span = sampling_box(robot)
+        bounds = implicit_bounds(
+            gains,
+            robot.nv,
+            inertia_scale=1.0 if m0 is None else m0,
+            cap=cap,
+            ranges=tuple(span[1] - span[0]),
+            dt=dt,
+        )
+    result = Design(
+        form=form,
+        reason=reason,
+        sigma=sigma,
+        m0=m0,
+        a0=a0,
+        a1=a1,
+        a0_source=source,
+        gains=gains,
+        inertia=inertia,
+        model_error=model_error,
+        uncertainty=uncertainty,
+        settling=settling_bounds(gains, robot.nv, l_factor),
+        dt=dt,
+        paper_literal=paper_literal,
+        robot=robot,
+        discretization=discretization,
+        velocity_cap=cap,
+        tde=tde if implicit else 0,
+        delay=delay if implicit else 0,
+        tde_filter=tde_filter if implicit else 0.0,
+        effort=None if effort is None else tuple(float(x) for x in effort),
+        spectrum=spectrum,
+        implicit=bounds,
+    )
+    result.controller()  # refuse a bad design now (sigma >= 1, say), not when it first runs
+    return result
+
+
+def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: bool = True) -> str:
+    """``switching = "auto"``: the set-valued sign for the implicit inertia-shaped law fed the
+    true velocity, tanh (Remark 3) otherwise.
+
+    The sign makes the implicit step deadbeat inside its band (S+ = 0 exactly), which needs the
+    law's nominal inertia close to the true one (Lambda = M^-1 M_hat = 0.8 I for the default
+    nominal model); with M0 = m0 I, Lambda = m0 M^-1 is far from I and the deadbeat corrections
+    alternate (168 N m of chattering on the paper's arm, against 0.29 with tanh). A deadbeat
+    step also needs the S it zeroes to be today's: an estimated velocity lags (a backward
+    difference by half a sample), and the corrections alternate the same way (Panda's default
+    case with ``velocity = "difference"``: IAE 3.1 rad, 98 % of the samples saturated, against
+    5.5e-5 rad with tanh; readings item 32).
+    """
+    if gains.switching != "auto":
+        return gains.switching
+    deadbeat = implicit and form == "inertia_shaped" and exact_velocity
+    return "unit" if deadbeat else "tanh"
+
+
+#: The cap leaves this share of the velocity limit to the reference and the reaching transient.
+CAP_SHARE = 0.8
+
+
+def _velocity_cap(robot: Robot, reference_speed: Sequence[float] | None) -> tuple[float, ...]:
+    """P_i = max(0.8 v_lim,i - max |qd_d,i|, 0.1 v_lim,i) [rad/s]; inf where no limit is given.
+
+    On S = 0 the joint is then asked for at most |qd_d,i| + P_i <= 0.8 of its URDF velocity
+    limit: a feasible speed with headroom for the reaching transient (readings item 26).
+    """
+    limit = np.asarray(robot.velocity_limit, dtype=float)
+    speed = np.zeros(robot.nv) if reference_speed is None else np.abs(reference_speed)
+    cap = np.maximum(CAP_SHARE * limit - speed, 0.1 * limit)
+    return tuple(float(x) for x in np.where(np.isfinite(limit), cap, np.inf))
+
+
+def _check_contraction(robot: Robot, form: str, spectrum: tuple[float, float], tde: int) -> None:
+    """Refuse an implicit law whose time-delay estimate would not contract (readings item 27).
+
+    The estimate's error follows z+ = (I - Lambda)(z - delta), Lambda = M^-1 M_n: it
+    contracts while Lambda's eigenvalues lie in (0, 2) (first order) or (0, 4/3) (second).
+    """
+    top = 2.0 if tde == 1 else 4.0 / 3.0
+    low, high = spectrum
+    if not (low > 0 and high < top):
+        nominal = "M0 = m0 I (eq 25)" if form == "paper" else "M_hat, the nominal model"
+        raise BoundsError(
+            f"{robot.name}: the eigenvalues of M^-1 M_n lie in [{low:.4g}, {high:.4g}], M_n = "
+            f"{nominal}: the implicit law's time-delay estimate (tde = {tde}) contracts only "
+            f"within (0, {top:.4g}); use a closer nominal model"
+            + (", tde = 1" if tde == 2 else "")
+            + " or the explicit law"
+        )
+
+
+#: The velocity cap leaves room for the reference's speed over at least this span [s] (the
+#: default run), so that a law does not change with the length of the run it is used for:
+#: ``bound``, ``track --duration 0.1`` and ``certify --duration 6`` design the same law.
+SPEED_HORIZON = 10.0
+
+
+def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
+    """max |qd_d,i(t)| over the samples of [0, horizon] [rad/s], evaluated in bounded chunks."""
+    samples = round(horizon / dt) + 1
+    peak = np.zeros(reference.n)
+    for first in range(0, samples, 100_000):
+        t = np.arange(first, min(first + 100_000, samples)) * dt
+        peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(t)[1])).max(axis=0))
+    return peak
+
+
+#: The time-delay estimate's low-pass [s] when the measurements are noisy or quantized: the
+#: one-sample estimate passes the noise of S at 1/h (readings item 27 measures a sweep of it
+#: on UR5).
+NOISY_TDE_FILTER = 0.02
+
+
+def tde_filter_for(chosen: float | None, sensing) -> float:
+    """``[controller] tde_filter``, or by default 20 ms under noisy or quantized sensing, else
+    the time constant 1/(2 pi f_c) of a ``filtered`` velocity, else 0 [s].
+
+    An estimate faster than the velocity it is built from reads the filter's lag as
+    uncertainty and feeds it back: Panda's default case with ``velocity = "filtered"`` at
+    50 Hz, clean, saturates 99 % of its samples (IAE 3.4 rad) unfiltered, and tracks to
+    IAE 4.4e-4 rad with 3.2 ms (readings item 32).
+    """
+    if chosen is not None:
+        return chosen
+    noisy = sensing.position_noise > 0 or sensing.position_resolution > 0
+    lag = 1.0 / (2.0 * math.pi * sensing.filter_cutoff) if sensing.velocity == "filtered" else 0.0
+    return max(NOISY_TDE_FILTER if noisy else 0.0, lag)
+
+
+def sfsmc_from_spec(spec: Mapping[str, Any], context: DesignContext) -> SFSMC:
+    """SFSMC designed by :func:`design` for the context's plant, from a comparison's gains table:
+    ``form``, ``paper_literal`` and ``discretization`` sit beside the Table 1 gains."""
+    gains = check_gains(SFSMC, spec)
+    form, literal = gains.pop("form"), gains.pop("paper_literal")
+    discretization = gains.pop("discretization")
+    options = ("form", "paper_literal", "discretization")
+    table = {k: v for k, v in spec.items() if k not in options}
+    return design(
+        context.plant,
+        SFSMCGains.from_mapping(table, where="sfsmc gains"),
+        form=form,
+        discretization=discretization,
+        disturbance_bound=context.disturbance_bound,
+        samples=context.samples,
+        seed=context.seed,
+        refine=context.refine,
+        tolerance=context.tolerance,
+        budget=context.budget,
+        paper_literal=literal,
+        dt=context.dt,
+    ).controller()

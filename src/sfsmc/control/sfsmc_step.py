@@ -1,0 +1,342 @@
+"""One sample of the SFSMC law, compiled: the surface and the explicit and implicit torque.
+
+A sample of the law makes a few Pinocchio calls (the nominal RNEA, CRBA, Coriolis matrix) on
+vectors of 2-7 entries; around them, numpy would spend more time dispatching its ~100 small
+operations than Pinocchio spends on the dynamics. These functions, compiled once by numba
+(``cache=True``: the machine code is kept beside the module), do each stretch of arithmetic
+between two Pinocchio calls in one call. They take flat float64 arrays of ``rows * n`` entries
+(one state, or a batch of states row after row) and per-joint parameters of length n, so one
+run and a batch call the same code; results go to ``out`` arrays owned by the caller.
+
+The formulas are the paper's: f and h of eqs 30 and 32 (the inner branch for |x| < delta),
+the surface of eq 36 and the e-part of its derivative (eq 37 with the factor beta, readings
+item 3), the reaching law of eq 41, the robust gain of eq 44 and the switching of eqs 42-43 or
+66-67 (tanh, readings item 7); the implicit law's solve is :mod:`sfsmc.control.discretization`'s.
+They are checked through what calls them: the law against the paper's closed-loop identities,
+eqs 38 and 45 (``tests/control/test_sfsmc.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .discretization import implicit_root
+
+#: Switching codes of :func:`sfsmc_torque`.
+UNIT, TANH = 0, 1
+
+
+@njit(cache=True, inline="always")
+def _sig(x: float, r: float) -> float:
+    """sig^r(x) = |x|^r sign(x) (eq 8)."""
+    if x > 0.0:
+        return x**r
+    if x < 0.0:
+        return -((-x) ** r)
+    return 0.0
+
+
+#: Indices of the scalars of :func:`sfsmc_torque`'s and :func:`sfsmc_implicit_torque`'s
+#: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (step, order of the
+#: time-delay estimate, whether a previous sample exists, how w is found, the measurement
+#: delay in samples that its prediction compensates).
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, DELAY, TDE_GAIN = range(14)
+PARAMS = 14
+#: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
+#: time-delay estimate (:func:`sfsmc_implicit_torque`).
+W_EQ44, W_RESIDUAL = 0, 1
+#: Rows of the implicit law's state: the S expected at this sample, the last estimate of the
+#: lumped uncertainty, the robust gain, the estimate the last command used, whether the last
+#: command was saturated, then HISTORY + j = h u of the command j samples back (j = 0 to the
+#: delay d): the corrections the delayed measurement does not show yet.
+EXPECTED, ESTIMATE, GAIN, USED, SATURATED, HISTORY = range(6)
+STATE_ROWS = 6  # with no delay; d more rows for a delay of d samples
+
+
+def state_rows(delay: int) -> int:
+    """Rows of the implicit law's state for a measurement delay of ``delay`` samples."""
+    return STATE_ROWS + delay
+
+
+#: Per sample, the residual's envelope keeps this share of its last value (peak hold).
+W_DECAY = 0.99
+#: Forms of :func:`sfsmc_torque`: eta of eq 39 (paper) or of the Slotine-Li form (shaped).
+PAPER, SHAPED = 0, 1
+
+
+@njit(cache=True)
+def surface(
+    q: np.ndarray,
+    v: np.ndarray,
+    reference: np.ndarray,
+    gains: np.ndarray,
+    constants: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """S of eq 36, the e-part of S_dot and a_r = a_d minus it (eq 37), element-wise.
+
+    q, v: one state (n,) or states (B, n); reference: (q_d, v_d, a_d) rows (3, n), or (3, B n)
+    for one reference per state (an online reference planned from each run's start); gains:
+    (C1, C2) diagonals (2, n); constants: (K_a, K_b, delta, alpha, r, beta, beta_factor) of
+    eqs 30-31, 36 and readings item 3; out (3, B n): S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot
+    and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
+    """
+    qf, vf = q.reshape(-1), v.reshape(-1)
+    n = gains.shape[1]
+    K_a, K_b, delta, alpha, r = constants[0], constants[1], constants[2], constants[3], constants[4]
+    beta, beta_factor = constants[5], constants[6]
+    log_delta = math.log(delta)
+    per_row = reference.shape[1] != n
+    for i in range(qf.shape[0]):
+        j = i % n
+        ri = i if per_row else j
+        x = qf[i] - reference[0, ri]
+        x_dot = vf[i] - reference[1, ri]
+        a = abs(x)
+        if a < delta:  # eq 30, inner branch, and its derivative h of eq 32
+            power = a ** (r - 1.0)
+            exp = delta**a
+            f = (K_a * power + K_b * exp) * x
+            h = K_a * r * power + K_b * (a * log_delta + 1.0) * exp
+        else:
+            power = a ** (alpha - 1.0)
+            f = power * x
+            h = alpha * power
+        d_beta = a ** (beta - 1.0)
+        c1, c2, cap = gains[0, j], gains[1, j], gains[2, j]
+        part = c1 * f + c2 * d_beta * x
+        if abs(part) < cap:
+            rate = (c1 * h + beta_factor * c2 * d_beta) * x_dot
+        else:  # capped: the surface asks for the feasible speed P
+            part = math.copysign(cap, part)
+            rate = 0.0
+        out[0, i] = x_dot + part
+        out[1, i] = rate
+        out[2, i] = reference[2, ri] - rate
+
+
+@njit(cache=True)
+def sfsmc_torque(
+    surface_out: np.ndarray,
+    a_d: np.ndarray,
+    pinocchio_out: np.ndarray,
+    coriolis: np.ndarray,
+    v: np.ndarray,
+    joint: np.ndarray,
+    params: np.ndarray,
+    tau: np.ndarray,
+) -> None:
+    """tau = -eta + tau0 + tau1 of eq 40, one row (state) at a time.
+
+    surface_out: :func:`surface`'s (S, rate, a_r); pinocchio_out: C0 v + g0 by RNEA (paper
+    form) or rnea(q, v, a_r) of the nominal model (shaped); coriolis: C_hat(q, v), (n, n) or
+    (B, n, n) (shaped; ignored by the paper form); joint: (K1, K2, rho_w) (3, n); params: see
+    ``NU1 ...``. eta = M0 (rate - a_d) - (C0 v + g0) (eq 39, paper) or C_hat S - rnea(a_r)
+    (readings item 14); tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41); w = (a0 + a1 ||v||^2 +
+    sigma ||tau0 - eta||) / (1 - sigma) (eq 44); tau1 = -b(S) w (eqs 42-43) or
+    -tanh(rho_w S / 2) w (eqs 66-67, readings item 7).
+    """
+    S, rate = surface_out[0], surface_out[1]
+    p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
+    n = joint.shape[1]
+    nu1, nu2, sigma, m0 = params[NU1], params[NU2], params[SIGMA], params[M0]
+    shaped = params[FORM] == SHAPED
+    C = coriolis.reshape(-1)
+    for row in range(S.shape[0] // n):
+        base = row * n
+        speed2, gap2, scale = 0.0, 0.0, 0.0
+        for j in range(n):
+            i = base + j
+            s = S[i]
+            if shaped:
+                cs = 0.0
+                for k in range(n):
+                    cs += C[row * n * n + j * n + k] * S[base + k]
+                eta = cs - p[i]
+            else:
+                eta = m0 * (rate[i] - a_d[i if a_d.shape[0] != n else j]) - p[i]
+            tau0 = -joint[0, j] * _sig(s, nu1) - joint[1, j] * _sig(s, nu2)
+            out[i] = tau0 - eta  # -eta + tau0, tau1 added below
+            speed2 += vf[i] * vf[i]
+            gap2 += (tau0 - eta) ** 2
+            scale = max(scale, abs(s))
+        w = (params[A0] + params[A1] * speed2 + sigma * math.sqrt(gap2)) / (1.0 - sigma)
+        if params[SWITCHING] == TANH:
+            for j in range(n):
+                out[base + j] -= math.tanh(0.5 * joint[2, j] * S[base + j]) * w
+        elif scale > 0.0 and math.isfinite(scale):  # b(S) = S / ||S||, scaled against overflow
+            norm2 = 0.0
+            for j in range(n):
+                norm2 += (S[base + j] / scale) ** 2
+            norm = math.sqrt(norm2)
+            for j in range(n):
+                out[base + j] -= (S[base + j] / scale) / norm * w
+        elif not math.isfinite(scale):
+            for j in range(n):
+                out[base + j] = math.nan
+
+
+@njit(cache=True)
+def sfsmc_implicit_torque(
+    surface_out: np.ndarray,
+    pinocchio_out: np.ndarray,
+    inertia: np.ndarray,
+    v: np.ndarray,
+    joint: np.ndarray,
+    effort: np.ndarray,
+    params: np.ndarray,
+    state: np.ndarray,
+    tau: np.ndarray,
+) -> bool:
+    """The implicit SFSMC law (:mod:`sfsmc.control.controllers.sfsmc`), one row (state) at a time;
+    returns whether any row's command was saturated (a single state's flag, without a second
+    pass over ``state[SATURATED]``).
+
+    Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
+    estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
+    the peak-held residual |d_hat - d_used| / h; with a measurement delay of d samples, the S
+    of now predicted as the measured one plus the d corrections h u sent since (a Smith
+    predictor; S itself for d = 0); the implicit root S+ of S+ + h F(S+) = S_now with
+    F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (:func:`sfsmc.control.discretization.implicit_root`;
+    m_n = m0 for the paper's form, 1 for the inertia-shaped one, whose gains are accelerations);
+    the correction u = (S+ - S_now)/h - d_hat/h, boxed so that tau = base + M_n u stays within
+    the efforts (exact for M_n = m0 I; one Jacobi pass over M_hat's coupling otherwise); the S
+    expected at the next measurement, S + h u_applied of d samples back.
+
+    pinocchio_out: C0 v + g0 (paper: base = m0 a_r + it) or rnea_hat(q, v, a_r) (shaped: base);
+    inertia: M_hat(q) (n, n) or (B, n, n), upper triangle (CRBA), unused by the paper form;
+    state: (STATE_ROWS, B n), rows ``EXPECTED ...``, updated in place.
+    """
+    S, a_r = surface_out[0], surface_out[2]
+    p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
+    Mf = inertia.reshape(-1)
+    n = joint.shape[1]
+    nu1, nu2, sigma, m0, h = params[NU1], params[NU2], params[SIGMA], params[M0], params[H]
+    shaped = params[FORM] == SHAPED
+    tanh = params[SWITCHING] == TANH
+    order = int(params[TDE])
+    delay = int(params[DELAY])
+    smoothing = params[TDE_GAIN]  # 1: the raw estimate; < 1: a first-order low-pass of it
+    started = params[STARTED] > 0
+    residual = params[W_MODE] == W_RESIDUAL
+    scale = 1.0 if shaped else m0  # F is an acceleration: the paper's torques over m0
+    base = np.empty(n)
+    diag = np.empty(n)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    u_free = np.empty(n)
+    u = np.empty(n)
+    shift = np.empty(n)
+    any_saturated = False
+    for row in range(S.shape[0] // n):
+        first = row * n
+        speed2, gap2 = 0.0, 0.0
+        for j in range(n):
+            i = first + j
+            base[j] = p[i] if shaped else m0 * a_r[i] + p[i]
+            diag[j] = Mf[row * n * n + j * n + j] if shaped else m0
+            speed2 += vf[i] * vf[i]
+            s = S[i]
+            tau0 = -joint[0, j] * _sig(s, nu1) - joint[1, j] * _sig(s, nu2)
+            gap2 += (tau0 + base[j]) ** 2  # tau0 - eta, -eta = base (eq 39)
+        w_eq44 = (params[A0] + params[A1] * speed2 + sigma * math.sqrt(gap2)) / (1.0 - sigma)
+        for j in range(n):
+            i = first + j
+            estimate = 0.0
+            if order > 0 and started:
+                d_hat = S[i] - state[EXPECTED, i]
+                if smoothing < 1.0:
+                    d_hat = state[ESTIMATE, i] + smoothing * (d_hat - state[ESTIMATE, i])
+                estimate = d_hat if order == 1 else 2.0 * d_hat - state[ESTIMATE, i]
+                state[ESTIMATE, i] = d_hat
+            if residual:
+                change = abs(state[ESTIMATE, i] - state[USED, i]) / h if started else 0.0
+                w = max(W_DECAY * state[GAIN, i], change)
+            else:
+                w = w_eq44 / scale
+            state[GAIN, i] = w
+            state[USED, i] = estimate
+            shift[j] = estimate / h
+            # the S of now, predicted from the delayed one: each unseen sample moved it by the
+            # correction sent then and the lumped uncertainty estimated now (a Smith predictor;
+            # without the estimate it settles at S = h d / Lambda, off the surface)
+            s_now = S[i]
+            for back in range(delay):
+                s_now += state[HISTORY + back, i] + estimate
+            s_plus = implicit_root(
+                s_now,
+                h,
+                h * w,
+                joint[0, j] / scale,
+                nu1,
+                joint[1, j] / scale,
+                nu2,
+                joint[2, j],
+                tanh,
+            )
+            u_free[j] = (s_plus - s_now) / h - shift[j]
+            lo[j] = (-effort[j] - base[j]) / diag[j]
+            hi[j] = (effort[j] - base[j]) / diag[j]
+        if shaped:  # the other joints' share of tau_j, at the free correction clipped
+            for j in range(n):
+                coupling = 0.0
+                for k in range(n):
+                    if k != j:
+                        a, b = min(j, k), max(j, k)
+                        coupling += Mf[row * n * n + a * n + b] * min(max(u_free[k], lo[k]), hi[k])
+                lo[j] -= coupling / diag[j]
+                hi[j] -= coupling / diag[j]
+        clipped = False
+        for j in range(n):
+            u[j] = min(max(u_free[j], lo[j]), hi[j])
+            state[SATURATED, first + j] = 1.0 if u[j] != u_free[j] else 0.0
+        for j in range(n):
+            total = base[j]
+            if shaped:
+                for k in range(n):
+                    a, b = min(j, k), max(j, k)
+                    total += Mf[row * n * n + a * n + b] * u[k]
+            else:
+                total += m0 * u[j]
+            if abs(total) > effort[j]:  # left over by the Jacobi pass: clip, and say so
+                total = math.copysign(effort[j], total)
+                clipped = True
+                state[SATURATED, first + j] = 1.0
+            out[first + j] = total
+        if clipped and not shaped:  # the correction actually applied: M_n^-1 (tau - base)
+            for j in range(n):
+                u[j] = (out[first + j] - base[j]) / m0
+        elif clipped:
+            full = np.empty((n, n))
+            for j in range(n):
+                for k in range(n):
+                    full[j, k] = Mf[row * n * n + min(j, k) * n + max(j, k)]
+            applied = np.linalg.solve(full, out[first : first + n] - base)
+            for j in range(n):
+                u[j] = applied[j]
+        for j in range(n):
+            i = first + j
+            for back in range(delay, 0, -1):
+                state[HISTORY + back, i] = state[HISTORY + back - 1, i]
+            state[HISTORY, i] = h * u[j]
+            # the measurement of the next sample is the S of d samples back moved by the
+            # correction sent then (the nominal loop, Lambda = I)
+            state[EXPECTED, i] = S[i] + state[HISTORY + delay, i]
+            if state[SATURATED, i] > 0:
+                any_saturated = True
+    return any_saturated
+
+
+@njit(cache=True)
+def any_positive_rows(flags: np.ndarray, n: int, out: np.ndarray) -> None:
+    """out[b] = any(flags[b n : (b + 1) n] > 0): per state, whether any joint's flag is set."""
+    for b in range(out.size):
+        hit = False
+        for j in range(b * n, (b + 1) * n):
+            if flags[j] > 0:
+                hit = True
+                break
+        out[b] = hit

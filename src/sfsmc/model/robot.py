@@ -1,0 +1,495 @@
+"""A robot as sfsmc sees it: a true and a nominal Pinocchio model in joint coordinates.
+
+:class:`Robot` keeps the true plant (what the simulator integrates) and the nominal model (what
+a controller may know) apart, and converts at its edge between the user's coordinates, joint
+positions of length ``nv``, and Pinocchio's configuration vector of length ``nq`` (a continuous
+joint is stored by Pinocchio as ``(cos, sin)``). All rigid-body work is Pinocchio's: M(q) by
+CRBA, C(q, v) by ``computeCoriolisMatrix``, g(q) and C(q, v) v + g(q) by RNEA, forward dynamics
+by ABA.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import re
+import tempfile
+import warnings
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from lxml import etree
+
+from ..exceptions import ModelFileError, ScenarioError, SfsmcWarning
+from .sources import RobotSource, resolve_robot
+from .uncertainty import Uncertainty, scale_link_inertias
+from .urdf_checks import CheckedUrdf, check_srdf, read_urdf
+
+#: Gravity when neither the scenario nor the robot folder sets one [m/s^2].
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+#: A prismatic joint's travel above this is no physical range (a URDF's "unlimited" 1e308) [m].
+MAX_PRISMATIC_TRAVEL = 1e3
+
+#: Joints locked unless ``keep`` names them: grippers and fingers are not arm joints.
+DEFAULT_LOCK_PATTERN = re.compile(r"finger|gripper", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """One controlled joint, in the user's coordinates.
+
+    Attributes:
+        name: URDF joint name.
+        kind: ``revolute``, ``continuous`` or ``prismatic``.
+        lower, upper: Position limits [rad or m]; a continuous joint spans one turn.
+        effort: Effort limit [N m or N]; ``inf`` when the URDF gives 0 ("no limit given").
+        velocity: Velocity limit [rad/s or m/s]; ``inf`` when the URDF gives 0.
+        attached_to_base: The joint's parent is the fixed base, so it cannot change M(q).
+    """
+
+    name: str
+    kind: str
+    lower: float
+    upper: float
+    effort: float
+    velocity: float
+    attached_to_base: bool
+
+
+class Robot:
+    """True and nominal Pinocchio models of a fixed-base robot, in joint coordinates.
+
+    Build one with :func:`load_robot`. Every method takes joint positions ``q`` of length
+    :attr:`nv` and velocities ``v`` of length :attr:`nv`; ``nominal=True`` evaluates the
+    controller's nominal model instead of the true plant.
+    """
+
+    def __init__(
+        self,
+        source: RobotSource,
+        model: pin.Model,
+        nominal_model: pin.Model,
+        joints: Sequence[JointInfo],
+        locked: Sequence[str],
+        uncertainty: Uncertainty,
+        urdf_xml: str = "",
+    ) -> None:
+        self.source = source
+        self.urdf_xml = urdf_xml  # the checked URDF text the true model was built from
+        self.name = source.name
+        self.model = model
+        self.data = model.createData()
+        self.nominal_model = nominal_model
+        self.nominal_data = nominal_model.createData()
+        self.joints = tuple(joints)
+        self.locked_joints = tuple(n.removesuffix("__locked") for n in locked)
+        self._locked_internal = tuple(locked)
+        self.uncertainty = uncertainty
+        self.nv = model.nv
+        self.nq = model.nq
+        self.lower = np.array([j.lower for j in self.joints])
+        self.upper = np.array([j.upper for j in self.joints])
+        self.effort_limit = np.array([j.effort for j in self.joints])
+        self.velocity_limit = np.array([j.velocity for j in self.joints])
+        self._build_coordinate_maps()
+
+    # -- coordinates -------------------------------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity acceleration in the world frame [m/s^2]."""
+        return np.array(self.model.gravity.linear)
+
+    def _build_coordinate_maps(self) -> None:
+        plain_q, plain_v, cos_q, sin_q, unbounded_v = [], [], [], [], []
+        for jid in range(1, self.model.njoints):
+            joint = self.model.joints[jid]
+            if joint.nq == joint.nv:
+                plain_q.extend(range(joint.idx_q, joint.idx_q + joint.nq))
+                plain_v.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+            else:  # unbounded revolute: q = (cos theta, sin theta), v = theta_dot
+                cos_q.append(joint.idx_q)
+                sin_q.append(joint.idx_q + 1)
+                unbounded_v.append(joint.idx_v)
+        self._plain_q, self._plain_v = np.array(plain_q, int), np.array(plain_v, int)
+        self._cos_q, self._sin_q = np.array(cos_q, int), np.array(sin_q, int)
+        self._unbounded_v = np.array(unbounded_v, int)
+        self.has_continuous_joints = bool(cos_q)
+
+    def configuration(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration (length nq) of joint positions ``q`` (length nv)."""
+        q = np.asarray(q, dtype=float)
+        if not self.has_continuous_joints:
+            return q
+        config = np.empty((*q.shape[:-1], self.nq))
+        config[..., self._plain_q] = q[..., self._plain_v]
+        angles = q[..., self._unbounded_v]
+        config[..., self._cos_q] = np.cos(angles)
+        config[..., self._sin_q] = np.sin(angles)
+        return config
+
+    def joint_positions(self, config: np.ndarray) -> np.ndarray:
+        """Joint positions (length nv) of a Pinocchio configuration (length nq)."""
+        config = np.asarray(config, dtype=float)
+        if not self.has_continuous_joints:
+            return config
+        q = np.empty((*config.shape[:-1], self.nv))
+        q[..., self._plain_v] = config[..., self._plain_q]
+        q[..., self._unbounded_v] = np.arctan2(config[..., self._sin_q], config[..., self._cos_q])
+        return q
+
+    def neutral(self) -> np.ndarray:
+        """The neutral pose (all zeros), clipped into the joint limits."""
+        return np.clip(np.zeros(self.nv), self.lower, self.upper)
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def _pick(self, nominal: bool) -> tuple[pin.Model, pin.Data]:
+        return (self.nominal_model, self.nominal_data) if nominal else (self.model, self.data)
+
+    def _vector(self, name: str, value: np.ndarray, unit: str) -> np.ndarray:
+        """``value`` as nv finite numbers, or a one-line error naming it (not Pinocchio's)."""
+        try:
+            vector = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{self.name}: {name} must be {self.nv} numbers [{unit}]") from None
+        if vector.shape != (self.nv,):
+            raise ScenarioError(
+                f"{self.name}: {name} has shape {vector.shape}, the robot has nv = {self.nv} "
+                f"joints ({', '.join(self.joint_names)})"
+            )
+        if not np.all(np.isfinite(vector)):
+            raise ScenarioError(f"{self.name}: {name} = {vector.tolist()} must be finite [{unit}]")
+        return vector
+
+    def mass_matrix(self, q: np.ndarray, nominal: bool = False) -> np.ndarray:
+        """Inertia matrix M(q) [kg m^2] by CRBA (eq 1), symmetric, a copy."""
+        model, data = self._pick(nominal)
+        upper = pin.crba(model, data, self.configuration(self._vector("q", q, "rad")))
+        return np.triu(upper) + np.triu(upper, 1).T
+
+    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray, nominal: bool = False) -> np.ndarray:
+        """Coriolis matrix C(q, v) with M_dot - 2C skew-symmetric (readings item 8), a copy."""
+        model, data = self._pick(nominal)
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        return pin.computeCoriolisMatrix(model, data, self.configuration(q), v).copy()
+
+    def gravity_torque(self, q: np.ndarray, nominal: bool = False) -> np.ndarray:
+        """Gravity torque g(q) [N m] by RNEA."""
+        model, data = self._pick(nominal)
+        config = self.configuration(self._vector("q", q, "rad"))
+        return pin.computeGeneralizedGravity(model, data, config).copy()
+
+    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray, nominal: bool = False) -> np.ndarray:
+        """C(q, v) v + g(q) [N m] by one RNEA call."""
+        model, data = self._pick(nominal)
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        return pin.nonLinearEffects(model, data, self.configuration(q), v).copy()
+
+    def inverse_dynamics(
+        self, q: np.ndarray, v: np.ndarray, a: np.ndarray, nominal: bool = False
+    ) -> np.ndarray:
+        """Torque M(q) a + C(q, v) v + g(q) [N m] by RNEA."""
+        model, data = self._pick(nominal)
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        a = self._vector("a", a, "rad/s^2")
+        return pin.rnea(model, data, self.configuration(q), v, a).copy()
+
+    def forward_dynamics(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, nominal: bool = False
+    ) -> np.ndarray:
+        """Joint acceleration M^-1 (tau - C v - g) [rad/s^2] by ABA."""
+        model, data = self._pick(nominal)
+        q, v = self._vector("q", q, "rad"), self._vector("v", v, "rad/s")
+        tau = self._vector("tau", tau, "N m")
+        return pin.aba(model, data, self.configuration(q), v, tau).copy()
+
+    def visual_model(self) -> tuple[pin.Model, pin.GeometryModel]:
+        """The true kinematic model with its URDF visual geometry, joints locked as here.
+
+        Mesh ``package://`` paths resolve against :attr:`RobotSource.package_dirs`. The
+        returned model has the same joints, in the same order, as :attr:`model`.
+        """
+        full = pin.buildModelFromXML(self.urdf_xml)
+        dirs = [str(p) for p in self.source.package_dirs]
+        with _captured_stderr():
+            geometry = pin.buildGeomFromUrdfString(
+                full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
+            )
+        if not self._locked_internal:
+            return full, geometry
+        reference = _lock_reference(full)
+        ids = [full.getJointId(n) for n in self._locked_internal]
+        model, geometry = pin.buildReducedModel(full, geometry, ids, reference)
+        return model, geometry
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nv={self.nv}, joints={list(self.joint_names)})"
+
+
+# -- loading -----------------------------------------------------------------------------------
+def load_robot(
+    robot: str | Path | RobotSource,
+    *,
+    srdf: str | Path | None = None,
+    gravity: Sequence[float] | None = None,
+    lock: Iterable[str] | None = None,
+    keep: Iterable[str] = (),
+    uncertainty: Uncertainty | None = None,
+) -> Robot:
+    """Load a robot's true and nominal models.
+
+    Args:
+        robot: A URDF path, a robot folder, a name under ``robots/`` or an example-robot-data
+            name (see :func:`sfsmc.model.sources.resolve_robot`), or a resolved
+            :class:`RobotSource`.
+        srdf: SRDF whose ``<rotor_params>`` fill ``model.armature`` (default: found beside).
+        gravity: Gravity vector [m/s^2]; default the robot folder's, else (0, 0, -9.81).
+        lock: Joints to lock at their neutral position; default every joint whose name contains
+            "finger" or "gripper".
+        keep: Joints not to lock even if ``lock`` (or the default) names them.
+        uncertainty: How the nominal model is made; default the robot folder's, else the
+            paper's 0.8 x every link's mass and inertia.
+
+    Raises:
+        RobotNotFoundError, MissingFileError, ModelFileError, ScenarioError: Bad input, with a
+            one-line message naming the file, joint or parameter.
+    """
+    source = robot if isinstance(robot, RobotSource) else resolve_robot(robot, srdf)
+    checked = read_urdf(source.urdf)
+    srdf_text = check_srdf(source.srdf) if source.srdf is not None else None
+    gravity_vector = _gravity(gravity, source)
+    if uncertainty is None:
+        spec = source.defaults.get("uncertainty")
+        uncertainty = (
+            Uncertainty.from_mapping(spec, source.urdf.parent, source=f"{source.name} defaults")
+            if spec is not None
+            else Uncertainty()
+        )
+
+    full = _build_model(checked.xml, source.urdf, source.srdf, srdf_text)
+    movable = [full.names[j] for j in range(1, full.njoints)]
+    locked = _joints_to_lock(movable, lock, keep, source.urdf)
+    if len(locked) == len(movable):
+        raise ModelFileError(f"{source.urdf}: every joint is locked; nothing left to control")
+    checked, locked = _rename_clashing_locked_joints(checked, locked)
+    if locked != [n for n in movable if n in locked]:  # renamed: rebuild from the new text
+        full = _build_model(checked.xml, source.urdf, source.srdf, srdf_text)
+    model, joints = _reduce(full, locked, checked, source.urdf)
+    model.gravity.linear = gravity_vector
+
+    nominal_model = _nominal_model(checked, source, srdf_text, uncertainty, locked, model)
+    nominal_model.gravity.linear = gravity_vector
+    return Robot(source, model, nominal_model, joints, locked, uncertainty, checked.xml)
+
+
+def _gravity(gravity: Sequence[float] | None, source: RobotSource) -> np.ndarray:
+    where = "gravity"
+    if gravity is None:
+        gravity = source.defaults.get("gravity", DEFAULT_GRAVITY)
+        where = f"{source.name} robot.toml gravity" if "gravity" in source.defaults else where
+    try:
+        vector = np.array(gravity, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{where} = {gravity!r} must be three numbers [m/s^2]") from None
+    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        raise ScenarioError(f"{where} = {gravity!r} must be three finite numbers [m/s^2]")
+    return vector
+
+
+@contextlib.contextmanager
+def _captured_stderr():
+    """Collect what C++ code writes to file descriptor 2 (Pinocchio's URDF diagnostics)."""
+    captured: list[str] = []
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        saved = os.dup(2)
+        try:
+            os.dup2(sink.fileno(), 2)
+            yield captured
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            captured.append(sink.read().decode("utf-8", "replace"))
+
+
+def _build_model(xml: str, urdf: Path, srdf: Path | None, srdf_text: str | None) -> pin.Model:
+    with _captured_stderr() as stderr:
+        try:
+            model = pin.buildModelFromXML(xml)
+        except (RuntimeError, ValueError) as error:
+            model, failure = None, str(error)
+    if model is None:
+        reason = stderr[0].strip().splitlines()[-1] if stderr and stderr[0].strip() else failure
+        raise ModelFileError(f"{urdf}: Pinocchio could not build a model: {reason}")
+    if srdf is not None and srdf_text is not None and "<rotor_params" in srdf_text:
+        names = set(model.names)
+        parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True)
+        for joint in etree.fromstring(srdf_text.encode(), parser).iter("joint"):
+            parent = joint.getparent()
+            if (
+                parent is not None
+                and parent.tag == "rotor_params"
+                and (joint.get("name") not in names)
+            ):
+                raise ModelFileError(
+                    f"{srdf}: rotor_params names joint '{joint.get('name')}', which {urdf.name} "
+                    "does not have"
+                )
+        # loadRotorParameters *adds* to the armature: call it once, on a fresh model.
+        with _captured_stderr():
+            pin.loadRotorParameters(model, str(srdf), False)
+    return model
+
+
+def _joints_to_lock(
+    movable: list[str], lock: Iterable[str] | None, keep: Iterable[str], urdf: Path
+) -> list[str]:
+    keep = list(keep)
+    for name in [*(lock or []), *keep]:
+        if name not in movable:
+            raise ScenarioError(
+                f"{urdf.name}: no movable joint '{name}' to lock or keep "
+                f"(joints: {', '.join(movable)})"
+            )
+    chosen = (
+        list(lock) if lock is not None else [n for n in movable if DEFAULT_LOCK_PATTERN.search(n)]
+    )
+    return [n for n in movable if n in chosen and n not in keep]
+
+
+def _rename_clashing_locked_joints(
+    checked: CheckedUrdf, locked: list[str]
+) -> tuple[CheckedUrdf, list[str]]:
+    """Rename locked joints that share a link's name (SO-100's "gripper").
+
+    Pinocchio's buildReducedModel looks frames up by name and refuses a joint frame and a body
+    frame of the same name; a locked joint's name is never shown to the user, so rename it.
+    """
+    parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True)
+    root = etree.fromstring(checked.xml.encode("utf-8"), parser)
+    link_names = {link.get("name") for link in root.iter("link")}
+    clashes = [n for n in locked if n in link_names]
+    if not clashes:
+        return checked, locked
+    renamed = {n: f"{n}__locked" for n in clashes}
+    for joint in root.iter("joint"):
+        if joint.get("name") in renamed:
+            joint.set("name", renamed[joint.get("name")])
+        mimic = joint.find("mimic")
+        if mimic is not None and mimic.get("joint") in renamed:
+            mimic.set("joint", renamed[mimic.get("joint")])
+    xml = etree.tostring(root, encoding="unicode")
+    types = {renamed.get(k, k): v for k, v in checked.joint_types.items()}
+    return (
+        CheckedUrdf(checked.path, xml, types, checked.empty_range_joints),
+        [renamed.get(n, n) for n in locked],
+    )
+
+
+def _locked_model(full: pin.Model, locked: list[str]) -> pin.Model:
+    """The model with ``locked`` joints welded at their neutral position clipped into limits."""
+    if not locked:
+        return full.copy()
+    reference = _lock_reference(full)
+    return pin.buildReducedModel(full, [full.getJointId(n) for n in locked], reference)
+
+
+def _lock_reference(full: pin.Model) -> np.ndarray:
+    """Where locked joints are welded: the neutral configuration clipped into the limits."""
+    reference = pin.neutral(full)
+    for joint in full.joints[1:]:
+        if joint.nq == joint.nv:
+            span = slice(joint.idx_q, joint.idx_q + joint.nq)
+            reference[span] = np.clip(
+                reference[span], full.lowerPositionLimit[span], full.upperPositionLimit[span]
+            )
+    return reference
+
+
+def _reduce(
+    full: pin.Model, locked: list[str], checked: CheckedUrdf, urdf: Path
+) -> tuple[pin.Model, list[JointInfo]]:
+    """Lock joints at their neutral position clipped into limits; describe the kept joints."""
+    model = _locked_model(full, locked)
+    joints = []
+    for jid in range(1, model.njoints):
+        joint, name = model.joints[jid], model.names[jid]
+        kind = checked.joint_types.get(name)
+        if joint.nv != 1 or kind is None:
+            raise ModelFileError(
+                f"{urdf}: joint '{name}' ({joint.shortname()}) is not a 1-DOF revolute, "
+                "continuous or prismatic joint"
+            )
+        if joint.nq == 2:
+            kind, lower, upper = "continuous", -math.pi, math.pi
+        elif name in checked.empty_range_joints:
+            warnings.warn(
+                f"{urdf.name}: revolute joint '{name}' has limits [0, 0] (no range given); "
+                "treated as a full turn [-pi, pi]",
+                SfsmcWarning,
+                stacklevel=4,
+            )
+            lower, upper = -math.pi, math.pi
+            model.lowerPositionLimit[joint.idx_q] = lower
+            model.upperPositionLimit[joint.idx_q] = upper
+        else:
+            lower = float(model.lowerPositionLimit[joint.idx_q])
+            upper = float(model.upperPositionLimit[joint.idx_q])
+            if kind == "prismatic" and not upper - lower <= MAX_PRISMATIC_TRAVEL:
+                raise ModelFileError(
+                    f"{urdf}: prismatic joint '{name}' has limits [{lower:g}, {upper:g}] m, "
+                    f"no physical travel (at most {MAX_PRISMATIC_TRAVEL:g} m): its M(q) cannot "
+                    "be sampled; give its real travel, or lock it"
+                )
+        effort = float(model.effortLimit[joint.idx_v])
+        velocity = float(model.velocityLimit[joint.idx_v])
+        joints.append(
+            JointInfo(
+                name=name,
+                kind=kind,
+                lower=lower,
+                upper=upper,
+                effort=effort if effort > 0 else math.inf,
+                velocity=velocity if velocity > 0 else math.inf,
+                attached_to_base=model.parents[jid] == 0,
+            )
+        )
+    return model, joints
+
+
+def _nominal_model(
+    checked: CheckedUrdf,
+    source: RobotSource,
+    srdf_text: str | None,
+    uncertainty: Uncertainty,
+    locked: list[str],
+    true_model: pin.Model,
+) -> pin.Model:
+    if uncertainty.nominal_urdf is not None:
+        xml, urdf = read_urdf(uncertainty.nominal_urdf).xml, uncertainty.nominal_urdf
+    else:
+        xml, urdf = scale_link_inertias(checked.xml, uncertainty.mass_scale), source.urdf
+    if uncertainty.nominal_urdf is not None:
+        original = [n.removesuffix("__locked") for n in locked]
+        xml = _rename_clashing_locked_joints(CheckedUrdf(urdf, xml, {}, ()), original)[0].xml
+    full = _build_model(xml, urdf, source.srdf, srdf_text)
+    missing = [n for n in locked if n not in full.names]
+    if missing:
+        raise ModelFileError(f"{urdf}: the nominal model has no joint '{missing[0]}' to lock")
+    model = _locked_model(full, locked)
+    if list(model.names) != list(true_model.names):
+        raise ModelFileError(
+            f"{urdf}: the nominal model's joints {list(model.names)[1:]} differ from the true "
+            f"model's {list(true_model.names)[1:]}"
+        )
+    model.lowerPositionLimit = true_model.lowerPositionLimit.copy()
+    model.upperPositionLimit = true_model.upperPositionLimit.copy()
+    return model

@@ -1,0 +1,271 @@
+"""Read a URDF safely and check it describes a fixed-base arm sfsmc can control.
+
+Pinocchio accepts several broken models without a word (a link with two parents, NaN or
+negative masses, floating joints) and reports a malformed file only as "does not contain a
+valid URDF model". So every URDF passes through here first: the XML is parsed with entity
+expansion, DTD loading and network access all off (a DOCTYPE that declares entities is refused
+outright), then its structure is read with yourdfpy and checked rule by rule. Each failure is a
+:class:`~sfsmc.exceptions.ModelFileError` whose one-line message names the file and the
+joint, link or rule at fault.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+from ..exceptions import MissingFileError, ModelFileError
+
+#: Joint types whose motion sfsmc controls (a "continuous" joint is a revolute joint without
+#: limits; fixed joints are welded by Pinocchio).
+CONTROLLED_TYPES = ("revolute", "continuous", "prismatic")
+
+_MAX_URDF_BYTES = 50 * 1024 * 1024
+
+# Refused before the parser sees them, so no entity is ever expanded (no entity bomb, no file
+# read through an external entity).
+_ENTITY_DECLARATION = re.compile(r"<!ENTITY", re.IGNORECASE)
+_EXTERNAL_DTD = re.compile(r"<!DOCTYPE[^\[>]*\b(SYSTEM|PUBLIC)\b", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class CheckedUrdf:
+    """The text of a URDF that passed every check, and what the checks learned.
+
+    Attributes:
+        path: The file.
+        xml: Its text, safe to hand to Pinocchio.
+        joint_types: Movable joint name -> URDF type, in file order.
+        empty_range_joints: Revolute joints written with ``lower == upper`` (a common exporter
+            convention for "no limit given"), which sfsmc treats as a full turn.
+    """
+
+    path: Path
+    xml: str
+    joint_types: dict[str, str]
+    empty_range_joints: tuple[str, ...]
+
+
+def read_urdf(path: str | Path) -> CheckedUrdf:
+    """Read and check the URDF at ``path``.
+
+    Raises:
+        MissingFileError: The file does not exist.
+        ModelFileError: The file is empty, binary, not well-formed XML, declares DTD entities,
+            or breaks one of the structural rules of :func:`check_structure`.
+    """
+    path = Path(path)
+    text = _read_text(path, "URDF")
+    root = _parse_safely(path, text)
+    if root.tag != "robot":
+        raise ModelFileError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
+    return check_structure(path, text)
+
+
+def _read_text(path: Path, kind: str) -> str:
+    if not path.exists():
+        raise MissingFileError(f"{path}: no such {kind} file")
+    if not path.is_file():
+        raise ModelFileError(f"{path}: is not a file")
+    size = path.stat().st_size
+    if size == 0:
+        raise ModelFileError(f"{path}: the {kind} file is empty")
+    if size > _MAX_URDF_BYTES:
+        raise ModelFileError(f"{path}: {size} bytes is too large for a {kind} file")
+    data = path.read_bytes()
+    if b"\x00" in data:
+        raise ModelFileError(f"{path}: is a binary file, not a {kind} (XML) file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ModelFileError(
+            f"{path}: is not UTF-8 text (byte {error.start}); a {kind} file is XML"
+        ) from None
+
+
+def _parse_safely(path: Path, text: str) -> etree._Element:
+    """Parse XML without expanding entities, loading DTDs or touching the network."""
+    if _ENTITY_DECLARATION.search(text) or _EXTERNAL_DTD.search(text):
+        raise ModelFileError(
+            f"{path}: the DOCTYPE declares entities or an external DTD; sfsmc never expands "
+            "XML entities (remove the DOCTYPE)"
+        )
+    parser = etree.XMLParser(
+        resolve_entities=False,
+        load_dtd=False,
+        no_network=True,
+        dtd_validation=False,
+        huge_tree=False,
+        remove_comments=True,
+    )
+    try:
+        tree = etree.parse(io.BytesIO(text.encode("utf-8")), parser)
+    except etree.XMLSyntaxError as error:
+        message = str(error).splitlines()[0] if str(error) else "not well-formed"
+        raise ModelFileError(f"{path}: malformed XML: {message}") from None
+    dtd = tree.docinfo.internalDTD
+    if dtd is not None and (list(dtd.iterentities()) or dtd.system_url):
+        raise ModelFileError(
+            f"{path}: the DOCTYPE declares entities or an external DTD; sfsmc never expands "
+            "XML entities (remove the DOCTYPE)"
+        )
+    return tree.getroot()
+
+
+def check_srdf(path: str | Path) -> str:
+    """Read an SRDF with the same safety rules as a URDF and return its text."""
+    path = Path(path)
+    text = _read_text(path, "SRDF")
+    root = _parse_safely(path, text)
+    if root.tag != "robot":
+        raise ModelFileError(f"{path}: root element is <{root.tag}>, an SRDF needs <robot>")
+    for joint in root.iter("joint"):
+        if joint.getparent() is not None and joint.getparent().tag == "rotor_params":
+            for attribute in ("mass", "gear_ratio"):
+                raw = joint.get(attribute)
+                value = _float_or_none(raw)
+                if value is None or not math.isfinite(value) or value < 0:
+                    raise ModelFileError(
+                        f"{path}: rotor_params joint '{joint.get('name')}' has {attribute}="
+                        f"{raw!r}; it must be a finite number >= 0"
+                    )
+    return text
+
+
+def _float_or_none(raw: str | None) -> float | None:
+    try:
+        return float(raw) if raw is not None else None
+    except ValueError:
+        return None
+
+
+def check_structure(path: Path, text: str) -> CheckedUrdf:
+    """Check the kinematic tree, the joint types and limits, and the inertias.
+
+    Rules: link and joint names unique; every joint's parent and child links exist; no link has
+    two parents; exactly one root link (a tree, no loops); no floating or planar joints (sfsmc
+    controls fixed-base arms); every revolute and prismatic joint has ``lower`` and ``upper``
+    limits with ``lower <= upper`` (a prismatic joint needs ``lower < upper``); every mass and
+    inertia entry finite, masses >= 0, inertia tensors positive semi-definite.
+    """
+    import yourdfpy
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            urdf = yourdfpy.URDF.load(
+                io.BytesIO(text.encode("utf-8")),
+                build_scene_graph=False,
+                build_collision_scene_graph=False,
+                load_meshes=False,
+                load_collision_meshes=False,
+            )
+    except Exception as error:  # yourdfpy raises bare ValueError/TypeError/AttributeError
+        raise ModelFileError(f"{path}: not a valid URDF: {_one_line(error)}") from None
+    robot = urdf.robot
+    links = {}
+    for link in robot.links:
+        if link.name in links:
+            raise ModelFileError(f"{path}: link '{link.name}' is defined twice")
+        links[link.name] = link
+    if not links:
+        raise ModelFileError(f"{path}: the URDF has no links")
+
+    parent_of: dict[str, str] = {}
+    joint_types: dict[str, str] = {}
+    empty_range: list[str] = []
+    seen_joints: set[str] = set()
+    for joint in robot.joints:
+        name = joint.name
+        if name in seen_joints:
+            raise ModelFileError(f"{path}: joint '{name}' is defined twice")
+        seen_joints.add(name)
+        for role, link_name in (("parent", joint.parent), ("child", joint.child)):
+            if link_name not in links:
+                raise ModelFileError(
+                    f"{path}: joint '{name}' names {role} link '{link_name}', which is not defined"
+                )
+        if joint.child in parent_of:
+            raise ModelFileError(
+                f"{path}: link '{joint.child}' has two parents (joints "
+                f"'{parent_of[joint.child]}' and '{name}'); a URDF must be a tree"
+            )
+        parent_of[joint.child] = name
+        if joint.type in ("floating", "planar"):
+            raise ModelFileError(
+                f"{path}: joint '{name}' is {joint.type}; sfsmc controls fixed-base arms only "
+                "(revolute, continuous, prismatic and fixed joints)"
+            )
+        if joint.type not in (*CONTROLLED_TYPES, "fixed"):
+            raise ModelFileError(f"{path}: joint '{name}' has unknown type '{joint.type}'")
+        if joint.type in ("revolute", "prismatic") and _has_empty_range(
+            path, name, joint.type, joint.limit
+        ):
+            empty_range.append(name)
+        if joint.type != "fixed":
+            joint_types[name] = joint.type
+
+    roots = [name for name in links if name not in parent_of]
+    if len(roots) != 1:
+        detail = "none (the joints form a loop)" if not roots else ", ".join(roots)
+        raise ModelFileError(f"{path}: a URDF needs exactly one root link, found {detail}")
+    for link in links.values():
+        _check_inertial(path, link)
+    if not joint_types:
+        raise ModelFileError(f"{path}: the URDF has no movable joint")
+    return CheckedUrdf(path, text, joint_types, tuple(empty_range))
+
+
+def _has_empty_range(path: Path, name: str, kind: str, limit) -> bool:
+    if limit is None or limit.lower is None or limit.upper is None:
+        raise ModelFileError(
+            f"{path}: {kind} joint '{name}' has no position limits; give "
+            "<limit lower=.. upper=..>" + (" or make it continuous" if kind == "revolute" else "")
+        )
+    lower, upper = float(limit.lower), float(limit.upper)
+    if not (math.isfinite(lower) and math.isfinite(upper)) or lower > upper:
+        raise ModelFileError(
+            f"{path}: {kind} joint '{name}' has limits [{lower}, {upper}]; they must be finite "
+            "with lower <= upper"
+        )
+    if lower == upper:
+        if kind == "prismatic":
+            raise ModelFileError(
+                f"{path}: prismatic joint '{name}' has an empty range [{lower}, {upper}]"
+            )
+        return True
+    return False
+
+
+def _check_inertial(path: Path, link) -> None:
+    inertial = link.inertial
+    if inertial is None:
+        return
+    mass = inertial.mass
+    if mass is None or not math.isfinite(mass) or mass < 0:
+        raise ModelFileError(
+            f"{path}: link '{link.name}' has mass {mass}; a mass must be finite and >= 0"
+        )
+    inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
+    if not np.all(np.isfinite(inertia)):
+        raise ModelFileError(f"{path}: link '{link.name}' has a non-finite inertia entry")
+    smallest = float(np.linalg.eigvalsh(0.5 * (inertia + inertia.T))[0])
+    if smallest < -1e-9 * max(1.0, float(np.abs(inertia).max())):
+        raise ModelFileError(
+            f"{path}: link '{link.name}' has an inertia tensor that is not positive "
+            f"semi-definite (smallest eigenvalue {smallest:.3g} kg m^2)"
+        )
+    if inertial.origin is not None and not np.all(np.isfinite(inertial.origin)):
+        raise ModelFileError(f"{path}: link '{link.name}' has a non-finite inertial origin")
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__

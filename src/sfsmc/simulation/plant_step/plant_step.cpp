@@ -1,0 +1,236 @@
+// The true plant from one controller sample to the next, compiled: `substeps` classical RK4
+// steps of (q_dot, v_dot) = (v, ABA(q, v, tau + d(t))) under the held torque, each stage's
+// ABA called straight from C++ (eq 1 of the paper, integrated as sfsmc.simulation.loop.Integrator does).
+//
+// Why it exists: from Python each ABA call of a 2- to 7-joint arm costs 3-8 us, most of it
+// the binding's argument conversion, and the RK4 stages around it as much again; here one
+// call from Python advances the whole sample. The arithmetic is the Python integrator's, in
+// the same order, and the ABA is the one Pinocchio's library instantiates for its own Python
+// bindings (Eigen::Ref arguments, LOCAL convention), so the two paths agree bit for bit on
+// models without unbounded joints (tests/simulation/test_native.py checks it).
+//
+// The model is rebuilt here from its arrays (joint kinds, parents, placements, inertias,
+// armature, gravity): handing a pinocchio::Model across would need Boost.Python (or its
+// serialization, which takes minutes to compile). Plain C ABI, loaded with ctypes.
+
+#if __has_include(<pinocchio/multibody.hpp>)
+#include <pinocchio/multibody.hpp>  // Pinocchio >= 4
+#else
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#endif
+#include <pinocchio/algorithm/aba.hpp>
+
+#include <cmath>
+#include <exception>
+#include <string>
+#include <vector>
+
+namespace {
+
+using pinocchio::JointCollectionDefaultTpl;
+using Vector = Eigen::VectorXd;
+using ConstRef = Eigen::Ref<const Vector>;
+
+// Joint kinds, in the order of sfsmc.simulation.plant_step.plant.JOINT_KINDS.
+enum Kind {
+  REVOLUTE_X, REVOLUTE_Y, REVOLUTE_Z, REVOLUTE_UNALIGNED,
+  UNBOUNDED_X, UNBOUNDED_Y, UNBOUNDED_Z, UNBOUNDED_UNALIGNED,
+  PRISMATIC_X, PRISMATIC_Y, PRISMATIC_Z, PRISMATIC_UNALIGNED,
+};
+
+struct Plant {
+  pinocchio::Model model;
+  pinocchio::Data data;
+  Vector config, v, tau;           // ABA's arguments (config has nq entries)
+  Vector q1, v1, q2, v2, q3, v3, q4, v4, a1, a2, a3, a4;  // RK4 state and stages (nv)
+  std::vector<int> plain_q, plain_v, cos_q, unbounded_v;  // joint positions -> configuration
+  // Buffers bound by sfsmc_plant_bind for sfsmc_plant_step (owned by the Python caller).
+  double* state = nullptr;
+  const double* torque = nullptr;
+  const double* disturbance = nullptr;
+  long disturbance_rows = 0;
+  int substeps = 0;
+  double h = 0.0;
+};
+
+pinocchio::JointModel joint_of(int kind, const Eigen::Vector3d& axis) {
+  using namespace pinocchio;
+  switch (kind) {
+    case REVOLUTE_X: return JointModelRX();
+    case REVOLUTE_Y: return JointModelRY();
+    case REVOLUTE_Z: return JointModelRZ();
+    case REVOLUTE_UNALIGNED: return JointModelRevoluteUnaligned(axis);
+    case UNBOUNDED_X: return JointModelRUBX();
+    case UNBOUNDED_Y: return JointModelRUBY();
+    case UNBOUNDED_Z: return JointModelRUBZ();
+    case UNBOUNDED_UNALIGNED: return JointModelRevoluteUnboundedUnaligned(axis);
+    case PRISMATIC_X: return JointModelPX();
+    case PRISMATIC_Y: return JointModelPY();
+    case PRISMATIC_Z: return JointModelPZ();
+    case PRISMATIC_UNALIGNED: return JointModelPrismaticUnaligned(axis);
+    default: throw std::invalid_argument("unknown joint kind " + std::to_string(kind));
+  }
+}
+
+// ABA at joint positions q (nv), as sfsmc.model.robot.Robot.configuration maps them.
+void acceleration(Plant& p, const Vector& q, const Vector& v, const double* tau, const double* d,
+                  Vector& out) {
+  const int nv = p.model.nv;
+  for (size_t i = 0; i < p.plain_q.size(); ++i) p.config[p.plain_q[i]] = q[p.plain_v[i]];
+  for (size_t i = 0; i < p.cos_q.size(); ++i) {
+    const double angle = q[p.unbounded_v[i]];
+    p.config[p.cos_q[i]] = std::cos(angle);
+    p.config[p.cos_q[i] + 1] = std::sin(angle);
+  }
+  for (int j = 0; j < nv; ++j) p.tau[j] = tau[j] + d[j];
+  out = pinocchio::aba<double, 0, JointCollectionDefaultTpl, ConstRef, ConstRef, ConstRef>(
+      p.model, p.data, ConstRef(p.config), ConstRef(v), ConstRef(p.tau),
+      pinocchio::Convention::LOCAL);
+}
+
+thread_local std::string last_error;
+
+}  // namespace
+
+extern "C" {
+
+// The last error of sfsmc_plant_new, or "".
+const char* sfsmc_last_error() { return last_error.c_str(); }
+
+// A plant of njoints joints (joint 0 the universe, ignored). Per joint i: kinds[i], parents[i],
+// placements[12 i ..] (rotation row-major, then translation), axes[3 i ..] (for the unaligned
+// kinds), inertias[10 i ..] (mass, lever, then the rotational inertia at the centre of mass:
+// xx, xy, yy, xz, yz, zz); armature (nv), gravity (3). Returns NULL on error (sfsmc_last_error).
+void* sfsmc_plant_new(int njoints, const int* kinds, const int* parents, const double* placements,
+                      const double* axes, const double* inertias, const double* armature,
+                      const double* gravity) {
+  try {
+    auto* p = new Plant();
+    pinocchio::Model& m = p->model;
+    for (int i = 1; i < njoints; ++i) {
+      const double* P = placements + 12 * i;
+      Eigen::Matrix3d R;
+      R << P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7], P[8];
+      const pinocchio::SE3 placement(R, Eigen::Vector3d(P[9], P[10], P[11]));
+      const Eigen::Vector3d axis(axes[3 * i], axes[3 * i + 1], axes[3 * i + 2]);
+      m.addJoint(parents[i], joint_of(kinds[i], axis), placement, "joint" + std::to_string(i));
+      const double* I = inertias + 10 * i;
+      Eigen::Matrix3d rotational;
+      rotational << I[4], I[5], I[7], I[5], I[6], I[8], I[7], I[8], I[9];
+      m.inertias[i] = pinocchio::Inertia(I[0], Eigen::Vector3d(I[1], I[2], I[3]), rotational);
+    }
+    m.armature = Eigen::Map<const Vector>(armature, m.nv);
+    m.gravity.linear(Eigen::Vector3d(gravity[0], gravity[1], gravity[2]));
+    p->data = pinocchio::Data(m);
+    for (int i = 1; i < njoints; ++i) {
+      const int iq = m.joints[i].idx_q(), iv = m.joints[i].idx_v();
+      if (m.joints[i].nq() == m.joints[i].nv()) {
+        for (int k = 0; k < m.joints[i].nq(); ++k) {
+          p->plain_q.push_back(iq + k);
+          p->plain_v.push_back(iv + k);
+        }
+      } else {  // unbounded revolute: (cos theta, sin theta)
+        p->cos_q.push_back(iq);
+        p->unbounded_v.push_back(iv);
+      }
+    }
+    p->config = Vector::Zero(m.nq);
+    p->tau = Vector::Zero(m.nv);
+    for (Vector* x : {&p->v, &p->q1, &p->v1, &p->q2, &p->v2, &p->q3, &p->v3, &p->q4, &p->v4,
+                      &p->a1, &p->a2, &p->a3, &p->a4})
+      *x = Vector::Zero(m.nv);
+    last_error.clear();
+    return p;
+  } catch (const std::exception& error) {
+    last_error = error.what();
+    return nullptr;
+  }
+}
+
+void sfsmc_plant_free(void* plant) { delete static_cast<Plant*>(plant); }
+
+// q_ddot = ABA(q, v, tau) at joint positions q (nv); a (nv) is written. Returns 0.
+int sfsmc_plant_aba(void* plant, const double* q, const double* v, const double* tau, double* a) {
+  Plant& p = *static_cast<Plant*>(plant);
+  const int nv = p.model.nv;
+  p.q1 = Eigen::Map<const Vector>(q, nv);
+  p.v1 = Eigen::Map<const Vector>(v, nv);
+  const Vector zero = Vector::Zero(nv);
+  acceleration(p, p.q1, p.v1, tau, zero.data(), p.a1);
+  Eigen::Map<Vector>(a, nv) = p.a1;
+  return 0;
+}
+
+// One sample: state (2 nv: q then v) advanced in place by `substeps` RK4 steps of length h
+// under the torque tau (nv) plus the disturbance d at every half step (2 substeps + 1 rows of
+// nv). The same arithmetic, in the same order, as sfsmc.simulation.loop.Integrator with the kernels
+// rk4_stage and rk4_combine. Returns 0, or 1 if Pinocchio threw.
+int sfsmc_plant_advance(void* plant, double* state, const double* tau, const double* d,
+                        int substeps, double h) {
+  Plant& p = *static_cast<Plant*>(plant);
+  const int nv = p.model.nv;
+  try {
+    p.q1 = Eigen::Map<const Vector>(state, nv);
+    p.v1 = Eigen::Map<const Vector>(state + nv, nv);
+    const double half = 0.5 * h, sixth = h / 6.0;
+    for (int s = 0; s < substeps; ++s) {
+      const double* d0 = d + 2 * s * nv;
+      acceleration(p, p.q1, p.v1, tau, d0, p.a1);
+      for (int j = 0; j < nv; ++j) {
+        p.q2[j] = p.q1[j] + half * p.v1[j];
+        p.v2[j] = p.v1[j] + half * p.a1[j];
+      }
+      acceleration(p, p.q2, p.v2, tau, d0 + nv, p.a2);
+      for (int j = 0; j < nv; ++j) {
+        p.q3[j] = p.q1[j] + half * p.v2[j];
+        p.v3[j] = p.v1[j] + half * p.a2[j];
+      }
+      acceleration(p, p.q3, p.v3, tau, d0 + nv, p.a3);
+      for (int j = 0; j < nv; ++j) {
+        p.q4[j] = p.q1[j] + h * p.v3[j];
+        p.v4[j] = p.v1[j] + h * p.a3[j];
+      }
+      acceleration(p, p.q4, p.v4, tau, d0 + 2 * nv, p.a4);
+      for (int j = 0; j < nv; ++j) {
+        const double v = p.v1[j];
+        p.q1[j] += sixth * (v + 2.0 * p.v2[j] + 2.0 * p.v3[j] + p.v4[j]);
+        p.v1[j] = v + sixth * (p.a1[j] + 2.0 * p.a2[j] + 2.0 * p.a3[j] + p.a4[j]);
+      }
+    }
+    Eigen::Map<Vector>(state, nv) = p.q1;
+    Eigen::Map<Vector>(state + nv, nv) = p.v1;
+    return 0;
+  } catch (const std::exception& error) {
+    last_error = error.what();
+    return 1;
+  }
+}
+
+// Bind the buffers of a run: the (2, nv) state, the nv held torques, the disturbance at every
+// half step of the run (rows = 2 substeps K + 1 rows of nv), the RK4 substeps and step h. The
+// caller keeps them alive, unmoved, while it calls sfsmc_plant_step.
+void sfsmc_plant_bind(void* plant, double* state, const double* torque, const double* disturbance,
+                      long rows, int substeps, double h) {
+  Plant& p = *static_cast<Plant*>(plant);
+  p.state = state;
+  p.torque = torque;
+  p.disturbance = disturbance;
+  p.disturbance_rows = rows;
+  p.substeps = substeps;
+  p.h = h;
+}
+
+// Sample k to k + 1 on the bound buffers (sfsmc_plant_advance with d at sample k's rows).
+// Returns 1 for a k whose rows lie outside the bound disturbance.
+int sfsmc_plant_step(void* plant, long k) {
+  Plant& p = *static_cast<Plant*>(plant);
+  if (p.state == nullptr || k < 0 || 2L * p.substeps * (k + 1) + 1 > p.disturbance_rows) {
+    last_error = "sample " + std::to_string(k) + " is outside the bound run";
+    return 1;
+  }
+  const double* d = p.disturbance + 2L * p.substeps * k * p.model.nv;
+  return sfsmc_plant_advance(plant, p.state, p.torque, d, p.substeps, p.h);
+}
+
+}  // extern "C"

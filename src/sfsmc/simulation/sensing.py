@@ -1,0 +1,502 @@
+"""The measurement chain the controller sees: encoder, noise, velocity estimate, delay.
+
+The plant integrates the true state; at every control sample the controller receives
+
+    q_meas = round((q + w) / r) r,        w ~ N(0, sigma^2) white, seeded,
+    v_meas = exact q_dot, or an estimate from the q_meas samples,
+
+both delayed by ``delay`` samples. Quantization rounds to the nearest multiple of the
+resolution r (an encoder of 2 pi / r counts per turn; ties to even, as ``numpy.rint``); the
+noise is added before it (the sensor digitises a noisy signal), so q_meas stays on the grid.
+The velocity estimators (``velocity``):
+
+- ``exact``: the plant's q_dot (today's behaviour; a tachometer);
+- ``difference``: the backward difference (q_meas,m - q_meas,m-1) / dt;
+- ``filtered``: that difference through a first-order low-pass of cutoff f_c [Hz], discretized
+  exactly for a piecewise-constant input: y_m = y_(m-1) + a (d_m - y_(m-1)), a = 1 -
+  exp(-2 pi f_c dt);
+- ``differentiator``: Levant's robust exact differentiator of order k (default 2) on q_meas,
+  implicitly discretized (:mod:`sfsmc.simulation.differentiator`); its gain L is a number or
+  ``"auto"``, derived per joint from the robot's acceleration bound
+  (:meth:`SensingSettings.resolve_gain`).
+
+At the first sample after :meth:`Sensor.reset` the estimators have no past: they output the
+initial velocity given to reset (what the controller knows at the start) and start from the
+first measured position. A delay of d samples hands out the values measured d samples earlier;
+before the start, the first sample's values.
+
+The per-sample work is one compiled function (:func:`measure_sample`, numba), plus one for the
+differentiator (:func:`sfsmc.simulation.differentiator.differentiator_step`).
+
+Noise streams: run b of a batch draws from ``numpy.random.Generator(PCG64(SeedSequence(seed,
+spawn_key=(b,))))``, the b-th child of ``SeedSequence(seed).spawn``, so a batch and the same
+runs simulated one by one see the same noise (:func:`noise_generator`).
+
+TOML (a ``[sensing]`` table; every key optional)::
+
+    [sensing]
+    position_resolution = 5.99e-6   # [rad or m]; 2 pi / 2^20, 0 = none
+    position_noise = 5e-5           # standard deviation [rad or m], 0 = none
+    velocity = "differentiator"     # exact | difference | filtered | differentiator
+    differentiator_order = 2        # differentiator only (1 to 5)
+    differentiator_gain = "auto"    # differentiator only: "auto" or L [rad/s^(k+1)]
+    delay = 1                       # [samples], an integer >= 0
+    seed = 0
+    stream = 0                      # which of the seed's noise streams a single run draws
+    # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numba import njit
+
+from ..exceptions import ScenarioError, SimulationError
+from ..specs import FieldError, fmt, under
+from .differentiator import (
+    LEVANT_2003_LAMBDAS,
+    Differentiator,
+    acceleration_bound,
+    lipschitz_constant,
+)
+
+if TYPE_CHECKING:
+    from ..model.robot import Robot
+    from .references import Reference
+
+__all__ = [
+    "VELOCITY_ESTIMATORS",
+    "SensingSettings",
+    "Sensor",
+    "describe_sensing",
+    "first_measurement",
+    "noise_generator",
+]
+
+#: Velocity modes of :func:`measure_sample`.
+POSITION_ONLY, DIFFERENCE, FILTERED = 0, 1, 2
+
+
+@njit(cache=True)
+def measure_sample(
+    q_true: np.ndarray,
+    noise: np.ndarray,
+    settings: np.ndarray,
+    mode: int,
+    state: np.ndarray,
+    q_out: np.ndarray,
+    v_out: np.ndarray,
+) -> None:
+    """q_out = rint((q + std w) / r) r; then, by ``mode``, the velocity estimate in v_out.
+
+    settings = (std, r, alpha, dt); state (2, N) = (previous q_meas, filter output), updated
+    in place. ``POSITION_ONLY``: v_out and state untouched. ``DIFFERENCE``: v_out = (q_out -
+    previous) / dt. ``FILTERED``: that difference d through filtered += alpha (d - filtered),
+    v_out = filtered. std = 0 or r = 0 skip the noise (``noise`` is then not read) or the
+    rounding.
+    """
+    std, resolution, alpha, dt = settings[0], settings[1], settings[2], settings[3]
+    for i in range(q_true.shape[0]):
+        x = q_true[i]
+        if std > 0.0:
+            x = x + std * noise[i]
+        if resolution > 0.0:
+            x = np.rint(x / resolution) * resolution
+        q_out[i] = x
+        if mode != POSITION_ONLY:
+            difference = (x - state[0, i]) / dt
+            state[0, i] = x
+            if mode == FILTERED:
+                state[1, i] = state[1, i] + alpha * (difference - state[1, i])
+                v_out[i] = state[1, i]
+            else:
+                v_out[i] = difference
+
+
+#: The accepted values of ``SensingSettings.velocity``.
+VELOCITY_ESTIMATORS = ("exact", "difference", "filtered", "differentiator")
+
+#: Default order of the differentiator (the issue's "order 2 or more").
+DEFAULT_DIFFERENTIATOR_ORDER = 2
+
+#: Noise samples drawn per generator call (the stream does not depend on it).
+NOISE_BLOCK = 512
+
+_OWNER = "sensing"
+
+#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator).
+_EXACT, _DIFFERENTIATOR = -1, -2
+
+#: Settings that only one estimator uses: key -> that estimator.
+_ESTIMATOR_KEYS = {
+    "filter_cutoff": "filtered",
+    "differentiator_order": "differentiator",
+    "differentiator_gain": "differentiator",
+}
+
+
+def _number(key: str, value: Any, unit: str, *, positive: bool = False) -> float:
+    """A finite real >= 0 (or > 0), else a FieldError naming the key, the value and the rule."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise FieldError(_OWNER, key, f" = {fmt(value)} must be a number {unit}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        rule = "> 0" if positive else ">= 0"
+        raise FieldError(_OWNER, key, f" = {fmt(value)} must be finite and {rule} {unit}")
+    return value
+
+
+def _integer(key: str, value: Any, rule: str, low: int, high: int | None = None) -> int:
+    ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+    if not ok or value < low or (high is not None and value > high):
+        raise FieldError(_OWNER, key, f" = {fmt(value)} must be {rule}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SensingSettings:
+    """What the controller measures (module docstring), validated on construction.
+
+    Attributes:
+        position_resolution: Quantization step r [rad or m], >= 0; 0 = none.
+        position_noise: Standard deviation of the white noise on q [rad or m], >= 0.
+        velocity: One of :data:`VELOCITY_ESTIMATORS`.
+        filter_cutoff: Cutoff f_c of ``filtered`` [Hz], > 0; required by it, refused otherwise.
+        differentiator_order: k of ``differentiator`` (1 to 5; default 2); refused otherwise.
+        differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
+            robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
+        delay: Samples between a measurement and the torque it produces, an integer >= 0.
+        seed: Seed of the noise, an integer >= 0.
+        stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
+            a campaign's run r draws stream r, and its worst_case.toml sets stream = r).
+    """
+
+    position_resolution: float = 0.0
+    position_noise: float = 0.0
+    velocity: str = "exact"
+    filter_cutoff: float | None = None
+    differentiator_order: int | None = None
+    differentiator_gain: float | str | tuple[float, ...] | None = None
+    delay: int = 0
+    seed: int = 0
+    stream: int = 0
+
+    def __post_init__(self) -> None:
+        for key in ("position_resolution", "position_noise"):
+            self._put(key, _number(key, getattr(self, key), "[rad or m]"))
+        if self.velocity not in VELOCITY_ESTIMATORS:
+            accepted = ", ".join(VELOCITY_ESTIMATORS)
+            rest = f" = {fmt(self.velocity)} is not known; accepted: {accepted}"
+            raise FieldError(_OWNER, "velocity", rest)
+        for key, user in _ESTIMATOR_KEYS.items():
+            if self.velocity != user and getattr(self, key) is not None:
+                rest = (
+                    f" = {fmt(getattr(self, key))} is only used by velocity = '{user}' "
+                    f"(velocity = {self.velocity!r})"
+                )
+                raise FieldError(_OWNER, key, rest)
+        if self.velocity == "filtered":
+            if self.filter_cutoff is None:
+                raise FieldError(_OWNER, "filter_cutoff", " is required by velocity = 'filtered'")
+            cutoff = _number("filter_cutoff", self.filter_cutoff, "[Hz]", positive=True)
+            self._put("filter_cutoff", cutoff)
+        if self.velocity == "differentiator":
+            order = self.differentiator_order
+            if order is None:
+                order = DEFAULT_DIFFERENTIATOR_ORDER
+            top = len(LEVANT_2003_LAMBDAS) - 1
+            rule = f"an integer from 1 to {top}"
+            self._put("differentiator_order", _integer("differentiator_order", order, rule, 1, top))
+            self._put("differentiator_gain", _gain(self.differentiator_gain))
+        self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
+        self._put("seed", _integer("seed", self.seed, "an integer >= 0", 0))
+        self._put("stream", _integer("stream", self.stream, "an integer >= 0", 0))
+
+    def _put(self, key: str, value: Any) -> None:
+        object.__setattr__(self, key, value)  # the dataclass is frozen
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any], where: str = "sensing") -> SensingSettings:
+        """Build from a TOML table; an unknown key is refused with the accepted ones listed."""
+        if not isinstance(table, Mapping):
+            raise ScenarioError(f"{where} = {fmt(table)} must be a table")
+        accepted = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(table) - set(accepted))
+        if unknown:
+            raise ScenarioError(
+                f"{where}: unknown key '{unknown[0]}' (accepted: {', '.join(accepted)})"
+            )
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+        with under(where):
+            return cls(**values)
+
+    @property
+    def is_identity(self) -> bool:
+        """The controller sees the true state: exact velocity, no noise, quantization or delay."""
+        return (
+            self.velocity == "exact"
+            and self.position_noise == 0
+            and self.position_resolution == 0
+            and self.delay == 0
+        )
+
+    def resolve_gain(
+        self,
+        robot: Robot,
+        dt: float,
+        reference: Reference | None = None,
+        times: np.ndarray | None = None,
+        *,
+        samples: int = 256,
+        seed: int = 0,
+    ) -> SensingSettings:
+        """These settings with ``differentiator_gain = "auto"`` replaced by one L per joint.
+
+        L_i = :func:`sfsmc.simulation.differentiator.lipschitz_constant` of the joint's acceleration
+        bound (:func:`sfsmc.simulation.differentiator.acceleration_bound` on the nominal model, with
+        the reference sampled at ``times``) for the order and the sampling period ``dt`` [s].
+        Settings without an automatic gain are returned unchanged.
+        """
+        if self.velocity != "differentiator" or self.differentiator_gain != "auto":
+            return self
+        bound = acceleration_bound(robot, reference, times, samples=samples, seed=seed)
+        gain = lipschitz_constant(bound.value, self.differentiator_order, dt)
+        return dataclasses.replace(self, differentiator_gain=tuple(float(x) for x in gain))
+
+
+def _gain(value: Any) -> str | float | tuple[float, ...]:
+    if value is None or value == "auto":
+        return "auto"
+    rule = "must be 'auto', a number > 0 or one per joint (L [rad/s^(k+1)])"
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        try:
+            gains = tuple(_number("differentiator_gain", v, "", positive=True) for v in value)
+        except FieldError:
+            gains = ()
+        if not gains:
+            raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(list(value))} {rule}")
+        return gains
+    if isinstance(value, str):
+        raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(value)} {rule}")
+    try:
+        return _number("differentiator_gain", value, "", positive=True)
+    except FieldError:
+        raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(value)} {rule}") from None
+
+
+def _count(name: str, value: Any, low: int, note: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ScenarioError(f"sensing: {name} = {value!r} must be an integer >= {low} {note}")
+
+
+def noise_generator(seed: int, run: int) -> np.random.Generator:
+    """The noise stream of run ``run``: the run-th child of ``SeedSequence(seed)``."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(run,))))
+
+
+class Sensor:
+    """The measurement chain of :class:`SensingSettings` at run time, for one run or a batch.
+
+    Args:
+        settings: What is measured; a differentiator gain must be resolved (a number).
+        dt: Control sampling period [s]; :meth:`measure` is called once per sample.
+        n: Joints.
+        runs: None for one run (arrays of shape (n,)), or B for a batch (arrays (B, n)).
+        first_run: Index of the first run's noise stream, after ``settings.stream`` (run b
+            of the batch uses stream ``stream + first_run + b``; a single run uses
+            ``stream + first_run``), so a batch split in chunks and runs simulated one by one
+            all draw the same noise.
+
+    Call :meth:`reset` with the initial state, then :meth:`measure` at every sample, the first
+    one included. ``exact`` with no noise, quantization or delay returns the true arrays
+    themselves (bit for bit what the loops pass today).
+    """
+
+    def __init__(
+        self,
+        settings: SensingSettings,
+        dt: float,
+        n: int,
+        runs: int | None = None,
+        first_run: int = 0,
+    ) -> None:
+        if not isinstance(settings, SensingSettings):
+            raise ScenarioError(f"settings = {settings!r} must be a SensingSettings")
+        if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < dt < math.inf:
+            raise ScenarioError(f"sensing: dt = {dt!r} must be a finite number > 0 [s]")
+        _count("n", n, 1, "(joints)")
+        if runs is not None:
+            _count("runs", runs, 1, "or None (one run)")
+        _count("first_run", first_run, 0, "(a noise stream index)")
+        self.settings, self.dt, self.n = settings, float(dt), n
+        self.shape = (n,) if runs is None else (runs, n)
+        first_run += settings.stream
+        self.runs = tuple(range(first_run, first_run + (1 if runs is None else runs)))
+        self.lipschitz: np.ndarray | None = None
+        self._alpha = 0.0
+        if settings.velocity == "filtered":
+            nyquist = 0.5 / self.dt
+            if settings.filter_cutoff >= nyquist:
+                raise ScenarioError(
+                    f"sensing.filter_cutoff = {settings.filter_cutoff:g} Hz must be below the "
+                    f"Nyquist frequency {nyquist:g} Hz of dt = {self.dt:g} s"
+                )
+            self._alpha = 1.0 - math.exp(-2.0 * math.pi * settings.filter_cutoff * self.dt)
+        if settings.velocity == "differentiator":
+            gain = settings.differentiator_gain
+            if gain == "auto":
+                raise ScenarioError(
+                    "sensing.differentiator_gain = 'auto' must be resolved from the robot first "
+                    "(SensingSettings.resolve_gain)"
+                )
+            gain = np.atleast_1d(np.asarray(gain, dtype=float))
+            if gain.size not in (1, n):
+                raise ScenarioError(
+                    f"sensing.differentiator_gain has {gain.size} values, expected 1 or n = {n}"
+                )
+            self.lipschitz = np.broadcast_to(gain, (n,)).copy()
+        self._identity, self._delay = settings.is_identity, settings.delay
+        self._std, self._resolution = settings.position_noise, settings.position_resolution
+        self._mode = {
+            "exact": _EXACT,
+            "difference": DIFFERENCE,
+            "filtered": FILTERED,
+            "differentiator": _DIFFERENTIATOR,
+        }[settings.velocity]
+        self._estimating = self._mode in (DIFFERENCE, FILTERED)
+        self._batch = runs is not None
+        dt, alpha = self.dt, self._alpha
+        self._kernel_settings = np.array([self._std, self._resolution, alpha, dt])
+        self._started = False
+
+    # -- state --------------------------------------------------------------------------------
+    def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
+        """Start over from the initial state (q0, v0) [rad, rad/s], shape (n,) or (B, n).
+
+        The noise streams restart from the seed, the delay line and the estimators are emptied;
+        the estimators will output ``v0`` at the first sample.
+        """
+        q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+        for name, value in (("q0", q0), ("v0", v0)):
+            if value.shape != self.shape:
+                raise ScenarioError(
+                    f"sensing: {name} has shape {value.shape}, expected {self.shape}"
+                )
+        settings = self.settings
+        self._v0 = v0.copy()
+        self._generators = [noise_generator(settings.seed, b) for b in self.runs]
+        self._row = NOISE_BLOCK  # draw at the first sample
+        self._first = True
+        self._state = np.zeros((2, int(np.prod(self.shape))))  # last q_meas, filter output
+        self._delay_line: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=settings.delay + 1)
+        self._differentiator = (
+            Differentiator(settings.differentiator_order, self.lipschitz, self.shape)
+            if settings.velocity == "differentiator"
+            else None
+        )
+        self._started = True
+
+    # -- measuring ----------------------------------------------------------------------------
+    def measure(self, q_true: np.ndarray, v_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q_meas, v_meas) for the true state at this sample, shape (n,) or (B, n).
+
+        Call once per control sample, in order, before computing the torque of that sample.
+        The arrays returned are new (or, on the identity path, the inputs): the sensor keeps
+        no reference to the caller's arrays, which the loop may then update in place.
+        """
+        if not self._started:
+            raise SimulationError("Sensor.measure called before Sensor.reset")
+        if self._identity:
+            return q_true, v_true
+        if type(q_true) is not np.ndarray or q_true.dtype != np.float64:
+            q_true = np.asarray(q_true, dtype=float)
+        if q_true.shape != self.shape:
+            raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
+        q = np.empty(self.shape)
+        if self._std > 0:  # the next row of every run's noise stream
+            if self._row == NOISE_BLOCK:
+                self._draw_noise()
+            noise = self._block[self._row]
+            self._row += 1
+        else:
+            noise = q  # not read
+        first, self._first = self._first, False
+        estimating = self._estimating and not first
+        v = np.empty(self.shape) if estimating else q  # v is written only when estimating
+        if self._batch:
+            measure_sample(
+                q_true.reshape(-1),
+                noise.reshape(-1),
+                self._kernel_settings,
+                self._mode if estimating else POSITION_ONLY,
+                self._state,
+                q.reshape(-1),
+                v.reshape(-1),
+            )
+        else:
+            measure_sample(
+                q_true,
+                noise,
+                self._kernel_settings,
+                self._mode if estimating else POSITION_ONLY,
+                self._state,
+                q,
+                v,
+            )
+        if first:  # no past yet: the estimators start from here, with the initial velocity
+            self._state[0] = q.reshape(-1)
+            self._state[1] = self._v0.reshape(-1)
+            if self._differentiator is not None:
+                self._differentiator.reset(q, [self._v0])
+            v = np.array(v_true, dtype=float) if self._mode == _EXACT else self._v0.copy()
+        elif self._mode == _DIFFERENTIATOR:
+            v = self._differentiator.update(q, self.dt)[1]
+        elif self._mode == _EXACT:  # a copy when delayed, so that a held value cannot change
+            v = np.array(v_true, dtype=float) if self._delay else v_true
+        if self._delay == 0:
+            return q, v
+        line = self._delay_line
+        if not line:  # before the start: the first sample's values
+            line.extend([(q, v)] * line.maxlen)
+        else:
+            line.append((q, v))
+        return line[0]
+
+    def _draw_noise(self) -> None:
+        """The next NOISE_BLOCK standard-normal samples of every run's stream."""
+        draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
+        self._block = draws[0] if len(self.shape) == 1 else np.stack(draws, axis=1)
+        self._row = 0
+
+
+def first_measurement(
+    settings: SensingSettings, dt: float, q0: np.ndarray, v0: np.ndarray, stream: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the controller measures at the first sample of a run from (q0, v0) [rad, rad/s]:
+    the state an online reference starts from (the run's own first draw of its noise stream,
+    ``settings.stream + stream``, so the reference and the run agree)."""
+    q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    if settings.is_identity:
+        return q0.copy(), v0.copy()
+    sensor = Sensor(settings, dt, q0.shape[-1], None if q0.ndim == 1 else len(q0), stream)
+    sensor.reset(q0, v0)
+    q, v = sensor.measure(q0, v0)
+    return np.array(q), np.array(v)
+
+
+def describe_sensing(table: Mapping[str, Any]) -> str:
+    """``[sensing]`` (as a table) in one short phrase: estimator, encoder, noise, delay."""
+    parts = [f"velocity {table['velocity']}"]
+    if table.get("position_resolution"):
+        parts.append(f"resolution {table['position_resolution']:.3g}")
+    if table.get("position_noise"):
+        parts.append(f"noise {table['position_noise']:.3g}")
+    parts.append(f"delay {table.get('delay', 0)}")
+    return ", ".join(parts)
