@@ -77,7 +77,7 @@ def test_the_implicit_law_compensates_a_known_measurement_delay():
     lumped-uncertainty estimate) keeps it on the reference; told no delay, it is far off."""
     plan, case, law = _loop("panda", {"delay": 1}, duration=4.0)
     told, _ = simulate_case(plan, law.controller(), case.q0, case.v0, delta=0.3)
-    blind = SFSMC.from_values(plan.robot, {**law.law_values(), "delay": 0})
+    blind = SFSMC.from_values(plan.robot, {**law.law_values(), "measurement": None})
     untold, _ = simulate_case(plan, blind, case.q0, case.v0, delta=0.3)
     assert np.abs(told.e[-1]).max() < 1e-4
     assert np.abs(untold.e[-1]).max() > 100 * np.abs(told.e[-1]).max()

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
+from ..control.measurement import MeasurementChain, measurement_chain
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
 from .metrics import Metrics, compute_metrics
@@ -43,9 +44,8 @@ def design_case(plan, case) -> Design:
         effort=effort,
         sigma=controller.sigma,
         m0=controller.m0,
-        delay=plan.sensing.delay,
+        measurement=chain_of(plan.sensing, sim.dt),
         tde_filter=tde_filter_for(controller.tde_filter, plan.sensing),
-        exact_velocity=plan.sensing.velocity == "exact",
         reference_speed=speed,
     )
 
@@ -96,3 +96,14 @@ def simulate_case(
         s_tolerance=met.s_tolerance,
     )
     return result, measured
+
+
+def chain_of(sensing, dt: float) -> MeasurementChain:
+    """The measurement chain the law models for ``[sensing]`` (:mod:`sfsmc.control.measurement`)."""
+    return measurement_chain(
+        sensing.velocity,
+        sensing.delay,
+        dt=dt,
+        filter_cutoff=sensing.filter_cutoff,
+        differentiator_order=sensing.differentiator_order,
+    )

@@ -51,6 +51,8 @@ class Metrics:
         over_effort_fraction: Fraction of samples where the command exceeded a URDF effort
             limit (clipped when effort limits are on, applied as commanded when off).
         limit_excursion: The farthest a joint went beyond its position limits per joint [rad].
+        initial_abs_error: |e_i| at the first sample per joint.
+        initial_limit_excursion: How far beyond its position limits each joint started [rad].
     """
 
     start: float
@@ -77,6 +79,8 @@ class Metrics:
     chattering_floor: tuple[float, ...] = ()
     velocity_error_rms: tuple[float, ...] = ()
     velocity_error_max: tuple[float, ...] = ()
+    initial_abs_error: tuple[float, ...] = ()
+    initial_limit_excursion: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -170,10 +174,11 @@ def compute_metrics(
     lower = getattr(robot, "lower", None)
     if lower is not None and getattr(robot, "upper", None) is not None:
         bounded = np.array([j.kind != "continuous" for j in robot.joints])
-        beyond = np.maximum(robot.lower - result.q, result.q - robot.upper).max(axis=0)
-        excursion = np.where(bounded, np.maximum(beyond, 0.0), 0.0)
+        outside = np.where(bounded, np.maximum(robot.lower - result.q, result.q - robot.upper), 0.0)
+        excursion = np.maximum(outside.max(axis=0), 0.0)
+        start_excursion = np.maximum(outside[0], 0.0)
     else:
-        excursion = np.zeros(result.n)
+        excursion = start_excursion = np.zeros(result.n)
     e_norm2 = np.sum(result.e**2, axis=1)
     floor_torque = inverse_dynamics_torque(robot, result) - result.disturbance
     s_norm = np.linalg.norm(np.nan_to_num(result.S, nan=np.inf), axis=1)
@@ -204,4 +209,6 @@ def compute_metrics(
         chattering_floor=tuple(np.abs(np.diff(floor_torque, axis=0)).mean(axis=0).tolist()),
         velocity_error_rms=() if miss is None else tuple(np.sqrt((miss**2).mean(axis=0)).tolist()),
         velocity_error_max=() if miss is None else tuple(miss.max(axis=0).tolist()),
+        initial_abs_error=tuple(abs_e[0].tolist()),
+        initial_limit_excursion=tuple(start_excursion.tolist()),
     )

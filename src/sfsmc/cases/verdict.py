@@ -14,6 +14,9 @@ import numpy as np
 from ..model.robot import Robot
 from .metrics import Metrics
 
+#: A run that saturates more than this share of its samples is not tracked.
+SATURATED_LIMIT = 0.5
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -35,12 +38,23 @@ def assess(
     effort_limits: bool,
     t_max: float | None = None,
 ) -> Verdict:
-    """Did the run do what was asked? A run that did not says so (readings item 6).
+    """Did the run do what was asked? A run that did not says so (readings items 6, 35).
 
-    A failure: the run covered T_max (eqs 46-48) but the error was not inside the ball
-    |e_i| <= delta by T_max. Warnings: a run shorter than T_max (the claim is not checked),
-    joints beyond their limits, commands above the URDF's effort limits (clipped when they are
-    on: saturation), metrics taken over the whole run because it ends before ``start``.
+    Failures (exit status 1, ``"tracked": false``), whether or not the run covers T_max:
+
+    * a joint went beyond its position limits by more than ``metrics.tolerance`` farther than
+      it started (a start outside the limits is only a warning);
+    * a joint's final error is larger than the larger of its initial error and delta: the run
+      moved away from the reference;
+    * more than :data:`SATURATED_LIMIT` of the samples saturated (the command sat on the effort
+      box): the law was not in control;
+    * the run covered T_max (eqs 46-48) but the error was not inside the ball |e_i| <= delta by
+      T_max.
+
+    Warnings: a run shorter than T_max (the claim is not checked), a start or an excursion
+    outside the limits within the tolerance, commands above the URDF's effort limits (clipped
+    when they are on: saturation), metrics taken over the whole run because it ends before
+    ``start``.
     """
     failures, warnings = [], []
     names = plant.joint_names
@@ -58,9 +72,34 @@ def assess(
                 f"{t_max:.3f} s ({when}; final |e| = {max(metrics.final_abs_error):.3g})"
             )
     beyond = np.asarray(metrics.limit_excursion)
-    if beyond.size and beyond.max() > 0:
-        j = int(np.argmax(beyond))
-        warnings.append(f"left the joint limits: joint '{names[j]}' by {beyond[j]:.3g}")
+    start = np.asarray(metrics.initial_limit_excursion or np.zeros_like(beyond))
+    if start.size and start.max() > 0:
+        j = int(np.argmax(start))
+        warnings.append(
+            f"the run starts outside the joint limits: joint '{names[j]}' by {start[j]:.3g}"
+        )
+    left = beyond - start if beyond.size else beyond
+    if left.size and left.max() > 0:
+        j = int(np.argmax(left))
+        text = f"left the joint limits: joint '{names[j]}' by {beyond[j]:.3g}"
+        if left[j] > metrics.tolerance:
+            failures.append(f"{text} (more than the tolerance {metrics.tolerance:g})")
+        else:
+            warnings.append(text)
+    final, initial = np.asarray(metrics.final_abs_error), np.asarray(metrics.initial_abs_error)
+    if final.size and initial.size:
+        grew = final - np.maximum(initial, metrics.delta)
+        if grew.max() > 0:
+            j = int(np.argmax(grew))
+            failures.append(
+                f"joint '{names[j]}' ended {final[j]:.3g} off the reference, farther than it "
+                f"started ({initial[j]:.3g}) and than delta = {metrics.delta:g}"
+            )
+    if metrics.saturated_fraction > SATURATED_LIMIT:
+        failures.append(
+            f"{_share(metrics.saturated_fraction)} of the samples saturated on the effort box "
+            f"(more than {SATURATED_LIMIT:.0%}): the law was not in control"
+        )
     ratio = np.asarray(metrics.peak_effort_ratio)
     if metrics.over_effort_fraction > 0 and ratio.size:
         j = int(np.argmax(ratio))

@@ -43,6 +43,7 @@ from .controllers.controller import DesignContext, check_gains
 from .controllers.sfsmc import DISCRETIZATIONS, FORMS, SFSMC
 from .fixed_time import ImplicitBounds, SettlingBounds, implicit_bounds, settling_bounds
 from .gains import SFSMCGains
+from .measurement import MeasurementChain
 
 #: ``auto`` picks the paper's form while 1/(1 - sigma) stays below this (readings item 14).
 AUTO_AMPLIFICATION_LIMIT = 10.0
@@ -141,7 +142,8 @@ class Design:
     velocity_cap: tuple[float, ...] | None = None
     tde: int = 0
     effort: tuple[float, ...] | None = None
-    delay: int = 0
+    measurement: MeasurementChain = field(default_factory=MeasurementChain)
+    step: float = 1.0
     tde_filter: float = 0.0
     spectrum: tuple[float, float] = (math.nan, math.nan)
     implicit: ImplicitBounds | None = None
@@ -171,7 +173,8 @@ class Design:
             velocity_cap=self.velocity_cap,
             tde=self.tde,
             effort=self.effort,
-            delay=self.delay,
+            measurement=self.measurement,
+            step=self.step,
             tde_filter=self.tde_filter,
         )
 
@@ -188,7 +191,8 @@ class Design:
             "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
             "tde": self.tde,
             "effort": list(self.effort) if self.effort else None,
-            "delay": self.delay,
+            "measurement": self.measurement.to_dict(),
+            "step": self.step,
             "tde_filter": self.tde_filter,
         }
 
@@ -213,7 +217,9 @@ class Design:
             "velocity_cap": list(self.velocity_cap) if self.velocity_cap else None,
             "tde": self.tde,
             "effort": list(self.effort) if self.effort else None,
-            "delay": self.delay,
+            "delay": self.measurement.delay,
+            "measurement": self.measurement.to_dict(),
+            "step": self.step,
             "tde_filter": self.tde_filter,
             "spectrum_Minv_Mn": list(self.spectrum),
             "T_max_law": self.t_max,
@@ -241,9 +247,8 @@ def design(
     reference_speed: Sequence[float] | None = None,
     sigma: float | None = None,
     m0: float | None = None,
-    delay: int = 0,
+    measurement: MeasurementChain | None = None,
     tde_filter: float = 0.0,
-    exact_velocity: bool = True,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -265,11 +270,11 @@ def design(
         reference_speed: max_t |qd_d,i(t)| [rad/s], which the cap leaves room for.
         sigma, m0: Pinned values of eq 28's sigma and eq 25's m0 (paper form) instead of the
             sampled ones (a replay of a law designed on another plant).
-        delay: Samples by which the measurements lag the state (``[sensing] delay``); the
-            implicit law's prediction compensates it (readings item 27).
+        measurement: How the law's measurements lag the state (``[sensing]``'s delay and
+            velocity estimator, :func:`sfsmc.control.measurement.measurement_chain`; default the
+            true state); the implicit law's predictions follow it (readings items 27, 34), and
+            an estimated velocity makes ``switching = "auto"`` tanh (:func:`_switching`).
         tde_filter: Time constant of the estimate's low-pass [s] (0: none).
-        exact_velocity: The law is fed the true velocity; an estimated one makes
-            ``switching = "auto"`` tanh (:func:`_switching`).
 
     Raises:
         BoundsError: The implicit law's estimate would not contract (the eigenvalues of
@@ -283,6 +288,8 @@ def design(
             f"{', '.join(DISCRETIZATIONS)}"
         )
     implicit = discretization == "implicit"
+    measurement = MeasurementChain() if measurement is None else measurement
+    delay, exact_velocity = measurement.delay, measurement.estimator == "exact"
     pinned_sigma, pinned_m0 = sigma, m0
     gains.check_joints(robot.nv)
     inertia = estimate_inertia_bounds(
@@ -392,7 +399,7 @@ def design(
         discretization=discretization,
         velocity_cap=cap,
         tde=tde if implicit else 0,
-        delay=delay if implicit else 0,
+        measurement=measurement if implicit else MeasurementChain(),
         tde_filter=tde_filter if implicit else 0.0,
         effort=None if effort is None else tuple(float(x) for x in effort),
         spectrum=spectrum,

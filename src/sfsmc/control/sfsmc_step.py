@@ -40,25 +40,37 @@ def _sig(x: float, r: float) -> float:
 
 
 #: Indices of the scalars of :func:`sfsmc_torque`'s and :func:`sfsmc_implicit_torque`'s
-#: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (step, order of the
-#: time-delay estimate, whether a previous sample exists, how w is found, the measurement
-#: delay in samples that its prediction compensates).
-NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, DELAY, TDE_GAIN = range(14)
+#: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (sampling period h,
+#: order of the time-delay estimate, whether a previous sample exists, how w is found, the
+#: largest share of S the reaching law may remove in one sample, the estimate's low-pass gain).
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, STEP, TDE_GAIN = range(14)
 PARAMS = 14
 #: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
 #: time-delay estimate (:func:`sfsmc_implicit_torque`).
 W_EQ44, W_RESIDUAL = 0, 1
 #: Rows of the implicit law's state: the S expected at this sample, the last estimate of the
 #: lumped uncertainty, the robust gain, the estimate the last command used, whether the last
-#: command was saturated, then HISTORY + j = h u of the command j samples back (j = 0 to the
-#: delay d): the corrections the delayed measurement does not show yet.
+#: command was saturated, then the measurement chain's histories (:func:`chain_rows`): the
+#: corrections h u sent, newest first, and the last outputs of the expected-measurement and
+#: predictor filters (:mod:`sfsmc.control.measurement`).
 EXPECTED, ESTIMATE, GAIN, USED, SATURATED, HISTORY = range(6)
-STATE_ROWS = 6  # with no delay; d more rows for a delay of d samples
+STATE_ROWS = 5  # before the chain's rows
+
+#: Positions in the packed chain array (:meth:`MeasurementChain.packed`).
+CHAIN_NB, CHAIN_NA, CHAIN_NQ, CHAIN_LAG, CHAIN_COEFFICIENTS = range(5)
 
 
-def state_rows(delay: int) -> int:
-    """Rows of the implicit law's state for a measurement delay of ``delay`` samples."""
-    return STATE_ROWS + delay
+def chain_rows(chain: np.ndarray) -> tuple[int, int, int]:
+    """(corrections kept, rows of each filter's outputs, first output row) of a packed chain."""
+    nb, na, nq = int(chain[CHAIN_NB]), int(chain[CHAIN_NA]), int(chain[CHAIN_NQ])
+    kept = max(nb, nq, 1)
+    return kept, na, HISTORY + kept
+
+
+def state_rows(chain: np.ndarray) -> int:
+    """Rows of the implicit law's state for a packed measurement chain."""
+    kept, na, _ = chain_rows(chain)
+    return STATE_ROWS + kept + 2 * na
 
 
 #: Per sample, the residual's envelope keeps this share of its last value (peak hold).
@@ -188,6 +200,7 @@ def sfsmc_implicit_torque(
     joint: np.ndarray,
     effort: np.ndarray,
     params: np.ndarray,
+    chain: np.ndarray,
     state: np.ndarray,
     tau: np.ndarray,
 ) -> bool:
@@ -197,18 +210,22 @@ def sfsmc_implicit_torque(
 
     Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
     estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
-    the peak-held residual |d_hat - d_used| / h; with a measurement delay of d samples, the S
-    of now predicted as the measured one plus the d corrections h u sent since (a Smith
-    predictor; S itself for d = 0); the implicit root S+ of S+ + h F(S+) = S_now with
-    F = (K1 sig^nu1 + K2 sig^nu2 + w psi) / m_n (:func:`sfsmc.control.discretization.implicit_root`;
-    m_n = m0 for the paper's form, 1 for the inertia-shaped one, whose gains are accelerations);
-    the correction u = (S+ - S_now)/h - d_hat/h, boxed so that tau = base + M_n u stays within
-    the efforts (exact for M_n = m0 I; one Jacobi pass over M_hat's coupling otherwise); the S
-    expected at the next measurement, S + h u_applied of d samples back.
+    the peak-held residual |d_hat - d_used| / h; the S of now predicted from the measured one
+    through the measurement chain (:mod:`sfsmc.control.measurement`: s_now = S + [z^-1 Q/A h u]
+    + lag d_hat, a Smith predictor that also knows the velocity estimator's lag; S itself with
+    no lag); the implicit root S+ of S+ + h F(S+) = S_now with F = (K1 sig^nu1 + K2 sig^nu2 +
+    w psi) / m_n (:func:`sfsmc.control.discretization.implicit_root`; m_n = m0 for the paper's
+    form, 1 for the inertia-shaped one, whose gains are accelerations), moving S_now by at most
+    ``params[STEP]`` of itself (the sampled-loop analysis may ask for less than the deadbeat
+    step, :mod:`sfsmc.control.sampled_loop`); the correction u = (S+ - S_now)/h - d_hat/h,
+    boxed so that tau = base + M_n u stays within the efforts (exact for M_n = m0 I; one Jacobi
+    pass over M_hat's coupling otherwise); the S expected at the next measurement,
+    S + [z^-d B/A h u_applied].
 
     pinocchio_out: C0 v + g0 (paper: base = m0 a_r + it) or rnea_hat(q, v, a_r) (shaped: base);
     inertia: M_hat(q) (n, n) or (B, n, n), upper triangle (CRBA), unused by the paper form;
-    state: (STATE_ROWS, B n), rows ``EXPECTED ...``, updated in place.
+    chain: :meth:`sfsmc.control.measurement.MeasurementChain.packed`; state: (state_rows, B n),
+    rows ``EXPECTED ...`` then the chain's (:func:`chain_rows`), updated in place.
     """
     S, a_r = surface_out[0], surface_out[2]
     p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
@@ -218,11 +235,19 @@ def sfsmc_implicit_torque(
     shaped = params[FORM] == SHAPED
     tanh = params[SWITCHING] == TANH
     order = int(params[TDE])
-    delay = int(params[DELAY])
+    step = params[STEP]  # 1: the implicit root itself
     smoothing = params[TDE_GAIN]  # 1: the raw estimate; < 1: a first-order low-pass of it
     started = params[STARTED] > 0
     residual = params[W_MODE] == W_RESIDUAL
     scale = 1.0 if shaped else m0  # F is an acceleration: the paper's torques over m0
+    # the measurement chain: z^-d B (nb), A (na, A[0] = 1), Q (nq), its lag
+    nb, na, nq = int(chain[CHAIN_NB]), int(chain[CHAIN_NA]), int(chain[CHAIN_NQ])
+    lag = chain[CHAIN_LAG]
+    b0 = CHAIN_COEFFICIENTS
+    a0_, q0 = b0 + nb, b0 + nb + na
+    kept = max(nb, nq, 1)
+    expected_rows = HISTORY + kept  # the expected-measurement filter's outputs, newest first
+    predictor_rows = expected_rows + na  # the predictor filter's outputs, newest first
     base = np.empty(n)
     diag = np.empty(n)
     lo = np.empty(n)
@@ -260,12 +285,12 @@ def sfsmc_implicit_torque(
             state[GAIN, i] = w
             state[USED, i] = estimate
             shift[j] = estimate / h
-            # the S of now, predicted from the delayed one: each unseen sample moved it by the
-            # correction sent then and the lumped uncertainty estimated now (a Smith predictor;
-            # without the estimate it settles at S = h d / Lambda, off the surface)
+            # the S of now, predicted from the measured one: the corrections it does not show
+            # yet and the lumped uncertainty over the chain's lag (a Smith predictor; without
+            # the estimate it settles at S = h d / Lambda, off the surface)
             s_now = S[i]
-            for back in range(delay):
-                s_now += state[HISTORY + back, i] + estimate
+            if nq > 0:
+                s_now += state[predictor_rows, i] + lag * estimate
             s_plus = implicit_root(
                 s_now,
                 h,
@@ -277,6 +302,8 @@ def sfsmc_implicit_torque(
                 joint[2, j],
                 tanh,
             )
+            if step < 1.0 and abs(s_plus - s_now) > step * abs(s_now):
+                s_plus = s_now - step * s_now  # S+ lies between 0 and S_now: a share of the way
             u_free[j] = (s_plus - s_now) / h - shift[j]
             lo[j] = (-effort[j] - base[j]) / diag[j]
             hi[j] = (effort[j] - base[j]) / diag[j]
@@ -319,12 +346,29 @@ def sfsmc_implicit_torque(
                 u[j] = applied[j]
         for j in range(n):
             i = first + j
-            for back in range(delay, 0, -1):
+            for back in range(kept - 1, 0, -1):
                 state[HISTORY + back, i] = state[HISTORY + back - 1, i]
             state[HISTORY, i] = h * u[j]
-            # the measurement of the next sample is the S of d samples back moved by the
-            # correction sent then (the nominal loop, Lambda = I)
-            state[EXPECTED, i] = S[i] + state[HISTORY + delay, i]
+            # the next measurement is this one moved by the corrections as the chain passes
+            # them on: y = [z^-d B/A h u] (the nominal loop, Lambda = I)
+            expected = 0.0
+            for back in range(nb):
+                expected += chain[b0 + back] * state[HISTORY + back, i]
+            for back in range(1, na):
+                expected -= chain[a0_ + back] * state[expected_rows + back - 1, i]
+            for back in range(na - 1, 0, -1):
+                state[expected_rows + back, i] = state[expected_rows + back - 1, i]
+            state[expected_rows, i] = expected
+            state[EXPECTED, i] = S[i] + expected
+            if nq > 0:  # the predictor's [Q/A h u], read as z^-1 of it at the next sample
+                predicted = 0.0
+                for back in range(nq):
+                    predicted += chain[q0 + back] * state[HISTORY + back, i]
+                for back in range(1, na):
+                    predicted -= chain[a0_ + back] * state[predictor_rows + back - 1, i]
+                for back in range(na - 1, 0, -1):
+                    state[predictor_rows + back, i] = state[predictor_rows + back - 1, i]
+                state[predictor_rows, i] = predicted
             if state[SATURATED, i] > 0:
                 any_saturated = True
     return any_saturated

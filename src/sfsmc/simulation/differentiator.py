@@ -36,20 +36,20 @@ chattering, for any L and h. Newton's method from above finds the root to 1e-15 
 polynomial is convex, so it converges monotonically); the step is one compiled kernel,
 :func:`differentiator_step`.
 
-Output map. On the sliding set the implicit states are backward differences, z_j =
-nabla^j f / h^j, so using z_j as the estimates would bias them by O(h) (unboundedly, as
-f^(j+1) grows). As Seeber ("Proper implicit discretization of arbitrary-order robust exact
-differentiators", 2024) proposes, the outputs are linear combinations of the states: here the
-derivatives at the current sample of the Newton backward polynomial through the last k+1
-samples, x_i = sum_(j>=i) (i!/j!) c(j, i) h^(j-i) z_j with c the unsigned Stirling numbers of
-the first kind. Noise-free and once sliding, the differentiator is then exactly the k-th order
-backward-difference formula: exact on polynomials of degree k, error O(L h^(k+1-i)) on
-derivative i otherwise, and it never leaves the sliding set again when |f^(k+1)| <= L
-(the residual b is then nabla^(k+1) f_m, |b| <= L h^(k+1) < lt_k L h^(k+1)). With bounded
-noise eps above L h^(k+1), the nonlinear injection acts and the error of derivative i scales as
-L^(i/(k+1)) eps^((k+1-i)/(k+1)) (Levant's accuracy; tests/simulation/test_differentiator.py fits both
-exponents). This reconstruction of the proper output map is ours (the paper's text was not
-available to us); its exactness and scaling are what the tests check.
+Output map. On the sliding set the implicit states are backward differences, z_j = nabla^j f / h^j,
+so using z_j as the estimates would bias them by O(h) (unboundedly, as f^(j+1) grows). As Seeber
+("Proper implicit discretization of arbitrary-order robust exact differentiators", 2024) proposes,
+the outputs are linear combinations of the states: here the derivatives at the current sample of the
+Newton backward polynomial through the last k+1 samples, x_i = sum_(j>=i) (i!/j!) c(j, i) h^(j-i)
+z_j with c the unsigned Stirling numbers of the first kind. Noise-free and once sliding, the
+differentiator is then exactly the k-th order backward-difference formula: exact on polynomials of
+degree k, error O(L h^(k+1-i)) on derivative i otherwise, and it never leaves the sliding set again
+when |f^(k+1)| <= L (the residual b is then nabla^(k+1) f_m, |b| <= L h^(k+1) < lt_k L h^(k+1)).
+With bounded noise eps above L h^(k+1), the nonlinear injection acts and the error of derivative i
+scales as L^(i/(k+1)) eps^((k+1-i)/(k+1)) (Levant's accuracy;
+tests/simulation/test_differentiator.py fits both exponents). This reconstruction of the proper
+output map is ours (the paper's text was not available to us); its exactness and scaling are what
+the tests check.
 
 The gain L
 ----------

@@ -68,6 +68,7 @@ from ...model.robot import Robot
 from ...settings import DISCRETIZATIONS
 from .. import sfsmc_step
 from ..gains import SFSMCGains
+from ..measurement import MeasurementChain
 from ..switching import switching_constants
 from .controller import Controller, register
 
@@ -91,8 +92,13 @@ class SFSMC(Controller):
         tde: Implicit law: order of the time-delay estimate, 0, 1 or 2.
         effort: Implicit law: the torque box its correction is saturated into [N m] (default
             none).
-        delay: Implicit law: samples by which the measurements it is given lag the state; its
-            prediction adds back the corrections sent since (readings item 27).
+        measurement: Implicit law: how the measurements it is given lag the state (a delay and
+            a velocity estimator, :class:`~sfsmc.control.measurement.MeasurementChain`); its
+            expectation and its prediction of today's S follow it (readings items 27, 34).
+            Default: the true state.
+        step: Implicit law: the largest share of S its reaching law removes in one sample, in
+            (0, 1]; 1 (default) is the implicit root itself, deadbeat near S = 0; the
+            sampled-loop analysis may choose less (:mod:`sfsmc.control.sampled_loop`).
         tde_filter: Implicit law: time constant [s] of a first-order low-pass on the
             time-delay estimate (0: none), against measurement noise (readings item 27).
     """
@@ -111,7 +117,8 @@ class SFSMC(Controller):
         velocity_cap: Sequence[float] | None = None,
         tde: int = 1,
         effort: Sequence[float] | None = None,
-        delay: int = 0,
+        measurement: MeasurementChain | None = None,
+        step: float = 1.0,
         tde_filter: float = 0.0,
     ) -> None:
         if form not in FORMS:
@@ -138,13 +145,18 @@ class SFSMC(Controller):
             raise GainError('gains.switching = "auto" is resolved by sfsmc.control.design.design')
         if tde not in (0, 1, 2):
             raise GainError(f"tde = {tde!r} must be 0, 1 or 2")
-        if isinstance(delay, bool) or not isinstance(delay, int) or delay < 0:
-            raise GainError(f"delay = {delay!r} must be an integer number of samples >= 0")
+        measurement = MeasurementChain() if measurement is None else measurement
+        if not isinstance(measurement, MeasurementChain):
+            raise GainError(f"measurement = {measurement!r} must be a MeasurementChain")
+        if not (isinstance(step, int | float) and 0 < step <= 1):
+            raise GainError(f"step = {step!r} must lie in (0, 1] (a share of S per sample)")
         n = robot.nv
         gains.check_joints(n)
         self.robot, self.gains, self.form = robot, gains, form
         self.sigma, self.m0, self.paper_literal = float(sigma), m0, paper_literal
-        self.discretization, self.dt, self.tde, self.delay = discretization, float(dt), tde, delay
+        self.discretization, self.dt, self.tde = discretization, float(dt), tde
+        self.measurement, self.step = measurement, float(step)
+        self._chain = measurement.packed()
         self.velocity_cap = None if velocity_cap is None else np.asarray(velocity_cap, float)
         self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, float)
         c = switching_constants(gains.delta, gains.alpha, gains.r)
@@ -160,7 +172,7 @@ class SFSMC(Controller):
         params[sfsmc_step.NU1], params[sfsmc_step.NU2] = gains.nu1, gains.nu2
         params[sfsmc_step.A0], params[sfsmc_step.A1] = gains.a0, gains.a1
         params[sfsmc_step.SIGMA], params[sfsmc_step.H], params[sfsmc_step.TDE] = sigma, dt, tde
-        params[sfsmc_step.DELAY] = delay
+        params[sfsmc_step.STEP] = step
         if not (math.isfinite(tde_filter) and tde_filter >= 0):
             raise GainError(f"tde_filter = {tde_filter!r} must be a time constant >= 0 [s]")
         self.tde_filter = float(tde_filter)
@@ -191,7 +203,9 @@ class SFSMC(Controller):
         """The law of :meth:`sfsmc.control.design.Design.law_values` (plain values) on ``robot``."""
         values = dict(values)
         gains = SFSMCGains.from_mapping(values.pop("gains"))
-        return cls(robot, gains, **values)
+        chain = values.pop("measurement", None)
+        measurement = None if chain is None else MeasurementChain.from_dict(chain)
+        return cls(robot, gains, measurement=measurement, **values)
 
     def batched(self, backend: str = "auto", threads: int = 1) -> SFSMC:
         """This law for (B, n) states: a copy with its own nominal-model data and state.
@@ -264,7 +278,7 @@ class SFSMC(Controller):
                 nominal = self._nominal.rnea(config, v, a_r)
                 inertia = self._nominal.crba(config)
             if self._state is None or self._state.shape[1] != v.size:
-                self._state = np.zeros((sfsmc_step.state_rows(self.delay), v.size))
+                self._state = np.zeros((sfsmc_step.state_rows(self._chain), v.size))
                 self._params[sfsmc_step.STARTED] = 0.0
             self._any_saturated = sfsmc_step.sfsmc_implicit_torque(
                 surface,
@@ -274,6 +288,7 @@ class SFSMC(Controller):
                 self._joint,
                 self.effort,
                 self._params,
+                self._chain,
                 self._state,
                 tau,
             )

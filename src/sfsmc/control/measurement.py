@@ -1,0 +1,187 @@
+"""The measurement chain as the implicit law models it: a delay and a velocity estimator.
+
+The implicit law (:mod:`sfsmc.control.controllers.sfsmc`) predicts, every sample, the S it
+will measure next, and takes the mismatch as the lumped uncertainty (the time-delay estimate,
+readings item 27); with a measurement delay it also predicts today's S from the delayed one (a
+Smith predictor). Both predictions need to know how the measured S lags the true one. Per
+joint, on the fast time scale of a few samples, S moves with the velocity (the e-part of eq 36
+is slow), and each velocity estimator of :mod:`sfsmc.simulation.sensing` is, under the
+zero-order hold, a linear filter of the true velocity::
+
+    S_measured = z^-d G(z) S,        G = B(z^-1) / A(z^-1),   B(1) = A(1) = 1
+
+* ``exact``: G = 1;
+* ``difference``: (q_k - q_(k-1)) / h = (v_k + v_(k-1)) / 2 exactly, as the acceleration is
+  constant over a sample: G = (1 + z^-1) / 2, half a sample of lag;
+* ``filtered``: that difference through y += alpha (x - y): G = alpha (1 + z^-1) / 2 /
+  (1 - (1 - alpha) z^-1);
+* ``differentiator`` (Levant's, order k, on its sliding set,
+  :mod:`sfsmc.simulation.differentiator`):
+  the derivative at the newest sample of the backward polynomial through the last k + 1
+  positions, v_hat = (1/h) sum_j w_j q_(k-j); with q = h (1 + z^-1) / (2 (1 - z^-1)) v,
+  G = W(z^-1) (1 + z^-1) / (2 (1 - z^-1)), a polynomial as W(1) = 0;
+* ``observer``: the model-based observer integrates the commanded acceleration, so on the
+  nominal model it lags nothing: G = 1 (its error under model mismatch is the sampled-loop
+  analysis', :mod:`sfsmc.control.sampled_loop`).
+
+The law's next expected measurement is then E_(k+1) = m_k + [z^-d G (h u)]_k and its estimate
+of today's S is s_now = m_k + [z^-1 Q/A (h u)]_k + lag d_hat, with
+Q = (A - z^-d B) / (1 - z^-1) (a polynomial, as A(1) = B(1)) and lag = Q(1) / A(1) samples, the
+chain's delay at zero frequency. For G = 1 this is exactly the Smith predictor of readings item
+27 (s_now = m_k + sum_(j=1..d) h u_(k-j) + d d_hat); readings item 34 derives the rest and
+measures what it changes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from ..exceptions import GainError
+
+#: The velocity estimators the chain knows (the keys of ``[sensing] velocity``).
+ESTIMATORS = ("exact", "difference", "filtered", "differentiator", "observer")
+
+
+@dataclass(frozen=True)
+class MeasurementChain:
+    """m = z^-delay B(z^-1)/A(z^-1) S: how the law's measurement of S lags the true S.
+
+    Attributes:
+        estimator: Which velocity estimator (:data:`ESTIMATORS`).
+        delay: Samples between a state and its measurement (``[sensing] delay``).
+        numerator, denominator: B and A of G, coefficients of z^0, z^-1, ...; A[0] = 1 and
+            B(1) = A(1) (G passes a constant velocity unchanged).
+    """
+
+    estimator: str = "exact"
+    delay: int = 0
+    numerator: tuple[float, ...] = (1.0,)
+    denominator: tuple[float, ...] = (1.0,)
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise GainError(f"estimator = {self.estimator!r} is not one of {', '.join(ESTIMATORS)}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 0:
+            raise GainError(f"delay = {self.delay!r} must be an integer number of samples >= 0")
+        b, a = np.asarray(self.numerator, float), np.asarray(self.denominator, float)
+        if a.size == 0 or a[0] != 1.0 or b.size == 0 or not np.all(np.isfinite(np.r_[a, b])):
+            raise GainError(f"measurement chain {self.estimator}: A[0] must be 1, B and A finite")
+        if not math.isclose(b.sum(), a.sum(), rel_tol=1e-9, abs_tol=1e-12):
+            raise GainError(
+                f"measurement chain {self.estimator}: G(1) = {b.sum() / a.sum():.6g} must be 1"
+            )
+
+    @property
+    def expected_numerator(self) -> np.ndarray:
+        """z^-d B: the expected measurement's filter of the corrections h u (numerator)."""
+        return np.concatenate([np.zeros(self.delay), np.asarray(self.numerator, float)])
+
+    @property
+    def predictor_numerator(self) -> np.ndarray:
+        """Q = (A - z^-d B) / (1 - z^-1): today's S from the measured one (module docstring);
+        empty for no lag at all."""
+        b, a = self.expected_numerator, np.asarray(self.denominator, float)
+        size = max(a.size, b.size)
+        difference = np.zeros(size)
+        difference[: a.size] += a
+        difference[: b.size] -= b
+        if np.allclose(difference, 0.0, atol=1e-15):
+            return np.zeros(0)
+        quotient, remainder = P.polydiv(difference, [1.0, -1.0])
+        if not np.allclose(remainder, 0.0, atol=1e-12):
+            raise GainError(f"measurement chain {self.estimator}: A - z^-d B has no zero at 1")
+        return np.trim_zeros(np.asarray(quotient, float), "b")
+
+    @property
+    def lag(self) -> float:
+        """Q(1)/A(1): the chain's delay at zero frequency [samples] (d for G = 1)."""
+        q = self.predictor_numerator
+        return float(q.sum() / np.sum(self.denominator)) if q.size else 0.0
+
+    def history_length(self) -> int:
+        """Past corrections h u the law keeps: as many as z^-d B and Q reach back."""
+        return max(self.expected_numerator.size, self.predictor_numerator.size, 1)
+
+    def packed(self) -> np.ndarray:
+        """The kernel's array: nb, na, nq, lag, then z^-d B, A and Q
+        (:func:`sfsmc.control.sfsmc_step.sfsmc_implicit_torque`)."""
+        b, a, q = (
+            self.expected_numerator,
+            np.asarray(self.denominator, float),
+            self.predictor_numerator,
+        )
+        return np.concatenate([[b.size, a.size, q.size, self.lag], b, a, q])
+
+    def to_dict(self) -> dict:
+        return {
+            "estimator": self.estimator,
+            "delay": self.delay,
+            "numerator": list(self.numerator),
+            "denominator": list(self.denominator),
+            "lag_samples": self.lag,
+        }
+
+    @classmethod
+    def from_dict(cls, values: dict) -> MeasurementChain:
+        return cls(
+            estimator=values["estimator"],
+            delay=int(values["delay"]),
+            numerator=tuple(float(x) for x in values["numerator"]),
+            denominator=tuple(float(x) for x in values["denominator"]),
+        )
+
+
+def backward_derivative_weights(order: int) -> np.ndarray:
+    """w of v_hat = (1/h) sum_j w_j q_(k-j): the derivative at the newest node of the
+    polynomial through q_k, ..., q_(k-order) (the differentiator's output on its sliding set).
+    Order 1: (1, -1); order 2: (3/2, -2, 1/2)."""
+    nodes = -np.arange(order + 1, dtype=float)  # sample times / h: 0, -1, ..., -order
+    weights = np.zeros(order + 1)
+    for j in range(order + 1):
+        others = np.delete(nodes, j)
+        # d/dt of the Lagrange basis l_j at t = 0: sum_m prod_(i != m) (0 - x_i) / prod (x_j - x_i)
+        denominator = np.prod(nodes[j] - others)
+        numerator = sum(np.prod(np.delete(-others, m)) for m in range(others.size))
+        weights[j] = numerator / denominator
+    return weights
+
+
+def measurement_chain(
+    velocity: str = "exact",
+    delay: int = 0,
+    *,
+    dt: float = 1e-3,
+    filter_cutoff: float | None = None,
+    differentiator_order: int | None = None,
+) -> MeasurementChain:
+    """The chain of a ``[sensing]`` setup (module docstring): its estimator's G and its delay.
+
+    Args:
+        velocity: The estimator (:data:`ESTIMATORS`).
+        delay: Measurement delay [samples].
+        dt: Sampling period [s] (the ``filtered`` estimator's alpha depends on it).
+        filter_cutoff: f_c of ``filtered`` [Hz]: alpha = 1 - exp(-2 pi f_c dt).
+        differentiator_order: k of ``differentiator`` (default 2).
+    """
+    if velocity in ("exact", "observer"):
+        return MeasurementChain(velocity, delay)
+    if velocity == "difference":
+        return MeasurementChain(velocity, delay, (0.5, 0.5))
+    if velocity == "filtered":
+        if filter_cutoff is None or not filter_cutoff > 0:
+            raise GainError(
+                f"filtered velocity: filter_cutoff = {filter_cutoff!r} must be > 0 [Hz]"
+            )
+        alpha = 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * dt)
+        return MeasurementChain(velocity, delay, (alpha / 2, alpha / 2), (1.0, alpha - 1.0))
+    if velocity == "differentiator":
+        order = 2 if differentiator_order is None else differentiator_order
+        w = backward_derivative_weights(order)
+        quotient, _ = P.polydiv(w, [1.0, -1.0])  # W / (1 - z^-1), exact as W(1) = 0
+        g = P.polymul(quotient, [0.5, 0.5])
+        return MeasurementChain(velocity, delay, tuple(float(x) for x in g))
+    raise GainError(f"velocity = {velocity!r} is not one of {', '.join(ESTIMATORS)}")
