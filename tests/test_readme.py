@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from .doc_blocks import assert_prints, examples, run
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
@@ -22,11 +24,15 @@ def _blocks(language: str) -> list[str]:
     return re.findall(rf"^```{language}\n(.*?)^```", README, re.S | re.M)
 
 
-@pytest.mark.parametrize("index", range(len(_blocks("python"))))
-def test_python_block_runs_as_written(index, tmp_path, monkeypatch):
+@pytest.mark.parametrize("index", range(len(examples(README))))
+def test_python_block_runs_as_written_and_prints_what_it_says(index, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    source = _blocks("python")[index]
-    exec(compile(source, f"README.md python block {index + 1}", "exec"), {"__name__": "__main__"})
+    example = examples(README)[index]
+    label = f"README.md python block {index + 1}"
+    printed = run(example.code, label)
+    source = example.code
+    if example.prints is not None:
+        assert_prints(printed, example.prints, label)
     if "run.write(" in source:  # what the block says it writes is there
         written = re.search(r'run\.write\("([^"]+)"\)', source).group(1)
         assert (tmp_path / written / "summary.json").is_file()

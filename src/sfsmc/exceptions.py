@@ -43,6 +43,11 @@ class BoundsError(SfsmcError, ValueError):
     """Inertia bounds that cannot be estimated (singular inertia matrix, sigma >= 1, ...)."""
 
 
+class SensingError(SfsmcError, ValueError):
+    """A measurement setup (delay, velocity estimator, noise) the design cannot stabilise, or
+    sensing values that cannot make sense for the run (a delay as long as the run, say)."""
+
+
 class SimulationError(SfsmcError, RuntimeError):
     """A closed-loop run that diverged or produced non-finite values."""
 

@@ -159,6 +159,8 @@ class ControllerSettings:
             (0 none, 1 the last sample's, 2 extrapolated; readings item 27); default 1.
         tde_filter: Implicit law: time constant [s] of a low-pass on the time-delay estimate;
             default 20 ms when ``[sensing]`` adds noise or quantization, 0 otherwise.
+        step: Implicit law: the largest share of S one reaching step removes, in (0, 1]; default
+            chosen by the sampled-loop analysis (1, the implicit root, where the loop allows).
         sigma, m0: Pin the law's sigma (eq 28) and, in the paper's form, m0 (eq 25) instead of
             estimating them on the plant; ``certify``'s worst_case.toml pins them so that a drawn
             plant replays the very law that ran on it.
@@ -173,6 +175,7 @@ class ControllerSettings:
     sigma: float | None = None
     m0: float | None = None
     tde_filter: float | None = None
+    step: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.velocity_cap, tuple) and not all(p > 0 for p in self.velocity_cap):
@@ -189,7 +192,7 @@ class ControllerSettings:
                 f"{', '.join(DISCRETIZATIONS)}"
             )
         if self.discretization == "explicit":
-            for key in ("velocity_cap", "tde", "tde_filter"):
+            for key in ("velocity_cap", "tde", "tde_filter", "step"):
                 if getattr(self, key) is not None:
                     raise ScenarioError(
                         f"controller.{key} is a setting of the implicit law; the explicit law "
@@ -199,6 +202,12 @@ class ControllerSettings:
             raise ScenarioError(
                 f"controller.tde_filter = {self.tde_filter!r} must be a time constant >= 0 [s]"
             )
+        if self.step is not None and not (
+            isinstance(self.step, int | float)
+            and not isinstance(self.step, bool)
+            and 0 < self.step <= 1
+        ):
+            raise ScenarioError(f"controller.step = {self.step!r} must lie in (0, 1]")
         if self.tde is not None and self.tde not in (0, 1, 2):
             raise ScenarioError(f"controller.tde = {self.tde!r} must be 0, 1 or 2")
         if self.kind != "sfsmc":

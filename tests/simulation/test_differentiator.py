@@ -13,15 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from sfsmc.exceptions import BoundsError, ScenarioError
+from sfsmc.exceptions import ScenarioError
 from sfsmc.simulation.differentiator import (
     Differentiator,
-    acceleration_bound,
     lipschitz_constant,
     nonrecursive_gains,
     output_map,
 )
-from sfsmc.simulation.references import Sinusoid
 
 
 def run(diff: Differentiator, signal: np.ndarray, h: float) -> np.ndarray:
@@ -302,45 +300,3 @@ def test_lipschitz_constant_keeps_a_zoh_driven_signal_on_the_sliding_set():
                 diff.update(q[m], h)
                 sliding.append(diff.sliding.all())
             assert all(sliding[k + 1 :]) is always, (k, factor)
-
-
-def test_acceleration_bound_holds_and_is_not_vacuous(paper_arm):
-    import pinocchio as pin
-
-    robot = paper_arm
-    bound = acceleration_bound(robot, nominal=False, samples=128)
-    rng = np.random.default_rng(0)
-    effort, velocity = robot.effort_limit, bound.velocity
-    np.testing.assert_allclose(velocity, robot.model.velocityLimit)
-    worst = np.zeros(robot.nv)
-    for _ in range(500):
-        q = rng.uniform(robot.lower, robot.upper)
-        v = velocity * rng.choice([-1.0, 1.0], robot.nv)
-        config = robot.configuration(q)
-        minv = np.linalg.inv(robot.mass_matrix(q))
-        for i in range(robot.nv):  # the torque corner that pushes joint i hardest
-            tau = effort * np.sign(minv[i])
-            for sign in (1.0, -1.0):
-                a = pin.aba(robot.model, robot.data, config, v, sign * tau)
-                worst = np.maximum(worst, np.abs(a))
-    assert np.all(worst <= bound.value)
-    assert np.all(worst >= 0.5 * bound.value)
-
-
-def test_acceleration_bound_takes_the_reference_and_refuses_missing_limits(paper_arm):
-    reference = Sinusoid(offset=0.0, amplitude=[0.5, 0.2], frequency=[1.0, 2.0], phase=0.0)
-    times = np.arange(0, 2.0, 1e-3)
-    bound = acceleration_bound(paper_arm, reference, times, samples=16)
-    w = 2 * np.pi * np.array([1.0, 2.0])
-    np.testing.assert_allclose(bound.reference, [0.5, 0.2] * w**2, rtol=1e-5)
-    assert np.all(bound.value >= bound.model)
-
-    class NoLimits:  # the robot's attributes the bound reads, with an effort limit missing
-        def __getattr__(self, name):
-            return getattr(paper_arm, name)
-
-        effort_limit = np.array([200.0, math.inf])
-
-    with pytest.raises(BoundsError, match="joint 'joint2' has no effort limit") as info:
-        acceleration_bound(NoLimits(), samples=4)
-    assert "\n" not in str(info.value)

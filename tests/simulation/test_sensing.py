@@ -18,7 +18,7 @@ from sfsmc.control.gains import SFSMCGains
 from sfsmc.exceptions import ScenarioError, SimulationError
 from sfsmc.simulation.disturbances import PaperEq72
 from sfsmc.simulation.loop import simulate
-from sfsmc.simulation.references import PaperExponential, Sinusoid
+from sfsmc.simulation.references import PaperExponential
 from sfsmc.simulation.sensing import VELOCITY_ESTIMATORS, SensingSettings, Sensor, noise_generator
 
 DT = 1e-3
@@ -29,13 +29,23 @@ ESTIMATOR_SETTINGS = {
     "difference": {},
     "filtered": {"filter_cutoff": 40.0},
     "differentiator": {"differentiator_gain": 1e5},
+    "observer": {},
 }
+
+
+def no_model(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The observer's nominal model of these tests: no acceleration known (its d_hat infers it)."""
+    return np.zeros_like(v)
+
+
+def make_sensor(settings: SensingSettings, dt: float, n: int, **options) -> Sensor:
+    return Sensor(settings, dt, n, acceleration=no_model, **options)
 
 
 def trace(sensor: Sensor, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Measurements of a whole known trajectory (K, *shape), after a reset at its start."""
     sensor.reset(q[0], v[0])
-    out = [sensor.measure(q[m], v[m]) for m in range(len(q))]
+    out = [sensor.measure(q[m], v[m], np.zeros_like(q[m])) for m in range(len(q))]
     return np.array([o[0] for o in out]), np.array([o[1] for o in out])
 
 
@@ -52,7 +62,7 @@ def sine(amplitude: float, omega: float, steps: int, n: int = 3) -> tuple[np.nda
 
 @pytest.mark.parametrize("runs", [None, 4])
 def test_exact_without_delay_returns_the_true_arrays_themselves(runs):
-    sensor = Sensor(SensingSettings(), DT, 7, runs=runs)
+    sensor = make_sensor(SensingSettings(), DT, 7, runs=runs)
     shape = (7,) if runs is None else (runs, 7)
     rng = np.random.default_rng(0)
     q0, v0 = rng.normal(size=shape), rng.normal(size=shape)
@@ -64,7 +74,7 @@ def test_exact_without_delay_returns_the_true_arrays_themselves(runs):
 
 
 def test_quantization_rounds_to_the_nearest_multiple_of_the_resolution():
-    sensor = Sensor(SensingSettings(position_resolution=ENCODER, velocity="difference"), DT, 3)
+    sensor = make_sensor(SensingSettings(position_resolution=ENCODER, velocity="difference"), DT, 3)
     _, q, v = sine(1.3, 2.0, 500)
     q_meas, v_meas = trace(sensor, q, v)
     counts = q_meas / ENCODER
@@ -82,8 +92,8 @@ def test_quantization_rounds_to_the_nearest_multiple_of_the_resolution():
 def test_a_delay_of_k_samples_is_an_exact_shift_of_k_samples(velocity, delay):
     common = {"position_noise": 1e-4, "position_resolution": 1e-5, "velocity": velocity}
     common |= ESTIMATOR_SETTINGS[velocity]
-    now = Sensor(SensingSettings(**common), DT, 3)
-    late = Sensor(SensingSettings(**common, delay=delay), DT, 3)
+    now = make_sensor(SensingSettings(**common), DT, 3)
+    late = make_sensor(SensingSettings(**common, delay=delay), DT, 3)
     _, q, v = sine(0.8, 3.0, 300)
     q_now, v_now = trace(now, q, v)
     q_late, v_late = trace(late, q, v)
@@ -100,14 +110,14 @@ def test_results_do_not_change_when_the_caller_updates_its_arrays_in_place(veloc
     # the loop may integrate q and v in place: the sensor must keep no reference to them
     settings = SensingSettings(velocity=velocity, delay=delay, **ESTIMATOR_SETTINGS[velocity])
     _, q, v = sine(0.8, 3.0, 50)
-    expected = trace(Sensor(settings, DT, 3), q, v)  # fresh arrays at every sample
-    sensor = Sensor(settings, DT, 3)
+    expected = trace(make_sensor(settings, DT, 3), q, v)  # fresh arrays at every sample
+    sensor = make_sensor(settings, DT, 3)
     q_live, v_live = q[0].copy(), v[0].copy()
     sensor.reset(q_live, v_live)
     seen = []
     for m in range(len(q)):
         q_live[:], v_live[:] = q[m], v[m]  # the caller's arrays, overwritten in place
-        q_meas, v_meas = sensor.measure(q_live, v_live)
+        q_meas, v_meas = sensor.measure(q_live, v_live, np.zeros_like(q_live))
         seen.append((q_meas.copy(), v_meas.copy()) if q_meas is q_live else (q_meas, v_meas))
     np.testing.assert_array_equal([s[0] for s in seen], expected[0])
     np.testing.assert_array_equal([s[1] for s in seen], expected[1])
@@ -119,10 +129,12 @@ def test_results_do_not_change_when_the_caller_updates_its_arrays_in_place(veloc
 def test_runs_are_deterministic_by_seed_and_reset_replays_them():
     settings = SensingSettings(position_noise=1e-3, velocity="difference", seed=11)
     _, q, v = sine(1.0, 1.0, 200)
-    first = trace(Sensor(settings, DT, 3), q, v)
-    sensor = Sensor(settings, DT, 3)
+    first = trace(make_sensor(settings, DT, 3), q, v)
+    sensor = make_sensor(settings, DT, 3)
     second, third = trace(sensor, q, v), trace(sensor, q, v)  # reset restarts the stream
-    other = trace(Sensor(SensingSettings(position_noise=1e-3, velocity="difference"), DT, 3), q, v)
+    other = trace(
+        make_sensor(SensingSettings(position_noise=1e-3, velocity="difference"), DT, 3), q, v
+    )
     for a, b in ((first, second), (first, third)):
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
@@ -137,12 +149,12 @@ def test_a_batch_equals_its_runs_one_by_one(velocity):
     _, q, v = sine(0.5, 4.0, 600)
     offsets = np.array([0.0, 0.1, -0.2, 0.3])[:, None, None]
     q_batch, v_batch = q[None] + offsets, np.repeat(v[None], 4, axis=0)  # (B, K, n)
-    batch = Sensor(settings, DT, 3, runs=4)
+    batch = make_sensor(settings, DT, 3, runs=4)
     q_meas, v_meas = trace(batch, q_batch.transpose(1, 0, 2), v_batch.transpose(1, 0, 2))
-    chunk = Sensor(settings, DT, 3, runs=2, first_run=2)  # a batch split in chunks
+    chunk = make_sensor(settings, DT, 3, runs=2, first_run=2)  # a batch split in chunks
     q_chunk, v_chunk = trace(chunk, q_batch[2:].transpose(1, 0, 2), v_batch[2:].transpose(1, 0, 2))
     for b in range(4):
-        single = Sensor(settings, DT, 3, first_run=b)
+        single = make_sensor(settings, DT, 3, first_run=b)
         q_one, v_one = trace(single, q_batch[b], v_batch[b])
         np.testing.assert_array_equal(q_meas[:, b], q_one)
         np.testing.assert_array_equal(v_meas[:, b], v_one)
@@ -153,7 +165,9 @@ def test_a_batch_equals_its_runs_one_by_one(velocity):
 
 def test_noise_is_white_with_the_given_standard_deviation_and_independent_across_runs():
     sigma, steps, runs = 5e-5, 20000, 3
-    sensor = Sensor(SensingSettings(position_noise=sigma, velocity="difference"), DT, 2, runs=runs)
+    sensor = make_sensor(
+        SensingSettings(position_noise=sigma, velocity="difference"), DT, 2, runs=runs
+    )
     q, v = np.zeros((steps, runs, 2)), np.zeros((steps, runs, 2))
     q_meas, v_meas = trace(sensor, q, v)
     noise = q_meas.reshape(steps, -1)
@@ -178,7 +192,7 @@ def test_noise_is_white_with_the_given_standard_deviation_and_independent_across
 def test_difference_is_the_backward_difference_with_its_h_over_2_lag():
     amplitude, omega = 0.7, 5.0
     _, q, v = sine(amplitude, omega, 2000)
-    _, v_meas = trace(Sensor(SensingSettings(velocity="difference"), DT, 3), q, v)
+    _, v_meas = trace(make_sensor(SensingSettings(velocity="difference"), DT, 3), q, v)
     np.testing.assert_array_equal(v_meas[0], v[0])  # the first sample: the initial velocity
     np.testing.assert_array_equal(v_meas[1:], (q[1:] - q[:-1]) / DT)
     error = np.abs(v_meas - v)[1:].max()
@@ -189,7 +203,7 @@ def test_filtered_matches_the_steady_state_response_of_the_discrete_filter():
     amplitude, omega, cutoff = 0.7, 8.0, 15.0
     t, q, v = sine(amplitude, omega, 3000)
     _, v_meas = trace(
-        Sensor(SensingSettings(velocity="filtered", filter_cutoff=cutoff), DT, 3), q, v
+        make_sensor(SensingSettings(velocity="filtered", filter_cutoff=cutoff), DT, 3), q, v
     )
     alpha = 1 - math.exp(-2 * math.pi * cutoff * DT)
     z = np.exp(1j * omega * DT)
@@ -205,7 +219,7 @@ def test_filtered_matches_the_steady_state_response_of_the_discrete_filter():
 def test_filtered_noise_has_the_closed_form_variance():
     sigma, cutoff, steps = 1e-4, 20.0, 40000
     settings = SensingSettings(position_noise=sigma, velocity="filtered", filter_cutoff=cutoff)
-    _, v_meas = trace(Sensor(settings, DT, 4), np.zeros((steps, 4)), np.zeros((steps, 4)))
+    _, v_meas = trace(make_sensor(settings, DT, 4), np.zeros((steps, 4)), np.zeros((steps, 4)))
     alpha = 1 - math.exp(-2 * math.pi * cutoff * DT)
     # y = alpha/dt (w_m - alpha sum_j (1-alpha)^(j-1) w_(m-j)): var = (alpha sigma/dt)^2 2/(2-alpha)
     expected = alpha * sigma / DT * math.sqrt(2 / (2 - alpha))
@@ -216,8 +230,10 @@ def test_differentiator_velocity_converges_to_the_backward_difference_accuracy()
     amplitude, omega = 0.7, 5.0
     t, q, v = sine(amplitude, omega, 4000)
     jerk = amplitude * omega**3
-    settings = SensingSettings(velocity="differentiator", differentiator_gain=1.5 * jerk)
-    _, v_meas = trace(Sensor(settings, DT, 3), q, v)
+    settings = SensingSettings(
+        velocity="differentiator", differentiator_order=2, differentiator_gain=1.5 * jerk
+    )
+    _, v_meas = trace(make_sensor(settings, DT, 3), q, v)
     np.testing.assert_array_equal(v_meas[0], v[0])
     error = np.abs(v_meas - v)[t > 1.0].max()
     assert error <= jerk * DT**2 / 3 * 1.05  # BDF2: dt^2 |q'''| / 3
@@ -227,7 +243,7 @@ def test_differentiator_velocity_converges_to_the_backward_difference_accuracy()
 def test_exact_velocity_ignores_position_noise():
     settings = SensingSettings(position_noise=1e-3, position_resolution=1e-4)
     _, q, v = sine(0.5, 2.0, 100)
-    q_meas, v_meas = trace(Sensor(settings, DT, 3), q, v)
+    q_meas, v_meas = trace(make_sensor(settings, DT, 3), q, v)
     np.testing.assert_array_equal(v_meas, v)
     assert not np.array_equal(q_meas, q)
 
@@ -245,7 +261,7 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
             "seed": 3,
         }
     )
-    assert settings.differentiator_order == 2 and settings.differentiator_gain == "auto"
+    assert settings.differentiator_order == 1 and settings.differentiator_gain == "auto"
     assert settings.delay == 1 and not settings.is_identity
     assert SensingSettings.from_mapping({}).is_identity
     gains = SensingSettings.from_mapping(
@@ -288,8 +304,8 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
         (
             {"noise": 1e-3},
             "sensing: unknown key 'noise' (accepted: position_resolution, position_noise, "
-            "velocity, filter_cutoff, differentiator_order, differentiator_gain, delay, seed, "
-            "stream)",
+            "velocity, filter_cutoff, differentiator_order, differentiator_gain, observer_rate, "
+            "delay, seed, stream)",
         ),
     ],
 )
@@ -304,23 +320,23 @@ def test_bad_settings_are_refused_with_one_line(table, match):
     ("build", "match"),
     [
         (
-            lambda: Sensor(SensingSettings(velocity="filtered", filter_cutoff=600.0), DT, 2),
+            lambda: make_sensor(SensingSettings(velocity="filtered", filter_cutoff=600.0), DT, 2),
             "sensing.filter_cutoff = 600 Hz must be below the Nyquist frequency 500 Hz",
         ),
         (
-            lambda: Sensor(SensingSettings(velocity="differentiator"), DT, 2),
+            lambda: make_sensor(SensingSettings(velocity="differentiator"), DT, 2),
             "differentiator_gain = 'auto' must be resolved from the robot first",
         ),
         (
-            lambda: Sensor(
+            lambda: make_sensor(
                 SensingSettings(velocity="differentiator", differentiator_gain=(1.0, 2.0, 3.0)),
                 DT,
                 2,
             ),
             "differentiator_gain has 3 values, expected 1 or n = 2",
         ),
-        (lambda: Sensor(SensingSettings(), 0.0, 2), "dt = 0.0 must be a finite number > 0"),
-        (lambda: Sensor(SensingSettings(), DT, 2).reset(np.zeros(3), np.zeros(3)), "shape"),
+        (lambda: make_sensor(SensingSettings(), 0.0, 2), "dt = 0.0 must be a finite number > 0"),
+        (lambda: make_sensor(SensingSettings(), DT, 2).reset(np.zeros(3), np.zeros(3)), "shape"),
     ],
 )
 def test_bad_sensor_arguments_are_refused_with_one_line(build, match):
@@ -331,22 +347,24 @@ def test_bad_sensor_arguments_are_refused_with_one_line(build, match):
 
 def test_measure_before_reset_is_refused():
     with pytest.raises(SimulationError, match=r"before Sensor\.reset"):
-        Sensor(SensingSettings(velocity="difference"), DT, 2).measure(np.zeros(2), np.zeros(2))
+        make_sensor(SensingSettings(velocity="difference"), DT, 2).measure(np.zeros(2), np.zeros(2))
 
 
-def test_auto_gain_is_resolved_per_joint_from_the_robot(paper_arm):
-    from sfsmc.simulation.differentiator import acceleration_bound, lipschitz_constant
+def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
+    """L = lipschitz_constant(2 max |a_d| + K1 + K2): the reference's and the reaching law's
+    accelerations, not the worst case of effort over inertia (readings item 34)."""
+    from sfsmc.cases.plan import build_plan
+    from sfsmc.simulation.differentiator import lipschitz_constant
 
-    reference = Sinusoid(offset=0.0, amplitude=0.3, frequency=0.5, phase=0.0)
-    times = np.arange(0, 2.0, DT)
-    settings = SensingSettings(velocity="differentiator", differentiator_order=2)
-    resolved = settings.resolve_gain(paper_arm, DT, reference, times, samples=32)
-    bound = acceleration_bound(paper_arm, reference, times, samples=32)
-    np.testing.assert_allclose(resolved.differentiator_gain, 2 * bound.value / DT)
-    np.testing.assert_allclose(resolved.differentiator_gain, lipschitz_constant(bound.value, 2, DT))
-    assert SensingSettings().resolve_gain(paper_arm, DT) == SensingSettings()
-    sensor = Sensor(resolved, DT, 2)
-    np.testing.assert_allclose(sensor.lipschitz, resolved.differentiator_gain)
+    plan = build_plan("paper_2dof", sensing={"velocity": "differentiator"}, duration=2.0)
+    _, _, a_d = plan.reference.evaluate(np.linspace(0.0, 2.0, 2001))
+    needed = 2 * np.abs(a_d).max(axis=0) + 5.0 + 5.0  # Table 1's K1 = K2 = 5
+    resolved = plan.sensing.differentiator_gain
+    np.testing.assert_allclose(resolved, lipschitz_constant(needed, 1, DT), rtol=1e-9)
+    assert plan.sensing.differentiator_order == 1
+    assert SensingSettings().resolve_gain(1.0, DT) == SensingSettings()
+    sensor = make_sensor(plan.sensing, DT, 2)
+    np.testing.assert_allclose(sensor.lipschitz, resolved)
 
 
 # --- in the loop -------------------------------------------------------------------------------
@@ -380,13 +398,15 @@ def test_in_the_loop_exact_sensing_reproduces_todays_run_bit_for_bit(paper_arm):
     args = (PaperExponential(), PaperEq72(), [1.0, 1.5])
     today = simulate(paper_arm, controller, *args, duration=1.5)
     sensed = simulate(
-        paper_arm, Sensed(controller, Sensor(SensingSettings(), DT, 2)), *args, duration=1.5
+        paper_arm, Sensed(controller, make_sensor(SensingSettings(), DT, 2)), *args, duration=1.5
     )
     for name in ("q", "v", "tau", "S"):
         np.testing.assert_array_equal(getattr(sensed, name), getattr(today, name))
     realistic = SensingSettings(
         position_resolution=ENCODER, position_noise=5e-5, velocity="difference", delay=1
     )
-    noisy = simulate(paper_arm, Sensed(controller, Sensor(realistic, DT, 2)), *args, duration=1.5)
+    noisy = simulate(
+        paper_arm, Sensed(controller, make_sensor(realistic, DT, 2)), *args, duration=1.5
+    )
     assert not np.array_equal(noisy.tau, today.tau)
     assert np.all(np.isfinite(noisy.q))

@@ -45,7 +45,7 @@ def test_exact_sensing_with_no_delay_is_todays_run_bit_for_bit(tmp_path):
 
 @pytest.mark.parametrize("delay", [1, 3])
 def test_a_delay_shows_as_a_shift_of_exactly_that_many_samples(delay):
-    plan, case, law = _loop("paper_2dof", {"delay": delay})
+    plan, case, law = _loop("paper_2dof", {"velocity": "exact", "delay": delay})
     result, _ = simulate_case(plan, law.controller(), case.q0, case.v0, delta=0.3)
     np.testing.assert_array_equal(result.q_measured[delay:], result.q[:-delay])
     np.testing.assert_array_equal(result.v_measured[delay:], result.v[:-delay])
@@ -75,7 +75,7 @@ def test_runs_are_deterministic_by_seed_and_a_batch_draws_each_run_s_stream():
 def test_the_implicit_law_compensates_a_known_measurement_delay():
     """One sample of delay on Panda: the law's prediction (the corrections sent since, with the
     lumped-uncertainty estimate) keeps it on the reference; told no delay, it is far off."""
-    plan, case, law = _loop("panda", {"delay": 1}, duration=4.0)
+    plan, case, law = _loop("panda", {"velocity": "exact", "delay": 1}, duration=4.0)
     told, _ = simulate_case(plan, law.controller(), case.q0, case.v0, delta=0.3)
     blind = SFSMC.from_values(plan.robot, {**law.law_values(), "measurement": None})
     untold, _ = simulate_case(plan, blind, case.q0, case.v0, delta=0.3)

@@ -122,7 +122,10 @@ def _controller_spec(law: dict[str, Any]) -> dict[str, Any]:
     if law["discretization"] == "implicit":
         cap = law["velocity_cap"]  # the caps that ran, not re-derived from the run's reference
         spec.update(
-            velocity_cap=False if cap is None else cap, tde=law["tde"], tde_filter=law["tde_filter"]
+            velocity_cap=False if cap is None else cap,
+            tde=law["tde"],
+            tde_filter=law["tde_filter"],
+            step=law["step"],
         )
     return spec
 

@@ -9,6 +9,7 @@ to the CLI's ``--json`` object.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from typing import Any
 from ..control.design import AUTO_AMPLIFICATION_LIMIT, Design
 from ..control.fixed_time import T_MAX_MEANING, settling_bounds
 from ..control.gains import SFSMCGains
+from ..control.sampled_loop import GAIN_MARGIN, SEARCH
 from ..model.robot import Robot
 from .case import design_case
 from .plan import Plan, RobotOptions, build_plan
@@ -258,6 +260,8 @@ class BoundReport:
             f"           {sb.T_max_tight:10.4f} s",
             f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
         ]
+        if d.loop is not None:
+            lines += _loop_lines(d)
         if d.implicit is not None:
             b = d.implicit
             cap = "with the velocity cap" if b.capped else "no cap"
@@ -279,6 +283,28 @@ class BoundReport:
         lines += ["", T_MAX_MEANING]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def _loop_lines(design: Design) -> list[str]:
+    """The sampled-loop analysis of the implicit law (readings item 34)."""
+    choice, chain = design.loop, design.measurement
+    a = choice.analysis
+    low, high = a.lambda_stable
+    lo, hi = a.lambda_range
+    low_text = f"<= {low:.3g}" if low <= lo / SEARCH * (1 + 1e-9) else f"{low:.3g}"
+    high_text = f">= {high:.3g}" if high >= hi * SEARCH * (1 - 1e-9) else f"{high:.3g}"
+    margin = "inf" if a.margin == float("inf") else f"{a.margin:.3g}"
+    return [
+        f"Sampled loop under the measurements (readings item 34): velocity {chain.estimator}, "
+        f"delay {chain.delay} (the law's chain lags {chain.lag:.3g} samples)",
+        f"  spectral radius         {a.radius:.4f}   (worst over eig Lambda in "
+        f"[{a.lambda_range[0]:.4g}, {a.lambda_range[1]:.4g}] and the reaching step's rho in "
+        f"[{a.rho_range[0]:.3f}, {a.rho_range[1]:.3f}])",
+        f"  stable for Lambda in    [{low_text}, {high_text}]: margin {margin} "
+        f"(required {GAIN_MARGIN:g})",
+        f"  chosen                  tde_filter {choice.tde_filter * 1e3:g} ms, reaching step "
+        f"{choice.step:g} ({choice.reason})",
+    ]
 
 
 def _interval(pair) -> str:
@@ -319,6 +345,7 @@ def bound(
     robot_options: RobotOptions | None = None,
     certify_budget: float | None = None,
     discretization: str | None = None,
+    sensing: Mapping[str, Any] | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
@@ -332,6 +359,8 @@ def bound(
             converged rounds, seed 0).
         certify_budget: Also enclose the inertia eigenvalues and the model-error bounds over
             the whole joint box (:mod:`sfsmc.model.certified_bounds`) within this many seconds each.
+        sensing: ``[sensing]`` keys over the scenario's (``--sensing``): the design analyses
+            its sampled loop under them (:mod:`sfsmc.control.sampled_loop`).
 
     Example:
         >>> report = bound("paper_2dof")                       # doctest: +SKIP
@@ -358,6 +387,7 @@ def bound(
         seed=seed,
         samples=samples,
         discretization=discretization,
+        sensing=sensing,
     )
     designs = tuple(design_case(plan, case) for case in plan.cases)
     source = gains_source or (

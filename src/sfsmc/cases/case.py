@@ -15,7 +15,6 @@ import numpy as np
 
 from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
-from ..control.measurement import MeasurementChain, measurement_chain
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
 from .metrics import Metrics, compute_metrics
@@ -44,8 +43,10 @@ def design_case(plan, case) -> Design:
         effort=effort,
         sigma=controller.sigma,
         m0=controller.m0,
-        measurement=chain_of(plan.sensing, sim.dt),
-        tde_filter=tde_filter_for(controller.tde_filter, plan.sensing),
+        measurement=plan.sensing.setup(),
+        tde_filter=controller.tde_filter,
+        preferred_tde_filter=tde_filter_for(None, plan.sensing),
+        step=controller.step,
         reference_speed=speed,
     )
 
@@ -96,14 +97,3 @@ def simulate_case(
         s_tolerance=met.s_tolerance,
     )
     return result, measured
-
-
-def chain_of(sensing, dt: float) -> MeasurementChain:
-    """The measurement chain the law models for ``[sensing]`` (:mod:`sfsmc.control.measurement`)."""
-    return measurement_chain(
-        sensing.velocity,
-        sensing.delay,
-        dt=dt,
-        filter_cutoff=sensing.filter_cutoff,
-        differentiator_order=sensing.differentiator_order,
-    )

@@ -90,6 +90,7 @@ def compare(
         dt=sim.dt,
         disturbance_bound=plan.disturbance.bound,
         **plan.sampling.design_options(),
+        measurement=plan.sensing.setup(),
     )
     case = plan.cases[0]
     outcomes = []

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..control.gains import SFSMCGains
-from ..exceptions import ScenarioError
+from ..exceptions import ScenarioError, SensingError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
 from ..settings import (
@@ -383,7 +383,9 @@ def _plan_for_robot(
     sampling = SamplingSettings(seed=seed, **_present({"samples": overrides["samples"]}))
     base.check_joints(robot.nv)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
-    sensing = _sensing({}, overrides["sensing"], robot, simulation, reference, robot.name)
+    sensing = _sensing(
+        {}, overrides["sensing"], robot, simulation, reference, robot.name, gains=base
+    )
     resolved = {
         "scenario": None,
         "target": target,
@@ -466,7 +468,16 @@ def _plan_from_scenario(
         q0, v0 = _initial_state(
             scenario.initial_state, n, f"{where}: initial_state", default_move(plant)[0]
         )
-        sensing = _sensing(scenario.sensing, overrides["sensing"], plant, simulation, None, where)
+        sensing = _sensing(
+            scenario.sensing,
+            overrides["sensing"],
+            plant,
+            simulation,
+            None,
+            where,
+            gains=gains or scenario.gains,
+            reference_acceleration=_online_acceleration(online),
+        )
         q_seen, v_seen = first_measurement(sensing, simulation.dt, q0, v0)
         reference = online_reference(online, q_seen, v_seen, plant, where=f"{where}: reference")
     elif scenario.reference:
@@ -483,7 +494,13 @@ def _plan_from_scenario(
     )
     if online is None:
         sensing = _sensing(
-            scenario.sensing, overrides["sensing"], plant, simulation, reference, where
+            scenario.sensing,
+            overrides["sensing"],
+            plant,
+            simulation,
+            reference,
+            where,
+            gains=gains or scenario.gains,
         )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
@@ -545,6 +562,12 @@ def _load_plant(scenario: Scenario, options: RobotOptions | None) -> Robot | Pla
     )
 
 
+#: The velocity estimator of a ``[sensing]`` setup with noise, quantization or a delay that
+#: names none: the one the sampled-loop analysis and ``benchmarks/envelope.py`` favour
+#: (readings item 34); a closed-form plant has no nominal model for it: the difference.
+DEFAULT_ESTIMATOR = "observer"
+
+
 def _sensing(
     table: Mapping[str, Any],
     override: Mapping[str, Any] | None,
@@ -552,21 +575,75 @@ def _sensing(
     simulation: SimulationSettings,
     reference: Reference | None,
     where: str,
+    *,
+    gains: SFSMCGains | None = None,
+    reference_acceleration: float | None = None,
 ) -> SensingSettings:
-    """``[sensing]`` with the ``--sensing`` keys over it, a differentiator's ``"auto"`` gain
-    resolved from the robot's acceleration bound along the reference."""
+    """``[sensing]`` with the ``--sensing`` keys over it, checked against the run and the robot.
+
+    A setup with noise, quantization or a delay that names no velocity estimator takes
+    :data:`DEFAULT_ESTIMATOR`. Refused before the work: a delay of as many samples as the run
+    or more, a quantization step coarser than a joint's range. A differentiator's ``"auto"``
+    gain is set from the accelerations the run needs (:func:`needed_acceleration`).
+    """
     merged = {**table, **(override or {})}
     if not merged:
         return SensingSettings()
+    measures = any(merged.get(k) for k in ("position_noise", "position_resolution", "delay"))
+    if measures and "velocity" not in merged:
+        merged["velocity"] = DEFAULT_ESTIMATOR if isinstance(plant, Robot) else "difference"
     settings = SensingSettings.from_mapping(merged, f"{where}: sensing")
+    samples = round(simulation.duration / simulation.dt)
+    if settings.delay >= samples:
+        raise SensingError(
+            f"{where}: sensing.delay = {settings.delay} samples is as long as the run or longer "
+            f"({samples} samples of {simulation.dt:g} s): the controller would never see a "
+            "measurement of the run"
+        )
+    if settings.position_resolution > 0 and isinstance(plant, Robot):
+        span = np.asarray(plant.upper) - np.asarray(plant.lower)
+        coarse = np.flatnonzero(np.isfinite(span) & (settings.position_resolution > span))
+        if coarse.size:
+            j = int(coarse[0])
+            raise SensingError(
+                f"{where}: sensing.position_resolution = {settings.position_resolution:g} is "
+                f"coarser than joint '{plant.joint_names[j]}''s whole range ({span[j]:.4g}): "
+                "the encoder could not tell its positions apart"
+            )
+    if settings.velocity == "observer" and not isinstance(plant, Robot):
+        raise ScenarioError(
+            f"{where}: sensing.velocity = 'observer' runs the nominal model of a URDF robot; "
+            f"{plant.name} has none (use difference, filtered or differentiator)"
+        )
     if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
         return settings
-    if not isinstance(plant, Robot):
-        raise ScenarioError(
-            f"{where}: sensing.differentiator_gain = 'auto' needs a URDF robot; give L"
-        )
-    times = None if reference is None else np.linspace(0.0, simulation.duration, 2001)
-    return settings.resolve_gain(plant, simulation.dt, reference, times)
+    if reference is not None:
+        times = np.linspace(0.0, simulation.duration, 2001)
+        peak = np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0)
+    else:
+        peak = np.full(plant.nv, reference_acceleration or 0.0)
+    return settings.resolve_gain(
+        needed_acceleration(peak, gains or SFSMCGains(), plant.nv), simulation.dt
+    )
+
+
+def needed_acceleration(reference_peak: np.ndarray, gains: SFSMCGains, n: int) -> np.ndarray:
+    """The accelerations a run needs per joint [rad/s^2]: twice the reference's peak |a_d| and
+    the reaching law's K1 + K2 (its acceleration at |S| = 1 rad/s in the inertia-shaped form,
+    where the gains are accelerations; Table 1's 5 each where left "auto"). What the law asks
+    of a joint beyond the reference is the reaching law's correction: the disturbance and the
+    model error are cancelled by the torque, not by the joint's motion, so the worst case of
+    effort over inertia (which made L 2e6 to 2.4e7 on UR5 and Panda) is not what the
+    differentiator has to follow (readings item 34)."""
+    k1 = np.broadcast_to(np.asarray(5.0 if gains.k1 is None else gains.k1, float), (n,))
+    k2 = np.broadcast_to(np.asarray(5.0 if gains.k2 is None else gains.k2, float), (n,))
+    return 2.0 * np.asarray(reference_peak, float) + k1 + k2
+
+
+def _online_acceleration(online: Mapping[str, Any]) -> float:
+    """The largest acceleration an online reference's ``max_acceleration`` allows [rad/s^2]."""
+    value = online.get("max_acceleration", 2.0)
+    return float(np.max(np.abs(np.asarray(value, dtype=float))))
 
 
 def _disturbance(scenario: Scenario, plant: Robot | Plant, seed: int) -> Disturbance:

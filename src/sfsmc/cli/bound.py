@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 
-from .options import add_robot_options, positive, robot_options
+from .options import (
+    add_robot_options,
+    add_sensing_option,
+    positive,
+    robot_options,
+    sensing_overrides,
+)
 
 
 def add_parser(verbs) -> None:
@@ -44,6 +50,7 @@ def add_parser(verbs) -> None:
         help="also enclose the inertia eigenvalues over the whole joint box (branch and bound), "
         "at most BUDGET seconds a search (default 10)",
     )
+    add_sensing_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
 
@@ -68,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         robot_options=robot_options(args),
         certify_budget=args.certify_bounds,
         discretization=args.discretization,
+        sensing=sensing_overrides(args.sensing),
     )
     print(json.dumps(jsonable(report.to_dict()), indent=2) if args.json else report)
     return 0

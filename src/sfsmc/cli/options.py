@@ -63,12 +63,15 @@ def sensing_overrides(text: str | None) -> dict[str, object] | None:
     table: dict[str, object] = {}
     for pair in filter(None, (p.strip() for p in text.split(","))):
         key, sep, value = pair.partition("=")
-        if not sep or not key.strip() or not value.strip():
+        key = key.strip()
+        if not sep or not key or not value.strip():
             raise ScenarioError(f"--sensing: '{pair}' is not KEY=VALUE")
+        if key in table:
+            raise ScenarioError(f"--sensing: '{key}' is given twice")
         try:
-            table[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+            table[key] = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError:
-            table[key.strip()] = value.strip()
+            table[key] = value.strip()
     return table
 
 

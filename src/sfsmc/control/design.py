@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import BoundsError, GainError
+from ..exceptions import BoundsError, GainError, SensingError
 from ..model.bounds import (
     DEFAULT_BUDGET,
     DEFAULT_SAMPLES,
@@ -43,7 +43,8 @@ from .controllers.controller import DesignContext, check_gains
 from .controllers.sfsmc import DISCRETIZATIONS, FORMS, SFSMC
 from .fixed_time import ImplicitBounds, SettlingBounds, implicit_bounds, settling_bounds
 from .gains import SFSMCGains
-from .measurement import MeasurementChain
+from .measurement import MeasurementChain, MeasurementSetup
+from .sampled_loop import LoopChoice, analyse, choose_loop, law_model, reaching_ratio_range
 
 #: ``auto`` picks the paper's form while 1/(1 - sigma) stays below this (readings item 14).
 AUTO_AMPLIFICATION_LIMIT = 10.0
@@ -119,6 +120,8 @@ class Design:
         gains: Every gain resolved (no None left).
         inertia, model_error, uncertainty: The sampled bounds.
         settling: T_max by each reading (eqs 46-48, readings items 4, 15).
+        loop: The implicit law's sampled loop under its measurements, analysed, and the
+            estimate filter and reaching step chosen for it (:mod:`sfsmc.control.sampled_loop`).
         dt: The sampling period the auto gains were chosen for [s].
         paper_literal: Eqs 37, 39 as printed (readings item 3).
     """
@@ -147,6 +150,7 @@ class Design:
     tde_filter: float = 0.0
     spectrum: tuple[float, float] = (math.nan, math.nan)
     implicit: ImplicitBounds | None = None
+    loop: LoopChoice | None = None
 
     @property
     def t_max(self) -> float:
@@ -224,6 +228,7 @@ class Design:
             "spectrum_Minv_Mn": list(self.spectrum),
             "T_max_law": self.t_max,
             "implicit": self.implicit.to_dict() if self.implicit else None,
+            "sampled_loop": self.loop.to_dict() if self.loop else None,
         }
 
 
@@ -247,8 +252,10 @@ def design(
     reference_speed: Sequence[float] | None = None,
     sigma: float | None = None,
     m0: float | None = None,
-    measurement: MeasurementChain | None = None,
-    tde_filter: float = 0.0,
+    measurement: MeasurementSetup | None = None,
+    tde_filter: float | None = None,
+    preferred_tde_filter: float = 0.0,
+    step: float | None = None,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -270,15 +277,22 @@ def design(
         reference_speed: max_t |qd_d,i(t)| [rad/s], which the cap leaves room for.
         sigma, m0: Pinned values of eq 28's sigma and eq 25's m0 (paper form) instead of the
             sampled ones (a replay of a law designed on another plant).
-        measurement: How the law's measurements lag the state (``[sensing]``'s delay and
-            velocity estimator, :func:`sfsmc.control.measurement.measurement_chain`; default the
-            true state); the implicit law's predictions follow it (readings items 27, 34), and
-            an estimated velocity makes ``switching = "auto"`` tanh (:func:`_switching`).
-        tde_filter: Time constant of the estimate's low-pass [s] (0: none).
+        measurement: What the law measures (``[sensing]``'s delay and velocity estimator,
+            :class:`sfsmc.control.measurement.MeasurementSetup`; default the true state): the
+            implicit law's predictions follow its chain (readings item 34), its sampled loop is
+            analysed (:mod:`sfsmc.control.sampled_loop`), and an estimated velocity makes
+            ``switching = "auto"`` tanh (:func:`_switching`).
+        tde_filter, step: The estimate's low-pass time constant [s] and the reaching step's
+            largest share of S, pinned; None (default): the first settings whose sampled loop
+            is accepted, from ``preferred_tde_filter`` and the full step
+            (:func:`sfsmc.control.sampled_loop.choose_loop`).
+        preferred_tde_filter: Where the filter search starts [s] (:func:`tde_filter_for`).
 
     Raises:
         BoundsError: The implicit law's estimate would not contract (the eigenvalues of
             M^-1 M_n outside (0, 2), or (0, 4/3) for ``tde = 2``), or sigma >= 1.
+        SensingError: No settings make the implicit law's sampled loop contract under
+            ``measurement`` (the message names the nearest setup that would be accepted).
     """
     if form not in ("auto", *FORMS):
         raise GainError(f"controller.form = {form!r} is not one of auto, {', '.join(FORMS)}")
@@ -288,8 +302,8 @@ def design(
             f"{', '.join(DISCRETIZATIONS)}"
         )
     implicit = discretization == "implicit"
-    measurement = MeasurementChain() if measurement is None else measurement
-    delay, exact_velocity = measurement.delay, measurement.estimator == "exact"
+    measurement = MeasurementSetup() if measurement is None else measurement
+    delay, exact_velocity = measurement.delay, measurement.velocity == "exact"
     pinned_sigma, pinned_m0 = sigma, m0
     gains.check_joints(robot.nv)
     inertia = estimate_inertia_bounds(
@@ -369,8 +383,23 @@ def design(
             raise GainError(
                 f"velocity_cap has {len(cap)} entries; {robot.name} has {robot.nv} joints"
             )
-    bounds = None
+    bounds = loop = None
     if implicit:
+        scale = 1.0 if m0 is None else m0
+        eq44 = form == "paper" or tde == 0  # the kernel's W_MODE: eq 44's w, else the residual
+        loop = _choose_loop(
+            robot,
+            gains,
+            measurement,
+            dt,
+            spectrum,
+            tde=tde,
+            scale=scale,
+            w=(a0 / (1.0 - sigma)) / scale if eq44 else None,
+            preferred_filter=preferred_tde_filter,
+            tde_filter=tde_filter,
+            step=step,
+        )
         span = sampling_box(robot)
         bounds = implicit_bounds(
             gains,
@@ -399,14 +428,105 @@ def design(
         discretization=discretization,
         velocity_cap=cap,
         tde=tde if implicit else 0,
-        measurement=measurement if implicit else MeasurementChain(),
-        tde_filter=tde_filter if implicit else 0.0,
+        measurement=measurement.chain(dt) if implicit else MeasurementChain(),
+        step=loop.step if loop else 1.0,
+        tde_filter=loop.tde_filter if loop else 0.0,
+        loop=loop,
         effort=None if effort is None else tuple(float(x) for x in effort),
         spectrum=spectrum,
         implicit=bounds,
     )
     result.controller()  # refuse a bad design now (sigma >= 1, say), not when it first runs
     return result
+
+
+#: The estimators the refusal's "nearest accepted" tries at the same delay, in this order.
+ALTERNATIVES = ("observer", "difference", "differentiator", "exact")
+
+
+def _choose_loop(
+    robot: Robot,
+    gains: SFSMCGains,
+    setup: MeasurementSetup,
+    dt: float,
+    spectrum: tuple[float, float],
+    *,
+    tde: int,
+    scale: float,
+    w: float | None,
+    preferred_filter: float,
+    tde_filter: float | None,
+    step: float | None,
+) -> LoopChoice:
+    """The sampled loop's settings (:func:`choose_loop`), or a one-line refusal naming the
+    nearest measurement setup whose loop would be accepted."""
+    n = robot.nv
+    limit = np.asarray(robot.velocity_limit, dtype=float)
+    s_high = np.where(np.isfinite(limit), 2.0 * limit, 10.0)  # S = e_dot + capped e-part
+    rho_range = reaching_ratio_range(
+        gains.vector("k1", n),
+        gains.vector("k2", n),
+        gains.nu1,
+        gains.nu2,
+        gains.vector("rho_w", n),
+        gains.switching == "tanh",
+        dt,
+        s_high,
+        w=w,
+        scale=scale,
+    )
+    spectrum = (max(spectrum[0], 1e-9), spectrum[1])
+
+    def choice(candidate: MeasurementSetup) -> LoopChoice | None:
+        return choose_loop(
+            candidate,
+            dt,
+            spectrum,
+            rho_range,
+            tde=tde,
+            preferred_filter=preferred_filter,
+            tde_filter=tde_filter,
+            step=step,
+        )
+
+    chosen = choice(setup)
+    if chosen is not None:
+        return chosen
+    # the nearest setup that would be accepted: the pins released, a shorter delay, another
+    # estimator at the same delay
+    nearest = None
+    if tde_filter is not None or step is not None:
+        free = choose_loop(
+            setup, dt, spectrum, rho_range, tde=tde, preferred_filter=preferred_filter
+        )
+        if free is not None:
+            nearest = f"controller.step = {free.step:g}, tde_filter = {free.tde_filter:g} s"
+    alternatives = [replace(setup, delay=d) for d in range(setup.delay - 1, -1, -1)] + [
+        replace(setup, velocity=v, filter_cutoff=None, differentiator_order=None)
+        for v in ALTERNATIVES
+        if v != setup.velocity
+    ]
+    if nearest is None:
+        found = next((c for c in alternatives if choice(c) is not None), None)
+        nearest = found.describe() if found is not None else "none within the settings tried"
+    first = analyse(
+        setup.chain(dt),
+        setup.estimator(dt),
+        law_model(tde, preferred_filter if tde_filter is None else tde_filter, step or 1.0, dt),
+        spectrum,
+        rho_range,
+        dt,
+    )
+    tried = (
+        "with the controller's pinned step and tde_filter"
+        if tde_filter is not None or step is not None
+        else "with every estimate filter and reaching step tried"
+    )
+    raise SensingError(
+        f"{robot.name}: sensing {setup.describe()}: the implicit law's sampled loop is unstable "
+        f"for Lambda in [{spectrum[0]:.3g}, {spectrum[1]:.3g}] {tried} (spectral radius "
+        f"{first.radius:.4f} as designed); nearest accepted: {nearest}"
+    )
 
 
 def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: bool = True) -> str:
@@ -522,4 +642,5 @@ def sfsmc_from_spec(spec: Mapping[str, Any], context: DesignContext) -> SFSMC:
         budget=context.budget,
         paper_literal=literal,
         dt=context.dt,
+        measurement=context.measurement,
     ).controller()

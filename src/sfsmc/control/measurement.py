@@ -135,6 +135,131 @@ class MeasurementChain:
         )
 
 
+@dataclass(frozen=True)
+class EstimatorModel:
+    """How the velocity the law sees is made from the positions (:mod:`sfsmc.simulation.sensing`).
+
+    Attributes:
+        kind: ``exact``, ``difference``, ``filtered``, ``differentiator`` or ``observer``.
+        alpha: ``filtered``: the filter's y += alpha (x - y).
+        order: ``differentiator``: k, its output on the sliding set being the derivative of the
+            backward polynomial through k + 1 positions.
+        gains: ``observer``: (l_q, l_v, l_d) of its correction (:func:`observer_gains`).
+    """
+
+    kind: str = "exact"
+    alpha: float = 0.0
+    order: int = 2
+    gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+#: The observer's tracking index rate h^3 / std beyond which its poles move out again.
+TRACKING_INDEX_MAX = 10.0
+
+
+def observer_gains(
+    dt: float, measurement_std: float, acceleration_rate: float
+) -> tuple[float, ...]:
+    """Steady-state Kalman gains (l_q, l_v, l_d) of the joint observer of
+    :class:`sfsmc.simulation.sensing.JointObserver`.
+
+    The observer's model of one joint is q+ = q + h v + h^2/2 (a + d), v+ = v + h (a + d),
+    d+ = d + w, with a the commanded acceleration (known), d the acceleration the nominal model
+    misses (unknown, a random walk) and w white of standard deviation ``acceleration_rate`` h
+    [rad/s^2 per sample]; it measures q with white noise of ``measurement_std`` [rad] (the
+    encoder's noise and its quantization step / sqrt(12)). The gains scale the innovation
+    r = q_meas - q_predicted as q += l_q r, v += (l_v / h) r, d += (l_d / h^2) r.
+
+    The filter depends on the tracking index rate h^3 / std alone; up to
+    :data:`TRACKING_INDEX_MAX` its poles move inwards (0.79 at 0.1, 0.35 at 10), beyond it one
+    moves back out towards the unit circle (0.85 at 100: the random walk reaches q through a
+    zero at z = -1, so the noise-free limit is not deadbeat), so the measurement noise is
+    floored at rate h^3 / TRACKING_INDEX_MAX (clean measurements: the fastest observer).
+    """
+    from scipy.linalg import solve_discrete_are
+
+    h = float(dt)
+    F = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+    H = np.array([[1.0, 0.0, 0.0]])
+    Q = np.diag([0.0, 0.0, (acceleration_rate * h) ** 2])
+    std = max(measurement_std, acceleration_rate * h**3 / TRACKING_INDEX_MAX)
+    R = np.array([[std**2]])
+    P = solve_discrete_are(F.T, H.T, Q + 1e-30 * np.eye(3), R)
+    K = (P @ H.T / (H @ P @ H.T + R)).ravel()
+    return float(K[0]), float(K[1] * h), float(K[2] * h * h)
+
+
+@dataclass(frozen=True)
+class MeasurementSetup:
+    """A ``[sensing]`` setup as the design sees it: plain numbers, from which the law's chain
+    (:meth:`chain`) and the analysis' model of the estimator (:meth:`estimator`) are made.
+
+    Attributes:
+        velocity: The estimator (:data:`ESTIMATORS`).
+        delay: Measurement delay [samples].
+        filter_cutoff: ``filtered``: f_c [Hz].
+        differentiator_order: ``differentiator``: k (default :data:`DEFAULT_ORDER`).
+        position_std: Standard deviation of the measured position's error [rad or m]: the
+            noise and the quantization step / sqrt(12).
+        observer_rate: ``observer``: the standard deviation of the change per second of the
+            acceleration its model misses [rad/s^3] (:func:`observer_gains`).
+    """
+
+    velocity: str = "exact"
+    delay: int = 0
+    filter_cutoff: float | None = None
+    differentiator_order: int | None = None
+    position_std: float = 0.0
+    observer_rate: float | None = None
+
+    @property
+    def is_exact(self) -> bool:
+        return self.velocity == "exact" and self.delay == 0
+
+    def chain(self, dt: float) -> MeasurementChain:
+        return measurement_chain(
+            self.velocity,
+            self.delay,
+            dt=dt,
+            filter_cutoff=self.filter_cutoff,
+            differentiator_order=self.differentiator_order,
+        )
+
+    def estimator(self, dt: float) -> EstimatorModel:
+        if self.velocity == "filtered":
+            return EstimatorModel("filtered", alpha=filter_alpha(self.filter_cutoff, dt))
+        if self.velocity == "differentiator":
+            order = (
+                DEFAULT_ORDER if self.differentiator_order is None else self.differentiator_order
+            )
+            return EstimatorModel("differentiator", order=order)
+        if self.velocity == "observer":
+            rate = DEFAULT_OBSERVER_RATE if self.observer_rate is None else self.observer_rate
+            return EstimatorModel("observer", gains=observer_gains(dt, self.position_std, rate))
+        return EstimatorModel(self.velocity)
+
+    def describe(self) -> str:
+        parts = [f"velocity = {self.velocity}"]
+        if self.velocity == "filtered":
+            parts.append(f"filter_cutoff = {self.filter_cutoff:g} Hz")
+        parts.append(f"delay = {self.delay}")
+        return ", ".join(parts)
+
+
+#: Levant's differentiator's order when none is given: 1, the smallest velocity error under
+#: noise for the gain the run needs (readings item 34).
+DEFAULT_ORDER = 1
+#: The observer's model-miss rate when none is given [rad/s^3] (:func:`observer_gains`).
+DEFAULT_OBSERVER_RATE = 1e4
+
+
+def filter_alpha(cutoff: float | None, dt: float) -> float:
+    """alpha = 1 - exp(-2 pi f_c dt) of the ``filtered`` estimator's y += alpha (x - y)."""
+    if cutoff is None or not cutoff > 0:
+        raise GainError(f"velocity filtered: filter_cutoff = {cutoff!r} must be > 0 [Hz]")
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff * dt)
+
+
 def backward_derivative_weights(order: int) -> np.ndarray:
     """w of v_hat = (1/h) sum_j w_j q_(k-j): the derivative at the newest node of the
     polynomial through q_k, ..., q_(k-order) (the differentiator's output on its sliding set).
@@ -165,7 +290,7 @@ def measurement_chain(
         delay: Measurement delay [samples].
         dt: Sampling period [s] (the ``filtered`` estimator's alpha depends on it).
         filter_cutoff: f_c of ``filtered`` [Hz]: alpha = 1 - exp(-2 pi f_c dt).
-        differentiator_order: k of ``differentiator`` (default 2).
+        differentiator_order: k of ``differentiator`` (default :data:`DEFAULT_ORDER`).
     """
     if velocity in ("exact", "observer"):
         return MeasurementChain(velocity, delay)
@@ -179,7 +304,7 @@ def measurement_chain(
         alpha = 1.0 - math.exp(-2.0 * math.pi * filter_cutoff * dt)
         return MeasurementChain(velocity, delay, (alpha / 2, alpha / 2), (1.0, alpha - 1.0))
     if velocity == "differentiator":
-        order = 2 if differentiator_order is None else differentiator_order
+        order = DEFAULT_ORDER if differentiator_order is None else differentiator_order
         w = backward_derivative_weights(order)
         quotient, _ = P.polydiv(w, [1.0, -1.0])  # W / (1 - z^-1), exact as W(1) = 0
         g = P.polymul(quotient, [0.5, 0.5])

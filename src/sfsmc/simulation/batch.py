@@ -40,6 +40,7 @@ from .loop import (
     divergence_reason,
     effort_box,
     error_limits,
+    nominal_acceleration,
     prepare_loop,
     warn_if_the_law_ignores_the_box,
 )
@@ -255,7 +256,14 @@ def simulate_batch(
     reasons = [""] * count
     sensor = None
     if sensing is not None and not sensing.is_identity:
-        sensor = Sensor(sensing, dt, n, runs=count, first_run=first_run)
+        sensor = Sensor(
+            sensing,
+            dt,
+            n,
+            runs=count,
+            first_run=first_run,
+            acceleration=nominal_acceleration(robot, backend),
+        )
         sensor.reset(q, v)
     velocity_error2, velocity_error_max = np.zeros(count), np.zeros(count)
     record_names = ("q", "v", "tau", "tau_commanded", "e", "S")
@@ -275,10 +283,11 @@ def simulate_batch(
         target = references[min(k + 1, steps), :2].reshape(2, -1, n)
         q[rows], v[rows] = target[:, rows] if own else target[:, 0]
 
+    last_tau = None  # the torque applied over the last sample (the observer's input)
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(steps + 1):
             time = t[k]
-            q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v)
+            q_seen, v_seen = (q, v) if sensor is None else sensor.measure(q, v, last_tau)
             command = np.asarray(law(time, q_seen, v_seen, references[k]), dtype=float)
             diagnostics = law.diagnostics()
             S = diagnostics.get("S", np.full((count, n), np.nan))
@@ -290,6 +299,7 @@ def simulate_batch(
                 fail(rows, time, why * len(rows), k)
                 command[rows] = 0.0
             tau = np.clip(command, -limit, limit)
+            last_tau = tau
             e = q - references[k, 0].reshape(-1, n)
             abs_e = np.abs(e)
             live = ~failed

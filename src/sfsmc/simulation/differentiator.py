@@ -53,16 +53,17 @@ the tests check.
 
 The gain L
 ----------
-:func:`acceleration_bound` bounds |q_ddot| from the robot's model (effort limits, inertia,
-gravity, Coriolis at the velocity limits) and the reference; :func:`lipschitz_constant`
-turns it into the L an order-k differentiator needs for a signal sampled every h.
+:func:`lipschitz_constant` turns a bound on |q_ddot| into the L an order-k differentiator needs
+for a signal sampled every h. ``"auto"`` takes the accelerations the run needs
+(:func:`sfsmc.cases.plan.needed_acceleration`: the reference's and the reaching law's), not the
+worst case of effort over inertia, which sets L 2e6 to 2.4e7 on UR5 and Panda and passes the
+encoder's noise through as the largest velocity error of the estimators (readings item 34).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,14 +73,11 @@ from ..exceptions import BoundsError, ScenarioError
 from ..specs import fmt
 
 if TYPE_CHECKING:
-    from ..model.robot import Robot
-    from .references import Reference
+    pass
 
 __all__ = [
     "LEVANT_2003_LAMBDAS",
-    "AccelerationBound",
     "Differentiator",
-    "acceleration_bound",
     "lipschitz_constant",
     "nonrecursive_gains",
     "output_map",
@@ -374,120 +372,3 @@ def lipschitz_constant(acceleration: float | np.ndarray, order: int, h: float) -
     if not np.all(np.isfinite(bound) & (bound > 0)):
         raise BoundsError(f"acceleration bound = {bound.tolist()} must be finite and > 0")
     return 2.0 ** (k - 1) * bound * h ** (1 - k)
-
-
-@dataclass(frozen=True)
-class AccelerationBound:
-    """A bound on |q_ddot_i| per joint, from the robot's model and the reference.
-
-    Attributes:
-        model: max over sampled q of sum_j |M^-1(q)_ij| (tau_max_j + |g_j(q)| + c_j(q)), with
-            c_j(q) >= |(C(q, v) v)_j| for every |v_k| <= velocity_k [rad/s^2 or m/s^2].
-        reference: max over the given times of |a_d,i| (zeros without a reference).
-        velocity: The velocity bound used for the Coriolis term [rad/s or m/s].
-        samples, seed: How the joint space was sampled (scrambled Sobol, as sfsmc.model.bounds).
-    """
-
-    model: np.ndarray
-    reference: np.ndarray
-    velocity: np.ndarray
-    samples: int
-    seed: int
-
-    @property
-    def value(self) -> np.ndarray:
-        """max(model, reference) per joint: what the actuators can do or the reference asks."""
-        return np.maximum(self.model, self.reference)
-
-
-def acceleration_bound(
-    robot: Robot,
-    reference: Reference | None = None,
-    times: np.ndarray | None = None,
-    *,
-    nominal: bool = True,
-    samples: int = 256,
-    seed: int = 0,
-) -> AccelerationBound:
-    """Bound |q_ddot| per joint from the model (eq 1), the effort and velocity limits, a reference.
-
-    q_ddot = M^-1(q) (tau - C(q, v) v - g(q)) (eq 1 without d). With |tau_j| <= tau_max_j (the URDF
-    effort limits) and |v_k| <= V_k, the triangle inequality gives per joint |q_ddot_i| <= sum_j
-    |M^-1_ij| (tau_max_j + |g_j| + c_j), where C(q, v) v = v^T Q_j v is quadratic in v, so c_j =
-    sum_k |Q_j,kk| V_k^2 + 2 sum_(k<l) |Q_j,kl| V_k V_l, read from n (n+1)/2 RNEA calls
-    (polarisation on V_k e_k and V_k e_k + V_l e_l). The maximum is taken over ``samples`` scrambled
-    Sobol points in the joint box (:func:`sfsmc.model.bounds.sampling_box`); a sampled maximum can
-    under-estimate the supremum, but the bound is conservative pointwise (every worst case aligned
-    at once).
-
-    V_k is the URDF velocity limit; a joint with none (0 in the URDF) uses max |v_d,k| of the
-    reference over ``times``. The result's :attr:`AccelerationBound.value` also takes the
-    reference's max |a_d| (without effort limits applied, the robot may follow it beyond the
-    actuators' bound). ``nominal`` (default): the controller's nominal model, what a designer
-    knows; False: the true plant.
-
-    Raises:
-        BoundsError: A joint without an effort limit (the bound needs one; give the
-            differentiator gain as a number instead), or without a velocity limit and no
-            reference to take one from.
-    """
-    import pinocchio as pin
-    from scipy.stats import qmc
-
-    from ..model.bounds import sampling_box
-
-    n = robot.nv
-    names = robot.joint_names
-    effort = np.asarray(robot.effort_limit, dtype=float)
-    if not np.all(np.isfinite(effort)):
-        joint = names[int(np.argmax(~np.isfinite(effort)))]
-        raise BoundsError(
-            f"joint '{joint}' has no effort limit in the URDF: the acceleration bound needs "
-            "one (give the differentiator gain as a number instead)"
-        )
-    ref_v, ref_a = np.zeros(n), np.zeros(n)
-    if reference is not None:
-        if times is None:
-            raise BoundsError("acceleration_bound: a reference needs the times to sample it at")
-        _, v_d, a_d = reference.evaluate(np.atleast_1d(np.asarray(times, dtype=float)))
-        ref_v, ref_a = np.max(np.abs(v_d), axis=0), np.max(np.abs(a_d), axis=0)
-    model = robot.nominal_model if nominal else robot.model
-    urdf_v = np.asarray(robot.model.velocityLimit, dtype=float)
-    has_limit = np.isfinite(urdf_v) & (urdf_v > 0)
-    if not has_limit.all() and reference is None:
-        joint = names[int(np.argmax(~has_limit))]
-        raise BoundsError(
-            f"joint '{joint}' has no velocity limit in the URDF and no reference was given to "
-            "take one from"
-        )
-    velocity = np.where(has_limit, urdf_v, ref_v)
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise BoundsError(f"samples = {samples!r} must be an integer >= 1")
-
-    lower, upper = sampling_box(robot)
-    free = upper > lower
-    qs = np.repeat(lower[None, :], samples, axis=0)
-    if free.any():
-        sampler = qmc.Sobol(d=int(free.sum()), scramble=True, seed=seed)
-        unit = sampler.random_base2(max(1, math.ceil(math.log2(samples))))[:samples]
-        qs[:, free] = qmc.scale(unit, lower[free], upper[free])
-    data = model.createData()
-    basis = np.diag(velocity)
-    zero = np.zeros(n)
-    worst = np.zeros(n)
-    for q in qs:
-        config = robot.configuration(q)
-        mass = pin.crba(model, data, config)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        gravity = pin.computeGeneralizedGravity(model, data, config).copy()
-        single = [pin.rnea(model, data, config, basis[k], zero) - gravity for k in range(n)]
-        coriolis = np.sum(np.abs(single), axis=0)
-        for k in range(n):
-            for m in range(k + 1, n):
-                pair = pin.rnea(model, data, config, basis[k] + basis[m], zero) - gravity
-                coriolis += np.abs(pair - single[k] - single[m])
-        bound = np.abs(np.linalg.inv(mass)) @ (effort + np.abs(gravity) + coriolis)
-        np.maximum(worst, bound, out=worst)
-    return AccelerationBound(
-        model=worst, reference=ref_a, velocity=velocity, samples=samples, seed=seed
-    )

@@ -31,6 +31,7 @@ from numba import njit
 
 from ..control.controllers.controller import Controller
 from ..exceptions import ScenarioError, SfsmcWarning, SimulationError
+from ..model.dynamics import Dynamics
 from ..model.plant import Plant
 from ..model.robot import Robot
 from ..settings import DEFAULT_SUBSTEPS, SimulationSettings
@@ -200,6 +201,17 @@ def plant_acceleration(plant: Robot | Plant) -> Acceleration:
             return functools.partial(pin.aba, model, data)
         return lambda q, v, tau: pin.aba(model, data, configuration(q), v, tau)
     return plant.forward_dynamics
+
+
+def nominal_acceleration(plant: Robot | Plant, backend: str = "auto") -> Acceleration | None:
+    """(q, v, tau) -> q_ddot of the nominal model (the observer's, ``[sensing] velocity =
+    "observer"``), for states (n,) or (B, n); None for a closed-form plant (it has no nominal
+    model to run)."""
+    if not isinstance(plant, Robot):
+        return None
+    nominal = Dynamics(plant.nominal_model, backend)
+    configuration = plant.configuration
+    return lambda q, v, tau: nominal.aba(configuration(q), v, tau)
 
 
 class Integrator:
@@ -440,7 +452,7 @@ def simulate(
     v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
     sensor = None
     if sensing is not None and not sensing.is_identity:
-        sensor = Sensor(sensing, dt, n)
+        sensor = Sensor(sensing, dt, n, acceleration=nominal_acceleration(robot))
         sensor.reset(q, v)
         q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     limit = effort_box(robot, effort_limits)
@@ -460,7 +472,7 @@ def simulate(
         if sensor is None:
             command = np.asarray(controller(time, q, v, references[k]), dtype=float)
         else:  # the controller sees the measurements only
-            q_seen[k], v_seen[k] = sensor.measure(q, v)
+            q_seen[k], v_seen[k] = sensor.measure(q, v, taus[k - 1] if k else None)
             command = controller(time, q_seen[k], v_seen[k], references[k])
             command = np.asarray(command, dtype=float)
         tau = taus[k]  # the applied torque, recorded where it is made (limit inf: a copy)

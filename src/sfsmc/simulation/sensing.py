@@ -15,10 +15,14 @@ The velocity estimators (``velocity``):
 - ``filtered``: that difference through a first-order low-pass of cutoff f_c [Hz], discretized
   exactly for a piecewise-constant input: y_m = y_(m-1) + a (d_m - y_(m-1)), a = 1 -
   exp(-2 pi f_c dt);
-- ``differentiator``: Levant's robust exact differentiator of order k (default 2) on q_meas,
+- ``differentiator``: Levant's robust exact differentiator of order k (default 1) on q_meas,
   implicitly discretized (:mod:`sfsmc.simulation.differentiator`); its gain L is a number or
-  ``"auto"``, derived per joint from the robot's acceleration bound
-  (:meth:`SensingSettings.resolve_gain`).
+  ``"auto"``, derived per joint from the accelerations the run needs
+  (:meth:`SensingSettings.resolve_gain`);
+- ``observer``: the commanded torque through the nominal model's forward dynamics, corrected
+  by q_meas (a steady-state Kalman filter of position, velocity and the acceleration the model
+  misses, :mod:`sfsmc.simulation.observer`); ``observer_rate`` [rad/s^3] tunes how fast it
+  believes that missed acceleration changes.
 
 At the first sample after :meth:`Sensor.reset` the estimators have no past: they output the
 initial velocity given to reset (what the controller knows at the start) and start from the
@@ -37,13 +41,14 @@ TOML (a ``[sensing]`` table; every key optional)::
     [sensing]
     position_resolution = 5.99e-6   # [rad or m]; 2 pi / 2^20, 0 = none
     position_noise = 5e-5           # standard deviation [rad or m], 0 = none
-    velocity = "differentiator"     # exact | difference | filtered | differentiator
-    differentiator_order = 2        # differentiator only (1 to 5)
+    velocity = "differentiator"     # exact | difference | filtered | differentiator | observer
+    differentiator_order = 1        # differentiator only (1 to 5, default 1)
     differentiator_gain = "auto"    # differentiator only: "auto" or L [rad/s^(k+1)]
     delay = 1                       # [samples], an integer >= 0
     seed = 0
     stream = 0                      # which of the seed's noise streams a single run draws
     # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
+    # observer_rate = 1e4           # [rad/s^3], velocity = "observer" only (default 1e4)
 """
 
 from __future__ import annotations
@@ -58,18 +63,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
+from ..control.measurement import DEFAULT_ORDER, ESTIMATORS, MeasurementSetup
 from ..exceptions import ScenarioError, SimulationError
 from ..specs import FieldError, fmt, under
 from .differentiator import (
     LEVANT_2003_LAMBDAS,
     Differentiator,
-    acceleration_bound,
     lipschitz_constant,
 )
+from .observer import Acceleration, JointObserver
 
 if TYPE_CHECKING:
-    from ..model.robot import Robot
-    from .references import Reference
+    pass
 
 __all__ = [
     "VELOCITY_ESTIMATORS",
@@ -121,24 +126,25 @@ def measure_sample(
 
 
 #: The accepted values of ``SensingSettings.velocity``.
-VELOCITY_ESTIMATORS = ("exact", "difference", "filtered", "differentiator")
+VELOCITY_ESTIMATORS = ESTIMATORS  # exact, difference, filtered, differentiator, observer
 
-#: Default order of the differentiator (the issue's "order 2 or more").
-DEFAULT_DIFFERENTIATOR_ORDER = 2
+#: Default order of the differentiator (readings item 34: order 1 has the smallest error)
+DEFAULT_DIFFERENTIATOR_ORDER = DEFAULT_ORDER
 
 #: Noise samples drawn per generator call (the stream does not depend on it).
 NOISE_BLOCK = 512
 
 _OWNER = "sensing"
 
-#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator).
-_EXACT, _DIFFERENTIATOR = -1, -2
+#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator, observer).
+_EXACT, _DIFFERENTIATOR, _OBSERVER = -1, -2, -3
 
 #: Settings that only one estimator uses: key -> that estimator.
 _ESTIMATOR_KEYS = {
     "filter_cutoff": "filtered",
     "differentiator_order": "differentiator",
     "differentiator_gain": "differentiator",
+    "observer_rate": "observer",
 }
 
 
@@ -169,9 +175,12 @@ class SensingSettings:
         position_noise: Standard deviation of the white noise on q [rad or m], >= 0.
         velocity: One of :data:`VELOCITY_ESTIMATORS`.
         filter_cutoff: Cutoff f_c of ``filtered`` [Hz], > 0; required by it, refused otherwise.
-        differentiator_order: k of ``differentiator`` (1 to 5; default 2); refused otherwise.
+        differentiator_order: k of ``differentiator`` (1 to 5; default 1); refused otherwise.
         differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
+        observer_rate: ``observer``: the standard deviation of the change per second of the
+            acceleration its model misses [rad/s^3] (> 0; default
+            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`); refused otherwise.
         delay: Samples between a measurement and the torque it produces, an integer >= 0.
         seed: Seed of the noise, an integer >= 0.
         stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
@@ -184,6 +193,7 @@ class SensingSettings:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     differentiator_gain: float | str | tuple[float, ...] | None = None
+    observer_rate: float | None = None
     delay: int = 0
     seed: int = 0
     stream: int = 0
@@ -215,6 +225,9 @@ class SensingSettings:
             rule = f"an integer from 1 to {top}"
             self._put("differentiator_order", _integer("differentiator_order", order, rule, 1, top))
             self._put("differentiator_gain", _gain(self.differentiator_gain))
+        if self.observer_rate is not None:
+            rate = _number("observer_rate", self.observer_rate, "[rad/s^3]", positive=True)
+            self._put("observer_rate", rate)
         self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
         self._put("seed", _integer("seed", self.seed, "an integer >= 0", 0))
         self._put("stream", _integer("stream", self.stream, "an integer >= 0", 0))
@@ -238,6 +251,23 @@ class SensingSettings:
             return cls(**values)
 
     @property
+    def position_std(self) -> float:
+        """The measured position's error as one standard deviation [rad or m]: the noise's and
+        the quantization's (a uniform error over one step r: r / sqrt(12))."""
+        return math.hypot(self.position_noise, self.position_resolution / math.sqrt(12.0))
+
+    def setup(self) -> MeasurementSetup:
+        """These settings as the design sees them (:mod:`sfsmc.control.measurement`)."""
+        return MeasurementSetup(
+            velocity=self.velocity,
+            delay=self.delay,
+            filter_cutoff=self.filter_cutoff,
+            differentiator_order=self.differentiator_order,
+            position_std=self.position_std,
+            observer_rate=self.observer_rate,
+        )
+
+    @property
     def is_identity(self) -> bool:
         """The controller sees the true state: exact velocity, no noise, quantization or delay."""
         return (
@@ -247,28 +277,20 @@ class SensingSettings:
             and self.delay == 0
         )
 
-    def resolve_gain(
-        self,
-        robot: Robot,
-        dt: float,
-        reference: Reference | None = None,
-        times: np.ndarray | None = None,
-        *,
-        samples: int = 256,
-        seed: int = 0,
-    ) -> SensingSettings:
+    def resolve_gain(self, acceleration: np.ndarray | float, dt: float) -> SensingSettings:
         """These settings with ``differentiator_gain = "auto"`` replaced by one L per joint.
 
-        L_i = :func:`sfsmc.simulation.differentiator.lipschitz_constant` of the joint's acceleration
-        bound (:func:`sfsmc.simulation.differentiator.acceleration_bound` on the nominal model, with
-        the reference sampled at ``times``) for the order and the sampling period ``dt`` [s].
-        Settings without an automatic gain are returned unchanged.
+        L_i = :func:`sfsmc.simulation.differentiator.lipschitz_constant` of the acceleration
+        the run needs of joint i [rad/s^2] (:func:`sfsmc.cases.plan.needed_acceleration`) for
+        the order and the sampling period ``dt`` [s]. Settings without an automatic gain are
+        returned unchanged.
         """
         if self.velocity != "differentiator" or self.differentiator_gain != "auto":
             return self
-        bound = acceleration_bound(robot, reference, times, samples=samples, seed=seed)
-        gain = lipschitz_constant(bound.value, self.differentiator_order, dt)
-        return dataclasses.replace(self, differentiator_gain=tuple(float(x) for x in gain))
+        gain = lipschitz_constant(acceleration, self.differentiator_order, dt)
+        return dataclasses.replace(
+            self, differentiator_gain=tuple(float(x) for x in np.atleast_1d(gain))
+        )
 
 
 def _gain(value: Any) -> str | float | tuple[float, ...]:
@@ -313,6 +335,8 @@ class Sensor:
             of the batch uses stream ``stream + first_run + b``; a single run uses
             ``stream + first_run``), so a batch split in chunks and runs simulated one by one
             all draw the same noise.
+        acceleration: ``observer``: the nominal model's forward dynamics a(q, v, tau)
+            (:mod:`sfsmc.simulation.observer`); required by it.
 
     Call :meth:`reset` with the initial state, then :meth:`measure` at every sample, the first
     one included. ``exact`` with no noise, quantization or delay returns the true arrays
@@ -326,6 +350,7 @@ class Sensor:
         n: int,
         runs: int | None = None,
         first_run: int = 0,
+        acceleration: Acceleration | None = None,
     ) -> None:
         if not isinstance(settings, SensingSettings):
             raise ScenarioError(f"settings = {settings!r} must be a SensingSettings")
@@ -362,6 +387,15 @@ class Sensor:
                     f"sensing.differentiator_gain has {gain.size} values, expected 1 or n = {n}"
                 )
             self.lipschitz = np.broadcast_to(gain, (n,)).copy()
+        self._observer = None
+        if settings.velocity == "observer":
+            if acceleration is None:
+                raise ScenarioError(
+                    "sensing: velocity = 'observer' needs the nominal model's forward dynamics "
+                    "(a URDF robot)"
+                )
+            gains = settings.setup().estimator(self.dt).gains
+            self._observer = JointObserver(gains, self.dt, acceleration, self.shape)
         self._identity, self._delay = settings.is_identity, settings.delay
         self._std, self._resolution = settings.position_noise, settings.position_resolution
         self._mode = {
@@ -369,6 +403,7 @@ class Sensor:
             "difference": DIFFERENCE,
             "filtered": FILTERED,
             "differentiator": _DIFFERENTIATOR,
+            "observer": _OBSERVER,
         }[settings.velocity]
         self._estimating = self._mode in (DIFFERENCE, FILTERED)
         self._batch = runs is not None
@@ -404,10 +439,14 @@ class Sensor:
         self._started = True
 
     # -- measuring ----------------------------------------------------------------------------
-    def measure(self, q_true: np.ndarray, v_true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def measure(
+        self, q_true: np.ndarray, v_true: np.ndarray, tau: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(q_meas, v_meas) for the true state at this sample, shape (n,) or (B, n).
 
-        Call once per control sample, in order, before computing the torque of that sample.
+        Call once per control sample, in order, before computing the torque of that sample;
+        ``tau`` is the torque applied over the last sample (the observer's input; ignored by
+        the other estimators).
         The arrays returned are new (or, on the identity path, the inputs): the sensor keeps
         no reference to the caller's arrays, which the loop may then update in place.
         """
@@ -455,9 +494,15 @@ class Sensor:
             self._state[1] = self._v0.reshape(-1)
             if self._differentiator is not None:
                 self._differentiator.reset(q, [self._v0])
+            if self._observer is not None:
+                self._observer.reset(q, self._v0)
             v = np.array(v_true, dtype=float) if self._mode == _EXACT else self._v0.copy()
         elif self._mode == _DIFFERENTIATOR:
             v = self._differentiator.update(q, self.dt)[1]
+        elif self._mode == _OBSERVER:
+            if tau is None:
+                raise SimulationError("Sensor.measure: the observer needs the last torque")
+            v = self._observer.update(q, tau)
         elif self._mode == _EXACT:  # a copy when delayed, so that a held value cannot change
             v = np.array(v_true, dtype=float) if self._delay else v_true
         if self._delay == 0:
@@ -476,6 +521,10 @@ class Sensor:
         self._row = 0
 
 
+def _unused_model(q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    raise SimulationError("the first measurement reads no model")
+
+
 def first_measurement(
     settings: SensingSettings, dt: float, q0: np.ndarray, v0: np.ndarray, stream: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -485,7 +534,9 @@ def first_measurement(
     q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
     if settings.is_identity:
         return q0.copy(), v0.copy()
-    sensor = Sensor(settings, dt, q0.shape[-1], None if q0.ndim == 1 else len(q0), stream)
+    runs = None if q0.ndim == 1 else len(q0)
+    # the first sample reads no model: every estimator starts from (q_meas, v0) there
+    sensor = Sensor(settings, dt, q0.shape[-1], runs, stream, acceleration=_unused_model)
     sensor.reset(q0, v0)
     q, v = sensor.measure(q0, v0)
     return np.array(q), np.array(v)

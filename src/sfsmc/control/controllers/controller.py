@@ -42,6 +42,7 @@ class DesignContext:
     refine: bool = True
     tolerance: float = 1e-4
     budget: float = 10.0
+    measurement: Any = None  # a MeasurementSetup: what the controllers measure (``[sensing]``)
 
     def inertia_bounds(self):
         """Inertia bounds of the true model (eqs 25-28)."""

@@ -1,0 +1,516 @@
+"""The implicit law's sampled loop under real measurements, linearised per joint: is it stable?
+
+A real robot hands the controller its state late (``[sensing] delay``) and its velocity as an
+estimate. The implicit law (:mod:`sfsmc.control.controllers.sfsmc`) closes a loop at the
+sampling rate through its one-sample estimate of the lumped uncertainty (readings item 27), its
+prediction of today's S (:mod:`sfsmc.control.measurement`) and its reaching step; whether that
+loop contracts depends on the delay, the estimator, the estimate's filter and how far the
+plant's inertia is from the model's. This module builds the loop's linearisation for one joint
+and measures its spectral radius (readings item 34 derives it).
+
+**The model.** On the time scale of a few samples S moves with the velocity (the e-part of eq 36
+is slow), and the plant, commanded the acceleration a_r + u through the nominal model, answers
+S_dot = lambda u + delta with lambda an eigenvalue of Lambda = M^-1 M_hat (or m0 M^-1 for the
+paper's form); for the stability of the loop delta is an input and drops out. Under the zero-order
+hold, per sample of h seconds (x = h u)::
+
+    v+ = v + lambda x,    q+ = q + h v + (h/2) lambda x
+
+The measurement is each estimator of :mod:`sfsmc.simulation.sensing` exactly as it runs (the
+difference of q, its filter, Levant's differentiator on its sliding set, the observer's three
+states), followed by the delay line; the law is the kernel's arithmetic exactly
+(:func:`sfsmc.control.sfsmc_step.sfsmc_implicit_torque`): the estimate d_hat = m - E, its
+low-pass, the expected measurement and the predictor through the chain's filters, and the
+reaching step S+ = rho s_now. The implicit root is not linear, but it always lands between 0 and
+s_now (:mod:`sfsmc.control.discretization`): rho = S+ / s_now lies in (0, 1), close to 1 for
+|S| of a few 1e-2 rad/s and above, and falls to 0 in a band around S = 0 (the K2 term's infinite
+slope). The loop is checked for every rho the law takes while |S| >= :data:`S_CHATTER` (an
+instability at smaller rho can only sustain an oscillation of |S| below that band) and every
+lambda in the bounds' range: a describing-function test, not a proof; the tests hold it against
+simulation on both sides of the boundary.
+
+Because Lambda has real positive eigenvalues and the law is the same on every joint, the
+linearised n-joint loop is the scalar one for each eigenvalue of Lambda: one joint's analysis
+over [lambda_min, lambda_max] covers the arm (with the sector's rho shared by the joints).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..exceptions import GainError
+from .discretization import implicit_root
+from .measurement import (
+    EstimatorModel,
+    MeasurementChain,
+    MeasurementSetup,
+    backward_derivative_weights,
+)
+
+#: |S| below which a limit cycle is accepted as chattering, not instability [rad/s] (the K2
+#: term's own chatter bound of :mod:`sfsmc.control.design`).
+S_CHATTER = 1e-2
+#: The loop must stay stable for Lambda up to this factor beyond the bounds' range.
+GAIN_MARGIN = 1.25
+#: rho is sampled at this many points of its range, lambda at this many of its.
+RHO_POINTS, LAMBDA_POINTS = 9, 5
+#: The margin is searched up to this factor beyond the bounds' range (inf past it).
+SEARCH = 8.0
+
+
+@dataclass(frozen=True)
+class LawModel:
+    """The implicit law's settings the loop depends on (:class:`SFSMC`'s).
+
+    Attributes:
+        tde: Order of the time-delay estimate (0, 1, 2).
+        tde_gain: Its low-pass gain dt / (dt + tde_filter) (1: none).
+        step: The largest share of S one reaching step removes, in (0, 1].
+    """
+
+    tde: int = 1
+    tde_gain: float = 1.0
+    step: float = 1.0
+
+
+class _Layout:
+    """Named blocks of a state vector."""
+
+    def __init__(self, blocks: Sequence[tuple[str, int]]):
+        self.slices, start = {}, 0
+        for name, size in blocks:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.size = start
+
+    def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        return {name: x[s].copy() for name, s in self.slices.items()}
+
+    def join(self, parts: dict[str, np.ndarray]) -> np.ndarray:
+        x = np.zeros(self.size)
+        for name, s in self.slices.items():
+            x[s] = parts[name]
+        return x
+
+
+def _push(history: np.ndarray, value: float) -> np.ndarray:
+    """History newest first, ``value`` pushed in front."""
+    return np.concatenate([[value], history[:-1]]) if history.size else history
+
+
+def _matrix_at(
+    chain: MeasurementChain,
+    estimator: EstimatorModel,
+    law: LawModel,
+    lam: float,
+    rho: float,
+    dt: float,
+) -> np.ndarray:
+    """The linearised loop's transition matrix for one joint (module docstring), built by
+    stepping the loop once from each unit state.
+
+    Args:
+        chain: The chain the law models (its delay and the filters of its predictions).
+        estimator: The estimator that runs (for the analysis of a law told something else, as
+            the tests do).
+        law: The law's estimate, filter and step.
+        lam: The eigenvalue of Lambda (the plant's answer to a commanded acceleration).
+        rho: S+ / s_now of the reaching step, in [0, 1).
+        dt: The sampling period h [s].
+    """
+    h = float(dt)
+    b, a, q_coef = (
+        chain.expected_numerator,
+        np.asarray(chain.denominator),
+        chain.predictor_numerator,
+    )
+    kept = chain.history_length()
+    na = a.size
+    order = estimator.order if estimator.kind == "differentiator" else 1
+    weights = backward_derivative_weights(order) if estimator.kind == "differentiator" else None
+    layout = _Layout(
+        [
+            ("plant", 2),  # q, v
+            ("positions", max(order, 1)),  # past measured positions, newest first
+            ("filter", 1 if estimator.kind == "filtered" else 0),  # its output
+            ("observer", 3 if estimator.kind == "observer" else 0),  # q_hat, v_hat, d_hat
+            ("applied", 1),  # x of the last sample (the observer's known input)
+            ("line", chain.delay),  # the delay line of measured velocities, newest first
+            ("law", 2),  # E (expected measurement), D (the estimate's state)
+            ("corrections", kept),
+            ("expected", na),
+            ("predicted", na),
+        ]
+    )
+
+    def step(state: np.ndarray) -> np.ndarray:
+        s = layout.split(state)
+        q, v = s["plant"]
+        past = s["positions"]
+        # the estimator at this sample, on the position and velocity of now
+        if estimator.kind == "exact":
+            measured = v
+        elif estimator.kind == "difference":
+            measured = (q - past[0]) / h
+        elif estimator.kind == "filtered":
+            raw = (q - past[0]) / h
+            s["filter"][0] = s["filter"][0] + estimator.alpha * (raw - s["filter"][0])
+            measured = s["filter"][0]
+        elif estimator.kind == "differentiator":
+            window = np.concatenate([[q], past[:order]])
+            measured = float(weights @ window) / h
+        elif estimator.kind == "observer":
+            l_q, l_v, l_d = estimator.gains
+            q_hat, v_hat, d_hat = s["observer"]
+            acceleration = s["applied"][0] / h + d_hat
+            q_pred = q_hat + h * v_hat + 0.5 * h * h * acceleration
+            v_pred = v_hat + h * acceleration
+            innovation = q - q_pred
+            s["observer"] = np.array(
+                [
+                    q_pred + l_q * innovation,
+                    v_pred + l_v / h * innovation,
+                    d_hat + l_d / (h * h) * innovation,
+                ]
+            )
+            measured = s["observer"][1]
+        else:
+            raise GainError(f"estimator {estimator.kind!r} has no loop model")
+        s["positions"] = _push(past, q)
+        if chain.delay:
+            seen = s["line"][-1]
+            s["line"] = _push(s["line"], measured)
+        else:
+            seen = measured
+        # the law (sfsmc_implicit_torque), one joint
+        expected, d_state = s["law"]
+        estimate = 0.0
+        if law.tde:
+            d_hat = seen - expected
+            d_hat = d_state + law.tde_gain * (d_hat - d_state)
+            estimate = d_hat if law.tde == 1 else 2.0 * d_hat - d_state
+            d_state = d_hat
+        s_now = seen + (s["predicted"][0] + chain.lag * estimate if q_coef.size else 0.0)
+        correction = (rho - 1.0) * s_now - estimate  # h u = S+ - s_now - d_hat
+        corrections = _push(s["corrections"], correction)
+        y_expected = float(b @ corrections[: b.size]) - float(a[1:] @ s["expected"][: na - 1])
+        y_predicted = (
+            float(q_coef @ corrections[: q_coef.size]) - float(a[1:] @ s["predicted"][: na - 1])
+            if q_coef.size
+            else 0.0
+        )
+        s["law"] = np.array([seen + y_expected, d_state])
+        s["corrections"] = corrections
+        s["expected"] = _push(s["expected"], y_expected) if na > 1 else np.array([y_expected])
+        s["predicted"] = _push(s["predicted"], y_predicted) if na > 1 else np.array([y_predicted])
+        # the plant under the held correction
+        s["plant"] = np.array([q + h * v + 0.5 * h * lam * correction, v + lam * correction])
+        s["applied"] = np.array([correction])
+        return layout.join(s)
+
+    matrix = np.column_stack([step(e) for e in np.eye(layout.size)])
+    # Shifting every position (q, the past ones, q_hat) by one constant changes nothing the law
+    # sees: an eigenvalue 1 that is not the loop's. Change basis to that shift and drop it.
+    shift = np.zeros(layout.size)
+    shift[layout.slices["plant"].start] = 1.0  # q
+    shift[layout.slices["positions"]] = 1.0
+    if estimator.kind == "observer":
+        shift[layout.slices["observer"].start] = 1.0  # q_hat
+    first = layout.slices["plant"].start
+    basis = np.eye(layout.size)
+    basis[:, first] = shift
+    reduced = np.linalg.solve(basis, matrix @ basis)
+    keep = np.arange(layout.size) != first
+    return reduced[np.ix_(keep, keep)]
+
+
+@dataclass(frozen=True)
+class LoopMatrices:
+    """The loop's matrix is bilinear in (lambda, rho): A = A0 + rho A_rho + lambda A_lambda +
+    lambda rho A_both (rho enters the correction, lambda multiplies it in the plant); four
+    matrices built once give it at any (lambda, rho) for the cost of a sum."""
+
+    base: np.ndarray
+    rho: np.ndarray
+    lam: np.ndarray
+    both: np.ndarray
+
+    def at(self, lam: float, rho: float) -> np.ndarray:
+        return self.base + rho * self.rho + lam * (self.lam + rho * self.both)
+
+
+def loop_matrices(
+    chain: MeasurementChain, estimator: EstimatorModel, law: LawModel, dt: float
+) -> LoopMatrices:
+    """:class:`LoopMatrices` of one joint's linearised loop (module docstring)."""
+    a00 = _matrix_at(chain, estimator, law, 0.0, 0.0, dt)
+    a01 = _matrix_at(chain, estimator, law, 0.0, 1.0, dt)
+    a10 = _matrix_at(chain, estimator, law, 1.0, 0.0, dt)
+    a11 = _matrix_at(chain, estimator, law, 1.0, 1.0, dt)
+    return LoopMatrices(a00, a01 - a00, a10 - a00, a11 - a10 - a01 + a00)
+
+
+def loop_matrix(
+    chain: MeasurementChain,
+    estimator: EstimatorModel,
+    law: LawModel,
+    lam: float,
+    rho: float,
+    dt: float,
+) -> np.ndarray:
+    """The linearised loop's transition matrix for one joint at (lambda, rho) (module
+    docstring): the state's next value is ``matrix @ state``."""
+    return _matrix_at(chain, estimator, law, lam, rho, dt)
+
+
+def spectral_radius(matrix: np.ndarray) -> float:
+    """max |eigenvalue| of a transition matrix."""
+    return float(np.max(np.abs(np.linalg.eigvals(matrix))))
+
+
+def reaching_ratio_range(
+    k1: Sequence[float],
+    k2: Sequence[float],
+    nu1: float,
+    nu2: float,
+    rho_w: Sequence[float],
+    tanh: bool,
+    dt: float,
+    s_high: Sequence[float],
+    *,
+    w: float | None = None,
+    scale: float = 1.0,
+) -> tuple[float, float]:
+    """(min, max) over the joints of rho = S+ / s_now, the reaching step's ratio (the implicit
+    root of the law's own reaching law, :func:`implicit_root`, gains as the kernel scales them).
+
+    The max is over |s_now| in [S_CHATTER, s_high] with no robust gain. The min is 0 where the
+    step can be deadbeat beyond the chattering band: the set-valued sign (S+ = 0 for
+    |s_now| <= h w) and a robust gain measured from the estimate's residual (``w`` None), which
+    grows with any oscillation and widens that band; with eq 44's gain ``w`` (fixed by the
+    bounds) and tanh switching, the min over |s_now| >= S_CHATTER.
+    """
+
+    def ratios(j: int, gain: float) -> list[float]:
+        grid = np.geomspace(S_CHATTER, max(s_high[j], 2 * S_CHATTER), 64)
+        return [
+            implicit_root(s, dt, dt * gain, k1[j] / scale, nu1, k2[j] / scale, nu2, rho_w[j], tanh)
+            / s
+            for s in grid
+        ]
+
+    high = max(max(ratios(j, 0.0)) for j in range(len(k1)))
+    deadbeat = w is None or not tanh
+    low = 0.0 if deadbeat else min(min(ratios(j, w)) for j in range(len(k1)))
+    return low, min(max(high, low), 1.0)
+
+
+@dataclass(frozen=True)
+class LoopAnalysis:
+    """The sampled loop's stability over the bounds' lambda range and the law's rho range.
+
+    Attributes:
+        radius: The largest spectral radius found (< 1: the linearised loop contracts).
+        worst: (lambda, rho) where it is found.
+        lambda_range: [lambda_min, lambda_max] of Lambda from the bounds.
+        rho_range: [rho_min, rho_max] of the reaching step (:func:`reaching_ratio_range`).
+        lambda_stable: The largest interval around lambda_range the loop stays stable on.
+        margin: min(lambda_stable[1] / lambda_max, lambda_min / lambda_stable[0]): how far Lambda
+            may move beyond the bounds before the loop goes unstable (inf: stable :data:`SEARCH`
+            times beyond).
+        law: The settings analysed.
+        estimator: The estimator analysed.
+        chain: The chain the law models.
+    """
+
+    radius: float
+    worst: tuple[float, float]
+    lambda_range: tuple[float, float]
+    rho_range: tuple[float, float]
+    lambda_stable: tuple[float, float]
+    margin: float
+    law: LawModel
+    estimator: EstimatorModel
+    chain: MeasurementChain = field(repr=False)
+
+    @property
+    def stable(self) -> bool:
+        return self.radius < 1.0
+
+    @property
+    def accepted(self) -> bool:
+        """Stable over the ranges, with at least :data:`GAIN_MARGIN` of margin."""
+        return self.stable and self.margin >= GAIN_MARGIN
+
+    def to_dict(self) -> dict:
+        return {
+            "radius": self.radius,
+            "worst_lambda_rho": list(self.worst),
+            "lambda_range": list(self.lambda_range),
+            "rho_range": list(self.rho_range),
+            "lambda_stable": list(self.lambda_stable),
+            "margin": self.margin,
+            "required_margin": GAIN_MARGIN,
+            "accepted": self.accepted,
+            "tde": self.law.tde,
+            "tde_gain": self.law.tde_gain,
+            "step": self.law.step,
+            "estimator": self.estimator.kind,
+            "chain": self.chain.to_dict(),
+        }
+
+
+def _worst(
+    matrices: LoopMatrices, lambdas: np.ndarray, rhos: np.ndarray
+) -> tuple[float, tuple[float, float]]:
+    radius, where = -1.0, (math.nan, math.nan)
+    for lam in lambdas:
+        for rho in rhos:
+            r = spectral_radius(matrices.at(lam, rho))
+            if r > radius:
+                radius, where = r, (float(lam), float(rho))
+    return radius, where
+
+
+def analyse(
+    chain: MeasurementChain,
+    estimator: EstimatorModel,
+    law: LawModel,
+    lambda_range: tuple[float, float],
+    rho_range: tuple[float, float],
+    dt: float,
+) -> LoopAnalysis:
+    """The loop's worst spectral radius over the ranges, and its margin in lambda."""
+    lo, hi = float(lambda_range[0]), float(lambda_range[1])
+    if not (0 < lo <= hi and math.isfinite(hi)):
+        raise GainError(f"lambda range [{lo}, {hi}] must be finite and > 0")
+    rhos = np.linspace(rho_range[0], rho_range[1], RHO_POINTS)
+    lambdas = np.linspace(lo, hi, LAMBDA_POINTS) if hi > lo else np.array([lo])
+    matrices = loop_matrices(chain, estimator, law, dt)
+    radius, worst = _worst(matrices, lambdas, rhos)
+
+    def stable_at(lam: float) -> bool:
+        return _worst(matrices, np.array([lam]), rhos)[0] < 1.0
+
+    def edge(inside: float, outside: float) -> float:
+        """The last stable lambda from ``inside`` towards ``outside`` (bisection in log)."""
+        if stable_at(outside):
+            return outside
+        for _ in range(16):
+            middle = math.sqrt(inside * outside)
+            inside, outside = (middle, outside) if stable_at(middle) else (inside, middle)
+        return inside
+
+    if radius < 1.0:
+        top, bottom = edge(hi, hi * SEARCH), edge(lo, lo / SEARCH)
+        up = math.inf if top >= hi * SEARCH else top / hi
+        down = math.inf if bottom <= lo / SEARCH else lo / bottom
+        margin = min(up, down)
+    else:
+        top = bottom = math.nan
+        margin = 0.0
+    return LoopAnalysis(
+        radius=radius,
+        worst=worst,
+        lambda_range=(lo, hi),
+        rho_range=(float(rho_range[0]), float(rho_range[1])),
+        lambda_stable=(bottom, top),
+        margin=margin,
+        law=law,
+        estimator=estimator,
+        chain=chain,
+    )
+
+
+#: Time constants [s] the design tries for the estimate's low-pass, beyond the preferred one.
+FILTERS = (0.002, 0.005, 0.01, 0.02, 0.05)
+#: Reaching steps the design tries, largest first.
+STEPS = (1.0, 0.5, 0.25)
+
+
+@dataclass(frozen=True)
+class LoopChoice:
+    """What the design chose for the sampled loop, and why.
+
+    Attributes:
+        analysis: The loop analysed with the chosen settings.
+        tde_filter: The estimate's low-pass time constant [s].
+        step: The reaching step's largest share of S.
+        reason: One line: what was chosen and why.
+        tried: How many settings were analysed.
+    """
+
+    analysis: LoopAnalysis
+    tde_filter: float
+    step: float
+    reason: str
+    tried: int
+
+    def to_dict(self) -> dict:
+        return {
+            **self.analysis.to_dict(),
+            "tde_filter": self.tde_filter,
+            "reason": self.reason,
+            "tried": self.tried,
+        }
+
+
+def law_model(tde: int, tde_filter: float, step: float, dt: float) -> LawModel:
+    """The law's loop settings: the estimate's order, its filter [s] as a gain, the step."""
+    return LawModel(tde=tde, tde_gain=1.0 if tde_filter == 0 else dt / (dt + tde_filter), step=step)
+
+
+def choose_loop(
+    setup: MeasurementSetup,
+    dt: float,
+    lambda_range: tuple[float, float],
+    rho_range: tuple[float, float],
+    *,
+    tde: int = 1,
+    preferred_filter: float = 0.0,
+    tde_filter: float | None = None,
+    step: float | None = None,
+) -> LoopChoice | None:
+    """The first settings, in order of preference, whose loop is :attr:`LoopAnalysis.accepted`:
+    the preferred (or pinned) estimate filter with the full reaching step, then smaller steps,
+    then slower filters (:data:`FILTERS`, :data:`STEPS`); None when none is.
+
+    Args:
+        setup: The measurement setup (its chain and estimator).
+        lambda_range: Lambda's eigenvalue range from the bounds.
+        rho_range: The reaching step's rho range from the gains at the full step
+            (:func:`reaching_ratio_range`); a step s raises its lower end to 1 - s.
+        tde: The estimate's order.
+        preferred_filter: Where the filter search starts [s] (20 ms under noise).
+        tde_filter, step: Pinned by the user ([controller]): not searched.
+    """
+    chain, estimator = setup.chain(dt), setup.estimator(dt)
+    filters = (
+        [tde_filter]
+        if tde_filter is not None
+        else [preferred_filter] + [f for f in FILTERS if f > preferred_filter]
+    )
+    steps = [step] if step is not None else list(STEPS)
+    tried = 0
+    first: LoopAnalysis | None = None
+    for f in filters:
+        for s in steps:
+            rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
+            analysis = analyse(chain, estimator, law_model(tde, f, s, dt), lambda_range, rhos, dt)
+            tried += 1
+            first = first or analysis
+            if analysis.accepted:
+                if tried == 1:
+                    why = "as designed"
+                else:
+                    why = (
+                        f"the first of {tried} settings tried whose loop contracts with margin "
+                        f">= {GAIN_MARGIN:g} (the default's: radius {first.radius:.4f}, margin "
+                        f"{first.margin:.3g})"
+                    )
+                return LoopChoice(analysis, f, s, why, tried)
+    return None

@@ -1,0 +1,100 @@
+"""A model-based velocity observer: the commanded torque through the nominal model, corrected
+by the measured position (``[sensing] velocity = "observer"``).
+
+The usual choice in robot control: the controller knows the torque it sent, so the nominal
+model predicts the acceleration and only what the model misses has to be inferred from the
+encoder. Per joint the observer estimates the position, the velocity and the acceleration d
+the nominal model misses (a disturbance observer), as a steady-state Kalman filter of::
+
+    q+ = q + h v + h^2/2 (a + d),    v+ = v + h (a + d),    d+ = d + w,    y = q + noise
+
+with a = FD_hat(q_hat, v_hat, tau), the nominal model's forward dynamics (Pinocchio's ABA) of
+the torque applied over the last sample, and the gains of
+:func:`sfsmc.control.measurement.observer_gains` (the noise from the encoder's noise and step,
+the random walk w from ``observer_rate``). Each sample: predict with the model, then correct
+by the innovation r = y - q_predicted::
+
+    q_hat = q- + l_q r,    v_hat = v- + (l_v / h) r,    d_hat = d- + (l_d / h^2) r
+
+On the nominal model it lags the velocity by nothing (the prediction is exact), so the law's
+measurement chain models it as G = 1 (:mod:`sfsmc.control.measurement`); under model mismatch
+its error dynamics are part of the sampled-loop analysis (:mod:`sfsmc.control.sampled_loop`),
+which models these same three equations. The arithmetic of a sample is one compiled function
+(:func:`observer_step`) around the one ABA call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+from ..exceptions import ScenarioError
+
+#: a = acceleration(q, v, tau): the nominal model's forward dynamics, (n,) or (B, n) arrays.
+Acceleration = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+@njit(cache=True)
+def observer_step(
+    state: np.ndarray, a: np.ndarray, y: np.ndarray, gains: np.ndarray, h: float
+) -> None:
+    """One predict-correct step of every joint, in place (module docstring).
+
+    state: (3, N) rows q_hat, v_hat, d_hat; a: the model's acceleration (N,); y: the measured
+    positions (N,); gains: (l_q, l_v, l_d).
+    """
+    l_q, l_v, l_d = gains[0], gains[1], gains[2]
+    for i in range(state.shape[1]):
+        acceleration = a[i] + state[2, i]
+        q_pred = state[0, i] + h * state[1, i] + 0.5 * h * h * acceleration
+        v_pred = state[1, i] + h * acceleration
+        r = y[i] - q_pred
+        state[0, i] = q_pred + l_q * r
+        state[1, i] = v_pred + l_v / h * r
+        state[2, i] = state[2, i] + l_d / (h * h) * r
+
+
+class JointObserver:
+    """The observer of the module docstring for one run (n,) or a batch (B, n).
+
+    Args:
+        gains: (l_q, l_v, l_d) (:func:`sfsmc.control.measurement.observer_gains`).
+        dt: The sampling period h [s].
+        acceleration: The nominal model's forward dynamics.
+        shape: (n,) or (B, n).
+    """
+
+    def __init__(
+        self,
+        gains: tuple[float, float, float],
+        dt: float,
+        acceleration: Acceleration,
+        shape: tuple[int, ...],
+    ) -> None:
+        if len(gains) != 3 or not np.all(np.isfinite(gains)):
+            raise ScenarioError(f"observer gains = {gains!r} must be three finite numbers")
+        self.gains = np.asarray(gains, dtype=float)
+        self.dt, self.acceleration, self.shape = float(dt), acceleration, shape
+        self._state = np.zeros((3, int(np.prod(shape))))
+        self._views = tuple(row.reshape(shape) for row in self._state)
+
+    def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
+        """Start from the first measured position and the initial velocity, d_hat = 0."""
+        self._state[0] = np.asarray(q0, dtype=float).reshape(-1)
+        self._state[1] = np.asarray(v0, dtype=float).reshape(-1)
+        self._state[2] = 0.0
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """v_hat [rad/s or m/s], a view of the state."""
+        return self._views[1]
+
+    def update(self, y: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The estimate at this sample from its measured position ``y`` and the torque applied
+        over the last sample; returns a new array of v_hat."""
+        q_hat, v_hat, _ = self._views
+        a = np.asarray(self.acceleration(q_hat, v_hat, tau), dtype=float).reshape(-1)
+        observer_step(self._state, a, np.asarray(y, dtype=float).reshape(-1), self.gains, self.dt)
+        return self._views[1].copy()

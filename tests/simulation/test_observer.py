@@ -1,0 +1,59 @@
+"""The model-based velocity observer (sfsmc.simulation.observer) in the closed loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sfsmc
+from sfsmc.cases.case import design_case, simulate_case
+from sfsmc.control.measurement import observer_gains
+from sfsmc.exceptions import ScenarioError
+from sfsmc.simulation.observer import JointObserver
+
+ENCODER = 2 * np.pi / 2**20
+NOISY = {"position_resolution": ENCODER, "position_noise": 5e-5, "delay": 1}
+
+
+def test_on_an_exact_model_the_observer_follows_the_true_velocity():
+    """A double integrator driven by a known acceleration: the observer's model is the plant,
+    so its estimate converges to the true velocity (clean measurements)."""
+    h, steps = 1e-3, 600
+    rng = np.random.default_rng(3)
+    a = rng.normal(0, 30.0, (steps, 2))
+    q, v = np.zeros((steps, 2)), np.zeros((steps, 2))
+    for k in range(1, steps):
+        q[k] = q[k - 1] + h * v[k - 1] + 0.5 * h * h * a[k - 1]
+        v[k] = v[k - 1] + h * a[k - 1]
+    observer = JointObserver(observer_gains(h, 0.0, 1e3), h, lambda q, v, tau: tau, (2,))
+    observer.reset(q[0], v[0] + 0.5)  # a wrong initial velocity
+    estimates = np.array([observer.update(q[k], a[k - 1]) for k in range(1, steps)])
+    assert np.abs(estimates[-100:] - v[-100:]).max() < 1e-6
+
+
+def test_an_observer_needs_a_nominal_model():
+    with pytest.raises(ScenarioError, match="observer' runs the nominal model"):
+        sfsmc.build_plan("sip_table4", purpose="compare", sensing={"velocity": "observer"})
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_under_noise_it_halves_the_backward_difference_s_velocity_error(name):
+    """2^20 counts, 5e-5 rad noise, one sample late: the observer's velocity error is at most
+    half the raw difference's, and the law tracks with it (the issue's goals)."""
+    errors, finals = {}, {}
+    for velocity in ("difference", "observer"):
+        plan = sfsmc.build_plan(name, duration=2.0, sensing={**NOISY, "velocity": velocity})
+        case = plan.cases[0]
+        law = design_case(plan, case).controller()
+        _result, metrics = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
+        errors[velocity] = np.sqrt(np.mean(np.square(metrics.velocity_error_rms)))
+        finals[velocity] = max(metrics.final_abs_error)
+    assert errors["observer"] <= 0.5 * errors["difference"]
+    assert finals["observer"] <= 5e-3
+
+
+def test_it_is_the_default_estimator_of_a_noisy_or_delayed_setup():
+    plan = sfsmc.build_plan("ur5", duration=0.5, sensing={"delay": 2})
+    assert plan.sensing.velocity == "observer"
+    clean = sfsmc.build_plan("ur5", duration=0.5, sensing={"seed": 3})
+    assert clean.sensing.velocity == "exact"
