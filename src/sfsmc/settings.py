@@ -20,8 +20,6 @@ from .exceptions import ScenarioError
 
 #: certify: runs per chunk (one batch, one file, the unit of retry and of resume).
 DEFAULT_CHUNK_SIZE = 100
-#: certify: initial joint velocities are drawn in [-this, this] [rad/s or m/s].
-DEFAULT_VELOCITY_RANGE = 1.0
 #: certify: plant draws 1..K-1 scale the true link masses and inertias by a factor in this range.
 DEFAULT_MASS_RANGE = (0.9, 1.1)
 

@@ -51,13 +51,21 @@ def reference(tmp_path_factory):
 
 def test_samples_are_seeded_and_within_the_limits():
     robot = load_robot("ur5")
-    q0, v0 = sample_initial_states(robot, 50, seed=3, velocity_range=0.5)
-    again, _ = sample_initial_states(robot, 50, seed=3, velocity_range=0.5)
-    other, _ = sample_initial_states(robot, 50, seed=4, velocity_range=0.5)
+    q0, v0, _ = sample_initial_states(robot, 50, seed=3, velocity_range=0.5)
+    again, _, _ = sample_initial_states(robot, 50, seed=3, velocity_range=0.5)
+    other, _, _ = sample_initial_states(robot, 50, seed=4, velocity_range=0.5)
     np.testing.assert_array_equal(q0, again)
     assert not np.array_equal(q0, other)
     assert np.all(q0 >= robot.lower) and np.all(q0 <= robot.upper)
     assert np.all(np.abs(v0) <= 0.5) and q0.shape == v0.shape == (50, 6)
+    # by default: the whole range of every joint (UR5's +-2 pi, not cut to a turn), velocities up
+    # to the URDF limits, and each run's reference start anywhere in the limits
+    q0, v0, starts = sample_initial_states(robot, 64, seed=3, reference_starts=True)
+    assert np.all(q0.max(axis=0) - q0.min(axis=0) > 0.9 * (robot.upper - robot.lower))
+    assert np.all(np.abs(v0) <= robot.velocity_limit)
+    assert np.all(np.abs(v0).max(axis=0) > 0.9 * robot.velocity_limit)
+    assert np.all(starts >= robot.lower) and np.all(starts <= robot.upper)
+    assert np.abs(q0 - starts).max() > 2 * np.pi  # starts and references a turn apart and more
     factors = sample_mass_factors(4, seed=3, mass_range=(0.8, 1.2))
     assert factors[0] == 1.0 and np.all((factors >= 0.8) & (factors <= 1.2))
 
@@ -66,10 +74,10 @@ def test_summary_histogram_and_the_worst_case_replays_with_track(reference):
     from sfsmc.cases.track import track
 
     s = reference.summary
-    for key in ("runs", "worst_settling_time", "worst_initial_state", "T_max", "T_max_tight"):
+    for key in ("runs", "worst_settling_time", "worst_initial_state", "T_max", "paper"):
         assert key in s
     assert s["runs"] == 12 and s["diverged"] == 0
-    assert s["T_max_paper"] == pytest.approx(4.2114, abs=1e-4)  # eqs 46-48, the paper's case
+    assert s["paper"]["T_max"] == pytest.approx(4.2114, abs=1e-4)  # eqs 46-48, the paper's case
     assert s["T_max"] == s["T_max_readings"]["implicit"]  # the bound of the law that ran
     assert set(s["fraction_within"]) == {"paper", "rigorous", "tight", "implicit"}
     assert "delta" in s["settling_time_meaning"] and "ideal sliding" in s["settling_time_meaning"]

@@ -61,6 +61,12 @@ def test_an_error_that_grew_fails():
     assert any("joint 'joint2' ended 0.5" in f for f in grew.failures)
 
 
+def test_a_tolerance_reached_only_in_the_last_tenth_of_the_run_is_said():
+    assert not any("last 10%" in w for w in verdict(settling_time_tolerance=0.44).warnings)
+    late = verdict(settling_time_tolerance=0.46)  # of a 0.5 s run
+    assert any("only at 0.460 s, in the last 10%" in w for w in late.warnings)
+
+
 def test_saturating_more_than_half_the_samples_fails():
     assert verdict(saturated_fraction=SATURATED_LIMIT).failures == ()
     over = verdict(saturated_fraction=SATURATED_LIMIT + 1e-3)

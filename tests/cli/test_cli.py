@@ -27,8 +27,7 @@ REQUIRED_KEYS = {
     "T_r",
     "T_s",
     "T_max",
-    "T_r_rigorous",
-    "T_max_rigorous",
+    "paper",
     "samples",
     "seed",
 }
@@ -58,8 +57,10 @@ def test_bound_paper_arm_json(capsys):
     report = json.loads(out)
     assert status == 0 and set(report) >= REQUIRED_KEYS
     assert report["nv"] == 2 and report["joints"] == ["joint1", "joint2"]
-    assert round(report["T_max"], 2) == 4.21
-    assert report["T_max_rigorous"] > report["T_max"]
+    assert round(report["paper"]["T_max"], 2) == 4.21  # eqs 46-48 for Table 1's gains
+    assert report["paper"]["T_max_rigorous"] > report["paper"]["T_max"]
+    # the headline is the law that runs, the implicit one, and the same in every JSON
+    assert report["T_max"] == report["implicit"]["T_max"] and report["discretization"] == "implicit"
     assert report["samples"] == 512 and report["seed"] == 0
 
 
@@ -104,7 +105,7 @@ def test_bound_urdf_path_and_gains_file(capsys, tmp_path):
     status, out, _ = run(capsys, "bound", urdf, "--gains", str(gains), "--json", "--samples", "64")
     report = json.loads(out)
     assert status == 0 and report["robot"] == "paper_2dof"
-    assert report["T_s"] == pytest.approx(2 / (5 * 0.3) + 2 / (5 * 0.9))
+    assert report["paper"]["T_s"] == pytest.approx(2 / (5 * 0.3) + 2 / (5 * 0.9))
 
 
 def test_bound_scenario_sets_uncertainty_and_disturbance(capsys, tmp_path):

@@ -94,6 +94,8 @@ def test_track_and_certify_a_robot_folder(capsys, tmp_path, copied_arm):
         "0.1",
         "--position-range",
         "0.1",
+        "--velocity-range",
+        "1",
         "--workers",
         "1",
         "--out",

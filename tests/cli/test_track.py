@@ -131,4 +131,7 @@ def test_ur5_bare_name_uses_the_inertia_shaped_form(capsys, tmp_path):
     case = summary["cases"]["sfsmc"]
     assert summary["form"] == "inertia_shaped"
     assert case["design"]["sigma"] == pytest.approx(0.2, abs=1e-6)
-    assert max(case["metrics"]["max_abs_error"]) <= 0.11  # never leaves the start neighbourhood
+    # it starts 2.5 delta off on every joint (outside the ball T_max bounds the time to) and
+    # never goes farther
+    assert case["metrics"]["initial_abs_error"] == pytest.approx([0.75] * 6)
+    assert max(case["metrics"]["max_abs_error"]) <= 0.75 + 1e-6

@@ -129,7 +129,8 @@ def test_bound_and_track_agree_on_the_law_s_t_max(capsys, tmp_path):
     argv = ["track", "ur5", "--duration", "0.05", "--samples", "256", "--json", "--no-progress"]
     main([*argv, "--out", str(tmp_path / "run")])
     track = json.loads(capsys.readouterr().out)
-    assert track["T_max"] == bound["T_max_law"] <= 10.0
+    assert track["T_max"] == bound["T_max"] <= 10.0
+    assert track["paper"] == bound["paper"]
     assert track["discretization"] == bound["discretization"] == "implicit"
 
 

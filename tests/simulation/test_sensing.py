@@ -351,17 +351,27 @@ def test_measure_before_reset_is_refused():
 
 
 def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
-    """L = lipschitz_constant(2 max |a_d| + K1 + K2): the reference's and the reaching law's
-    accelerations, not the worst case of effort over inertia (readings item 34)."""
-    from sfsmc.cases.plan import build_plan
+    """L = lipschitz_constant(2 max |a_d| + K1 |S0|^nu1 + K2 |S0|^nu2): the reference's and the
+    reaching law's accelerations at the case's start, not the worst case of effort over inertia
+    (readings item 34)."""
+    from sfsmc.cases.plan import build_plan, needed_acceleration, reaching_speed
+    from sfsmc.control.gains import SFSMCGains
     from sfsmc.simulation.differentiator import lipschitz_constant
 
     plan = build_plan("paper_2dof", sensing={"velocity": "differentiator"}, duration=2.0)
+    case = plan.cases[0]
     _, _, a_d = plan.reference.evaluate(np.linspace(0.0, 2.0, 2001))
-    needed = 2 * np.abs(a_d).max(axis=0) + 5.0 + 5.0  # Table 1's K1 = K2 = 5
+    s0 = reaching_speed(plan.robot, case.gains, case.q0, case.v0, plan.reference)
+    needed = 2 * np.abs(a_d).max(axis=0) + 5.0 * s0**2.5 + 5.0 * s0**0.5  # Table 1's K, nu
+    np.testing.assert_allclose(
+        needed, needed_acceleration(np.abs(a_d).max(axis=0), case.gains, 2, s0)
+    )
     resolved = plan.sensing.differentiator_gain
     np.testing.assert_allclose(resolved, lipschitz_constant(needed, 1, DT), rtol=1e-9)
     assert plan.sensing.differentiator_order == 1
+    # a start inside the ball still asks the reaching law's K1 + K2 at |S| = 1 rad/s
+    small = needed_acceleration(np.zeros(2), SFSMCGains(), 2, np.zeros(2))
+    np.testing.assert_allclose(small, [10.0, 10.0])
     assert SensingSettings().resolve_gain(1.0, DT) == SensingSettings()
     sensor = make_sensor(plan.sensing, DT, 2)
     np.testing.assert_allclose(sensor.lipschitz, resolved)

@@ -9,7 +9,8 @@ initial states on each of K true plants:
 
 * initial positions: scrambled Sobol points within the joint limits (a revolute range wider than
   a turn cut to one turn, as :func:`sfsmc.model.bounds.sampling_box`); velocities uniform in
-  [-velocity_range, velocity_range] [rad/s] (the same Sobol sequence, seeded);
+  [-velocity_range, velocity_range] [rad/s] (the same Sobol sequence, seeded; by default up
+  to each joint's URDF velocity limit);
 * plant draws: draw 0 is the URDF itself; draws 1..K-1 scale every link's mass and inertia of the
   TRUE model by a factor uniform in ``mass_range`` (seeded), the nominal model unchanged
   (:func:`sfsmc.simulation.batch.scale_model_masses`).
@@ -34,7 +35,7 @@ Imports: :mod:`sfsmc.cases` and every layer below it; never :mod:`sfsmc.viz` or
 """
 
 from ..exceptions import CampaignError, ScenarioError
-from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE
 from .certify import DURATION_MARGIN, certify, default_duration
 from .chunks import (
     RUN_FIELDS,
@@ -56,7 +57,6 @@ __all__ = [
     "CONNECT_TIMEOUT",
     "DEFAULT_CHUNK_SIZE",
     "DEFAULT_MASS_RANGE",
-    "DEFAULT_VELOCITY_RANGE",
     "DURATION_MARGIN",
     "MAX_RETRIES",
     "RUN_FIELDS",

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ScenarioError
-from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE, check_seed
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, check_seed
 from .chunks import CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
     CONNECT_TIMEOUT,
@@ -59,7 +59,7 @@ def certify(
     out: str | Path | None = None,
     resume: bool = False,
     duration: float | None = None,
-    velocity_range: float | Sequence[float] = DEFAULT_VELOCITY_RANGE,
+    velocity_range: float | Sequence[float] | None = None,
     position_range: float | None = None,
     mass_range: Sequence[float] = DEFAULT_MASS_RANGE,
     chunk_size: int | None = None,
@@ -87,7 +87,8 @@ def certify(
         resume: Complete the campaign already in ``out`` (same definition), running only the
             chunks that have no file yet.
         duration: Simulated time per run [s]; default :func:`default_duration`.
-        velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
+        velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint;
+            None (default): up to each joint's URDF velocity limit.
         robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.cases.plan.RobotOptions`).
         discretization: ``implicit`` or ``explicit`` over the target's.
         sensing: Keys of ``[sensing]`` over the target's (what the controllers measure; run r
@@ -158,6 +159,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     from ..cases.plan import build_plan
     from ..cases.rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
+    from ..simulation.references import Quintic
 
     plan = build_plan(
         target,
@@ -193,14 +195,27 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         s_tolerance=met.s_tolerance,
     )
     count, draws = options["initial_states"], options["uncertainty_draws"]
-    q0, v0 = sample_initial_states(
+    # a quintic reference may start anywhere in the limits: each run gets its own start (not
+    # with --position-range, whose starts are relative to the plan's reference)
+    moves = (
+        isinstance(plan.reference, Quintic)
+        and plan.online is None
+        and options["position_range"] is None
+    )
+    q0, v0, starts = sample_initial_states(
         plan.robot,
         count,
         options["seed"],
         options["velocity_range"],
         options["position_range"],
         center=np.asarray(plan.reference.evaluate(0.0)[0], dtype=float),
+        reference_starts=moves,
     )
+    references = None
+    if moves:
+        move = np.asarray(plan.reference.goal) - np.asarray(plan.reference.start)
+        goals = np.clip(starts + move, plan.robot.lower, plan.robot.upper)
+        references = (starts, goals)
     factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
     out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
     if not out.exists():
@@ -209,14 +224,19 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     chunk_size = options["chunk_size"] or _default_chunk_size(
         out, options["resume"], count, workers if kind == "local" else 1
     )
-    chunks = make_chunks(q0, v0, factors, chunk_size)
-    digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
+    chunks = make_chunks(q0, v0, factors, chunk_size, references)
+    arrays = (q0, v0, factors) if references is None else (q0, v0, factors, *references)
+    digest = hashlib.sha256(b"".join(a.tobytes() for a in arrays)).hexdigest()
     definition = {
         "target": plan.rebuild["target"],
         "initial_states": count,
         "uncertainty_draws": draws,
         "seed": options["seed"],
-        "velocity_range": _velocity_range(options["velocity_range"], plan.robot.nv).tolist(),
+        "velocity_range": (
+            "the URDF velocity limits"
+            if options["velocity_range"] is None
+            else _velocity_range(options["velocity_range"], plan.robot.nv).tolist()
+        ),
         "position_range": options["position_range"],
         "mass_range": list(options["mass_range"]),
         "chunk_size": chunk_size,
@@ -249,7 +269,8 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         else:
             _run_dask(handle, runner, context, todo, done, retries)
     wall = time.perf_counter() - start
-    runs = _assemble(out, chunks, q0, v0, factors)
+    runs = _assemble(out, chunks, q0, v0, factors, references)
+    runs.update(run_bound_fields(sfsmc_design, plan, runs))
     np.savez_compressed(out / "runs.npz", **runs)
     throughput = {
         "executor": executor_label,
@@ -274,6 +295,29 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary = jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return CertifyReport(out=out, summary=summary, runs=runs)
+
+
+def run_bound_fields(design, plan, runs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Each run's own bound T_max(e0, v0) (readings item 36) and settling / that bound; NaN for
+    the explicit law (eqs 46-48 have no such form) and for a diverged run's ratio."""
+    count = len(runs["runs"])
+    if design.implicit is None:
+        nan = np.full(count, np.nan)
+        return {"T_max_run": nan, "settling_ratio": nan.copy()}
+    law = design.controller()
+    fixed = np.asarray(plan.reference.evaluate(0.0), dtype=float)
+    bounds = np.empty(count)
+    for b in range(count):
+        reference = fixed.copy()
+        if "q_d0" in runs:  # its own quintic, at rest at its start
+            reference = np.array(
+                [runs["q_d0"][b], np.zeros(plan.robot.nv), np.zeros(plan.robot.nv)]
+            )
+        elif plan.online is not None:  # planned from where it is measured: e0 = the noise
+            reference = np.array([runs["q0"][b], runs["v0"][b], np.zeros(plan.robot.nv)])
+        bound = design.run_bounds(runs["q0"][b], runs["v0"][b], reference, law=law)
+        bounds[b] = bound.T_max
+    return {"T_max_run": bounds, "settling_ratio": runs["settling_time_delta"] / bounds}
 
 
 def _default_chunk_size(out: Path, resume: bool, count: int, workers: int) -> int:

@@ -31,6 +31,8 @@ RUN_FIELDS = (
     "velocity_error_rms",
     "velocity_error_max",
     "unplanned",
+    "initial_abs_error",
+    "limit_excursion",
 )
 
 
@@ -66,10 +68,16 @@ class Chunk:
     runs: np.ndarray
     q0: np.ndarray
     v0: np.ndarray
+    reference_start: np.ndarray | None = None  # each run's quintic (B, n), or None: the plan's
+    reference_goal: np.ndarray | None = None
 
 
 def make_chunks(
-    q0: np.ndarray, v0: np.ndarray, factors: np.ndarray, chunk_size: int
+    q0: np.ndarray,
+    v0: np.ndarray,
+    factors: np.ndarray,
+    chunk_size: int,
+    references: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> list[Chunk]:
     """Run r = draw * N + i is initial state i on plant draw ``draw``; chunks never mix draws."""
     count, chunks = len(q0), []
@@ -84,6 +92,8 @@ def make_chunks(
                     runs=np.arange(start, stop) + draw * count,
                     q0=q0[start:stop],
                     v0=v0[start:stop],
+                    reference_start=None if references is None else references[0][start:stop],
+                    reference_goal=None if references is None else references[1][start:stop],
                 )
             )
     return chunks
@@ -114,6 +124,12 @@ def _references(plan, chunk: Chunk) -> tuple[Any, np.ndarray]:
     from ..simulation.references import Quintic
 
     unplanned = np.zeros(len(chunk.runs), dtype=bool)
+    if chunk.reference_start is not None:  # each run's own quintic
+        duration, t0 = plan.reference.duration, plan.reference.t0
+        return [
+            Quintic(start=a, goal=b, duration=duration, t0=t0)
+            for a, b in zip(chunk.reference_start, chunk.reference_goal, strict=True)
+        ], unplanned
     if plan.online is None:
         return plan.reference, unplanned
     references = []

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..cases.serialize import NULL_MEANING
+from ..cases.verdict import SATURATED_LIMIT
 from ..control.fixed_time import T_MAX_MEANING
 from ..simulation.sensing import describe_sensing
 from .chunks import CampaignContext
@@ -45,6 +46,19 @@ class CertifyReport:
                 f"{1 - within:.1%} of the runs did not settle into |e_i| <= delta within "
                 f"T_max = {s['T_max']:.3f} s (worst: {_seconds(s['worst_settling_time'])})"
             )
+        own = s.get("within_own_bound")
+        if own is not None and own["missed"]:
+            out.append(
+                f"{own['missed']} of {s['runs']} runs settled after their own T_max(e0, v0), or "
+                "never, though the run covered it"
+            )
+        for key, what in (
+            ("left_limits", "left the joint limits by more than the tolerance"),
+            ("error_grew", "ended farther from the reference than they started and than delta"),
+            ("over_saturated", f"saturated more than {SATURATED_LIMIT:.0%} of their samples"),
+        ):
+            if s["verdict"][key]:
+                out.append(f"{s['verdict'][key]} of {s['runs']} runs {what}")
         return out
 
     @property
@@ -117,7 +131,6 @@ def worst_run(runs: dict[str, np.ndarray]) -> int:
 def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput):
     from ..version import versions
 
-    settling = sfsmc_design.settling
     settle = runs["settling_time_delta"]
     bounds = t_max_readings(sfsmc_design)
     worst = worst_run(runs)
@@ -139,8 +152,8 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "uncertainty_draws": len(factors),
         "seed": definition["seed"],
         "sampling": {
-            "positions": "scrambled Sobol within the joint limits (a range wider than one "
-            "turn cut to one turn)"
+            "positions": "scrambled Sobol within the joint limits (the whole range of a bounded "
+            "joint, one turn of a continuous one)"
             + (
                 ""
                 if definition["position_range"] is None
@@ -148,6 +161,10 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
             ),
             "position_range": definition["position_range"],
             "velocity_range": definition["velocity_range"],
+            "reference_starts": "sampled within the joint limits (each run's quintic moves from "
+            "its own start)"
+            if "q_d0" in runs
+            else "the plan's reference",
             "mass_range": definition["mass_range"],
             "mass_factors": factors.tolist(),
             "mass_factor_meaning": "draw 0 is the URDF; draws 1..K-1 scale every link's mass "
@@ -162,13 +179,11 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "settling_time_meaning": SETTLING_MEANING,
         "discretization": sfsmc_design.discretization,
         "law_reading": law_reading(sfsmc_design),
-        "T_max": sfsmc_design.t_max,
-        "T_max_paper": settling.T_max,
-        "T_max_rigorous": settling.T_max_rigorous,
-        "T_max_tight": settling.T_max_tight,
+        **sfsmc_design.t_max_fields(),
         "T_max_readings": bounds,
-        "settling_bounds": settling.to_dict(),
-        "implicit_bounds": sfsmc_design.implicit.to_dict() if sfsmc_design.implicit else None,
+        "implicit": sfsmc_design.implicit.to_dict() if sfsmc_design.implicit else None,
+        "within_own_bound": _own_bound(runs, context.duration),
+        "verdict": _verdict_counts(plan.robot, context, runs),
         "fraction_within": {k: float(np.mean(settle <= v)) for k, v in bounds.items()},
         "fraction_within_censored": {
             k: bool(v > context.duration and np.any(~np.isfinite(settle)))
@@ -233,6 +248,47 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
     }
 
 
+def _own_bound(runs: dict[str, np.ndarray], duration: float) -> dict[str, Any] | None:
+    """settling / T_max(e0, v0) over the runs: how close each came to its own bound. A run
+    shorter than its own bound that has not settled is not judged (censored)."""
+    ratio = runs.get("settling_ratio")
+    if ratio is None or not np.any(np.isfinite(runs["T_max_run"])):
+        return None
+    ratio = np.where(np.isfinite(ratio), ratio, np.inf)
+    judged = (runs["T_max_run"] <= duration + 1e-9) | (ratio <= 1.0)
+    missed = judged & (ratio > 1.0)
+    settled = ratio[np.isfinite(ratio)]
+    return {
+        "fraction": float(np.mean(ratio[judged] <= 1.0)) if judged.any() else None,
+        "missed": int(missed.sum()),
+        "censored": int((~judged).sum()),
+        "worst_ratio": float(settled.max()) if settled.size else None,
+        "p95_ratio": float(np.percentile(settled, 95)) if settled.size else None,
+        "median_ratio": float(np.median(settled)) if settled.size else None,
+        "T_max_run_max": float(np.max(runs["T_max_run"])),
+        "meaning": "settling time to delta over the bound from the run's own start, T_max(e0, "
+        "v0) (readings item 36); above 1: the run broke its own bound; censored: shorter than "
+        "its bound and not settled",
+    }
+
+
+def _verdict_counts(robot, context, runs: dict[str, np.ndarray]) -> dict[str, int]:
+    """Runs that did not track by the verdict's rules (:func:`sfsmc.cases.verdict.assess`)."""
+    scale = np.asarray(robot.joint_scale, dtype=float)
+    ball, tol = context.delta * scale, context.tolerance * scale
+    live = ~runs["diverged"]
+    left = np.any(runs["limit_excursion"] > tol, axis=1) & live
+    final = np.nan_to_num(runs["final_abs_error"], nan=0.0)
+    grew = np.any(final > np.maximum(runs["initial_abs_error"], ball), axis=1) & live
+    over = (runs["saturated_fraction"] > SATURATED_LIMIT) & live
+    return {
+        "left_limits": int(left.sum()),
+        "error_grew": int(grew.sum()),
+        "over_saturated": int(over.sum()),
+        "failed": int((left | grew | over | runs["diverged"]).sum()),
+    }
+
+
 def _effort_ratio(peak: np.ndarray, robot) -> list[float | None]:
     """max |tau_i| / effort_i per joint (None where the URDF gives no limit)."""
     effort = np.asarray(robot.effort_limit, dtype=float)
@@ -271,9 +327,29 @@ def format_report(summary: dict[str, Any]) -> str:
     )
     for name, value in s["T_max_readings"].items():
         censored = " (lower bound: T_max > duration)" if s["fraction_within_censored"][name] else ""
+        of = "the law that ran" if name == s["law_reading"] else "the paper's law"
         lines.append(
             f"  within T_max {name:9s} {value:8.3f} s: {s['fraction_within'][name]:.1%}{censored}"
+            f"   ({of})"
         )
+    own = s.get("within_own_bound")
+    if own is not None:
+
+        def ratio(value: float | None) -> str:  # JSON null: no run settled
+            return "none settled" if value is None else f"{value:.3f}"
+
+        within = "no run covers its bound" if own["fraction"] is None else f"{own['fraction']:.1%}"
+        censored = f" ({own['censored']} runs shorter than their bound)" if own["censored"] else ""
+        lines.append(
+            f"  within each run's own T_max(e0, v0): {within}{censored}; settling / T_max(e0, "
+            f"v0) worst {ratio(own['worst_ratio'])}, p95 {ratio(own['p95_ratio'])}"
+        )
+    v = s["verdict"]
+    lines.append(
+        f"  not tracked: {v['failed']} (diverged {s['diverged']}, left the limits "
+        f"{v['left_limits']}, error grew {v['error_grew']}, saturated over half "
+        f"{v['over_saturated']})"
+    )
     w = s["worst_initial_state"]
     lines += [
         f"  diverged {s['diverged']}, command over the effort limit {s['saturated']}, "

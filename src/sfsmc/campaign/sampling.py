@@ -9,38 +9,52 @@ import numpy as np
 
 from ..exceptions import ScenarioError
 
+#: Initial velocities of a joint without a URDF velocity limit [rad/s or m/s].
+FALLBACK_VELOCITY = 1.0
+
 
 def sample_initial_states(
     robot,
     count: int,
     seed: int,
-    velocity_range: float | Sequence[float],
+    velocity_range: float | Sequence[float] | None = None,
     position_range: float | None = None,
     center: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``count`` initial states: positions within the joint limits, velocities in +-range.
+    reference_starts: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``count`` initial states anywhere the robot allows, and the references' starts.
 
-    One scrambled Sobol sequence of dimension 2n (seeded): the first n coordinates scaled into
-    :func:`sfsmc.model.bounds.sampling_box` (the limits, a range wider than a turn cut to one turn)
-    [rad or m], or, with ``position_range``, into ``center`` +- position_range clipped into
-    that box; the last n into [-velocity_range, velocity_range] [rad/s or m/s].
+    One scrambled Sobol sequence (seeded) of dimension 2n, or 3n with ``reference_starts``:
+    the first n coordinates scaled into the joint limits (the whole range of a bounded joint,
+    one turn of a continuous one) [rad or m], or, with ``position_range``, into ``center`` +-
+    position_range clipped into the limits; the next n into +- each joint's URDF velocity limit
+    (``velocity_range`` None; :data:`FALLBACK_VELOCITY` where the URDF gives none), or into
+    +- ``velocity_range`` [rad/s or m/s]; the last n, if asked, into the limits again: where
+    each run's reference starts (readings item 36).
     """
     from scipy.stats import qmc
 
-    from ..model.bounds import sampling_box
-
     n = robot.nv
-    speed = _velocity_range(velocity_range, n)
-    lower, upper = sampling_box(robot)
+    if velocity_range is None:
+        limit = np.asarray(robot.velocity_limit, dtype=float)
+        speed = np.where(np.isfinite(limit), limit, FALLBACK_VELOCITY)
+    else:
+        speed = _velocity_range(velocity_range, n)
+    lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    box_lower, box_upper = lower, upper
     if position_range is not None:
         if not (math.isfinite(position_range) and position_range > 0):
             raise ScenarioError(f"--position-range = {position_range} must be > 0 [rad]")
         middle = np.zeros(n) if center is None else np.asarray(center, dtype=float)
-        lower = np.clip(middle - position_range, lower, upper)
-        upper = np.clip(middle + position_range, lower, upper)
-    sampler = qmc.Sobol(d=2 * n, scramble=True, seed=seed)
+        lower = np.clip(middle - position_range, box_lower, box_upper)
+        upper = np.clip(middle + position_range, box_lower, box_upper)
+    dimensions = 3 * n if reference_starts else 2 * n
+    sampler = qmc.Sobol(d=dimensions, scramble=True, seed=seed)
     unit = sampler.random_base2(max(1, math.ceil(math.log2(count))))[:count]
-    return lower + unit[:, :n] * (upper - lower), (2.0 * unit[:, n:] - 1.0) * speed
+    q0 = lower + unit[:, :n] * (upper - lower)
+    v0 = (2.0 * unit[:, n : 2 * n] - 1.0) * speed
+    starts = box_lower + unit[:, 2 * n :] * (box_upper - box_lower) if reference_starts else None
+    return q0, v0, starts
 
 
 def sample_mass_factors(count: int, seed: int, mass_range: Sequence[float]) -> np.ndarray:

@@ -91,7 +91,7 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _assemble(out, chunks, q0, v0, factors) -> dict[str, np.ndarray]:
+def _assemble(out, chunks, q0, v0, factors, references=None) -> dict[str, np.ndarray]:
     """Every run's indices, in run order, from the chunk files."""
     parts = []
     for chunk in chunks:
@@ -111,4 +111,8 @@ def _assemble(out, chunks, q0, v0, factors) -> dict[str, np.ndarray]:
         mass_factor=factors[draw],
         chunk_wall_time=np.array([float(p["wall_time"]) for p in parts]),
     )
+    if references is not None:  # each run's own quintic: where it starts and ends
+        runs.update(
+            q_d0=references[0][runs["runs"] % count], q_d_goal=references[1][runs["runs"] % count]
+        )
     return runs

@@ -55,6 +55,14 @@ def write_worst_scenario(
         }
         if robot.source.srdf is not None:
             spec["srdf"] = str(Path(robot.source.srdf).resolve())
+    if "q_d0" in runs:  # the run's own quintic (certify samples where references start)
+        spec["reference"] = {
+            **spec.get("reference", {}),
+            "kind": "quintic",
+            "start": runs["q_d0"][worst].tolist(),
+            "goal": runs["q_d_goal"][worst].tolist(),
+            "duration": float(plan.reference.duration),
+        }
     factor = float(runs["mass_factor"][worst])
     exact = factor == 1.0
     if not exact:

@@ -14,8 +14,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..control.design import AUTO_AMPLIFICATION_LIMIT, Design
-from ..control.fixed_time import T_MAX_MEANING, settling_bounds
+from ..control.fixed_time import (
+    IMPLICIT_ASSUMPTIONS,
+    PAPER_MEANING,
+    T_MAX_MEANING,
+    settling_bounds,
+)
 from ..control.gains import SFSMCGains
 from ..control.sampled_loop import GAIN_MARGIN, SEARCH
 from ..model.robot import Robot
@@ -84,7 +91,7 @@ class BoundReport:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` object (keys documented in the README)."""
-        d, ib, ub, sb = self.design, self.inertia, self.uncertainty, self.settling
+        d, ib, ub = self.design, self.inertia, self.uncertainty
         robot = self.robot
         out = {
             "robot": robot.name,
@@ -117,10 +124,8 @@ class BoundReport:
             "a1": ub.a1,
             "gains": d.gains.to_dict(),
             "gains_source": self.gains_source,
-            **sb.to_dict(),
-            "T_max_meaning": T_MAX_MEANING,
             "discretization": d.discretization,
-            "T_max_law": d.t_max,
+            **d.t_max_fields(),
             "implicit": d.implicit.to_dict() if d.implicit else None,
             "spectrum_Minv_Mn": list(d.spectrum),
             "samples": ib.samples,
@@ -144,6 +149,70 @@ class BoundReport:
                 for case, design in zip(self.plan.cases, self.designs, strict=True)
             }
         return out
+
+    def _t_max_lines(self) -> list[str]:
+        """The headline T_max (the law that runs), then the paper's law's readings."""
+        d, sb = self.design, self.settling
+        l_rule = (
+            "l = gamma1 + gamma2"
+            if d.form == "paper"
+            else "l = 2 / max lambda_max(M_hat), readings item 14"
+        )
+        lines = []
+        if d.implicit is not None:
+            b = d.implicit
+            cap = "with the velocity cap" if b.capped else "no cap"
+            traverse = max(b.e_initial)
+            lines += [
+                f"T_max of the law that runs: {b.T_max:.4f} s  (the implicit law as shipped, "
+                f"readings items 28, 36; {cap})",
+                f"  T_r  reaching               {b.T_r_sampled:10.4f} s   ({b.reaching_samples} "
+                f"samples from the largest |S(0)| the velocity limits allow; the flow's "
+                f"{b.T_r:.4f} s)",
+                f"  T_s  sliding                {b.T_s:10.4f} s   (from the farthest start the "
+                f"limits allow: |e(0)| up to {traverse:.4g})",
+            ]
+            lines += [f"  {line}" for line in self._dominant_lines()]
+            lines.append(
+                "  assumes: " + "; ".join(IMPLICIT_ASSUMPTIONS) + " (each run checks them)"
+            )
+            lines += [
+                "",
+                f"The paper's law (eqs 46-48; {PAPER_MEANING}), gains: {self.gains_source}",
+            ]
+        else:
+            lines += [
+                f"T_max of the law that runs: {sb.T_max:.4f} s  (the paper's law, explicit: eqs "
+                f"46-48), gains: {self.gains_source}",
+            ]
+        lines += [
+            "                          paper (eqs 47-48)  rigorous (readings 4)  "
+            "tight (readings 15)",
+            f"  T_r  reaching           {sb.T_r:10.4f} s       {sb.T_r_rigorous:10.4f} s"
+            f"           {sb.T_r_tight:10.4f} s",
+            f"  T_s  sliding            {sb.T_s:10.4f} s       {sb.T_s:10.4f} s"
+            f"           {sb.T_s_tight:10.4f} s",
+            f"  T_max                   {sb.T_max:10.4f} s       {sb.T_max_rigorous:10.4f} s"
+            f"           {sb.T_max_tight:10.4f} s",
+            f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
+        ]
+        return lines
+
+    def _dominant_lines(self) -> list[str]:
+        """Where T_max is longer than 10 s, the term that makes it so."""
+        b, robot = self.design.implicit, self.robot
+        if b.T_max <= 10.0:
+            return []
+        cap = np.asarray(self.design.velocity_cap or [math.inf] * robot.nv, dtype=float)
+        span = np.asarray(b.e_initial)
+        crossing = np.where(np.isfinite(cap), span / cap, 0.0)
+        j = int(np.argmax(crossing))
+        units = robot.units
+        return [
+            f"(longer than 10 s: joint '{robot.joint_names[j]}' crosses {span[j]:.4g} "
+            f"{units.position(j)} at its velocity cap {cap[j]:.3g} {units.velocity(j)}, "
+            f"{crossing[j]:.3g} s; its URDF velocity limit is {robot.velocity_limit[j]:.3g})"
+        ]
 
     def _certified_fields(self) -> dict[str, Any]:
         """The certified enclosures (issue 13) and the conservative constants they give."""
@@ -202,14 +271,9 @@ class BoundReport:
         return repr(self.plan.disturbance)
 
     def __str__(self) -> str:
-        r, d, ib, ub, sb = self.robot, self.design, self.inertia, self.uncertainty, self.settling
+        r, d, ib, ub = self.robot, self.design, self.inertia, self.uncertainty
         g = d.gains
         locked = ", ".join(r.locked_joints) or "none"
-        l_rule = (
-            "l = gamma1 + gamma2"
-            if d.form == "paper"
-            else "l = 2 / max lambda_max(M_hat), readings item 14"
-        )
         lines = [
             f"robot        {r.name}  ({r.source.description or r.source.urdf})",
             f"joints       nv = {r.nv}: {', '.join(r.joint_names)}  (locked: {locked})",
@@ -249,36 +313,18 @@ class BoundReport:
                 if d.discretization == "implicit"
                 else "N m   (eq 41)"
             ),
-            f"Fixed-time bound (eqs 46-48), gains: {self.gains_source}",
-            "                          paper (eqs 47-48)  rigorous (readings 4)  "
-            "tight (readings 15)",
-            f"  T_r  reaching           {sb.T_r:10.4f} s       {sb.T_r_rigorous:10.4f} s"
-            f"           {sb.T_r_tight:10.4f} s",
-            f"  T_s  sliding            {sb.T_s:10.4f} s       {sb.T_s:10.4f} s"
-            f"           {sb.T_s_tight:10.4f} s",
-            f"  T_max                   {sb.T_max:10.4f} s       {sb.T_max_rigorous:10.4f} s"
-            f"           {sb.T_max_tight:10.4f} s",
-            f"  (rigorous and tight use ||S||^2 = l V with {l_rule} = {sb.l:.4g})",
+            *(_loop_lines(d) if d.loop is not None else []),
+            "",
+            *self._t_max_lines(),
         ]
-        if d.loop is not None:
-            lines += _loop_lines(d)
-        if d.implicit is not None:
-            b = d.implicit
-            cap = "with the velocity cap" if b.capped else "no cap"
-            lines += [
-                f"The implicit law as shipped (readings item 28), {cap}:",
-                f"  T_r  reaching, per joint   {b.T_r:10.4f} s   (<= {b.reaching_samples} samples "
-                "from |S| = 100 rad/s)",
-                f"  T_s  sliding               {b.T_s:10.4f} s",
-                f"  T_max                      {b.T_max:10.4f} s",
-            ]
         if self.certified is not None:
             lines += self._certified_lines()
         for case, other in zip(self.plan.cases[1:], self.designs[1:], strict=True):
             s = other.settling
             lines.append(
-                f"  [{case.label}] T_max = {s.T_max:.4f} s (paper), {s.T_max_rigorous:.4f} s "
-                f"(rigorous), {s.T_max_tight:.4f} s (tight); T_s = {s.T_s:.4f} s"
+                f"  [{case.label}] T_max = {other.t_max:.4f} s (the law that runs); the paper's "
+                f"law: {s.T_max:.4f} s (eqs 47-48), {s.T_max_rigorous:.4f} s (rigorous), "
+                f"{s.T_max_tight:.4f} s (tight); T_s = {s.T_s:.4f} s"
             )
         lines += ["", T_MAX_MEANING]
         lines += [f"warning: {w}" for w in self.warnings]

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
+from ..control.fixed_time import ImplicitBounds
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
 from .metrics import Metrics, compute_metrics
@@ -60,6 +61,7 @@ class CaseResult:
     metrics: Metrics
     design: Design
     verdict: Verdict = field(default_factory=Verdict)
+    run_bound: ImplicitBounds | None = None  # T_max(e0, v0) of the implicit law
 
 
 def simulate_case(

@@ -10,13 +10,13 @@ the disturbance it must cancel (readings item 10); it is reported beside ECI.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
 from ..model.plant import Plant
-from ..model.robot import Robot
+from ..model.robot import JointUnits, Robot
 from ..simulation.results import SimulationResult
 
 
@@ -53,6 +53,9 @@ class Metrics:
         limit_excursion: The farthest a joint went beyond its position limits per joint [rad].
         initial_abs_error: |e_i| at the first sample per joint.
         initial_limit_excursion: How far beyond its position limits each joint started [rad].
+        joint_scale: What each joint's ball and tolerance are scaled by (1 for a revolute
+            joint; a prismatic joint's stroke over one turn, :attr:`Robot.joint_scale`).
+        units: The joints' units, for the printout (rad or m, N m or N).
     """
 
     start: float
@@ -81,42 +84,85 @@ class Metrics:
     velocity_error_max: tuple[float, ...] = ()
     initial_abs_error: tuple[float, ...] = ()
     initial_limit_excursion: tuple[float, ...] = ()
+    joint_scale: tuple[float, ...] = ()
+    units: JointUnits | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def joint_delta(self) -> np.ndarray:
+        """Each joint's ball radius [rad or m]: delta, scaled on a prismatic joint."""
+        scale = np.asarray(self.joint_scale or np.ones(len(self.final_abs_error)), dtype=float)
+        return self.delta * scale
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out.pop("units")
+        out["joint_delta"] = self.joint_delta.tolist()
+        return out
 
     def rows(self) -> list[tuple[str, str]]:
         """(label, value) pairs for a printed table."""
 
-        def vec(values: tuple[float, ...], fmt: str) -> str:
-            return "[" + ", ".join(format(x, fmt) for x in values) + "]"
+        units = self.units or JointUnits((False,) * len(self.final_abs_error))
+
+        def vec(values: tuple[float, ...], fmt: str, kind: str | None = None) -> str:
+            if kind is None:
+                return "[" + ", ".join(format(x, fmt) for x in values) + "]"
+            return units.vector(values, kind, fmt)
 
         def time(value: float) -> str:
             return "never" if math.isinf(value) else f"{value:.3f} s"
 
+        def ball(value: float) -> str:
+            """The threshold of each kind of joint: a prismatic joint's scales with its stroke."""
+            if not any(units.prismatic):
+                return f"{value:g}"
+            pairs = zip(self.joint_scale, units.prismatic, strict=True)
+            linear = sorted({value * scale for scale, prismatic in pairs if prismatic})
+            metres = " / ".join(f"{x:.3g} m" for x in linear)
+            return f"{value:g} rad / {metres}" if not all(units.prismatic) else metres
+
         first = self.window[0]
         rows = [
-            (f"IAE (eq 87, RMS of ||e||, t >= {first:g} s)", f"{self.iae:.4e} rad"),
-            (f"ECI (eq 88, RMS of ||tau||, t >= {first:g} s)", f"{self.eci:.4f} N m"),
-            ("ECI floor (inverse dynamics along q_d, minus d)", f"{self.eci_floor:.4f} N m"),
-            (f"settling time to |e_i| <= delta = {self.delta:g}", time(self.settling_time_delta)),
-            (f"settling time to |e_i| <= {self.tolerance:g}", time(self.settling_time_tolerance)),
+            (
+                f"IAE (eq 87, RMS of ||e||, t >= {first:g} s)",
+                f"{self.iae:.4e} {units.position()}",
+            ),
+            (
+                f"ECI (eq 88, RMS of ||tau||, t >= {first:g} s)",
+                f"{self.eci:.4f} {units.effort()}",
+            ),
+            (
+                "ECI floor (inverse dynamics along q_d, minus d)",
+                f"{self.eci_floor:.4f} {units.effort()}",
+            ),
+            (
+                f"settling time to |e_i| <= delta = {ball(self.delta)}",
+                time(self.settling_time_delta),
+            ),
+            (
+                f"settling time to |e_i| <= {ball(self.tolerance)}",
+                time(self.settling_time_tolerance),
+            ),
             (f"reaching time of ||S|| <= {self.s_tolerance:g}", time(self.reaching_time)),
-            ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g") + " rad"),
+            ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g", "position")),
             (f"max |e_i| (t >= {first:g} s)", vec(self.max_abs_error_after_start, ".3g")),
-            ("final |e_i|", vec(self.final_abs_error, ".3g") + " rad"),
-            ("max |tau_i|", vec(self.max_abs_torque, ".4g") + " N m"),
+            ("final |e_i|", vec(self.final_abs_error, ".3g", "position")),
+            ("max |tau_i|", vec(self.max_abs_torque, ".4g", "effort")),
             ("peak |commanded tau_i| / URDF effort", vec(self.peak_effort_ratio, ".3g")),
             ("samples over a URDF effort limit", f"{self.over_effort_fraction:.1%}"),
             ("saturated (clipped) samples", f"{self.saturated_fraction:.1%}"),
-            ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
+            ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g", "effort")),
             ("chattering floor (inverse dynamics minus d)", vec(self.chattering_floor, ".3g")),
         ]
         if self.velocity_error_rms:
-            rows.append(("velocity estimate error, RMS", vec(self.velocity_error_rms, ".3g")))
+            rows.append(
+                ("velocity estimate error, RMS", vec(self.velocity_error_rms, ".3g", "velocity"))
+            )
             rows.append(("velocity estimate error, max", vec(self.velocity_error_max, ".3g")))
         if any(x > 0 for x in self.limit_excursion):
-            rows.append(("beyond the joint limits by", vec(self.limit_excursion, ".3g") + " rad"))
+            rows.append(
+                ("beyond the joint limits by", vec(self.limit_excursion, ".3g", "position"))
+            )
         if self.window_note:
             rows.append(("note", self.window_note))
         return rows
@@ -160,6 +206,9 @@ def compute_metrics(
     over one sample).
     """
     after = result.t >= start - 1e-12
+    # a prismatic joint's ball and tolerance scale with its stroke (Robot.joint_scale)
+    scale = np.asarray(getattr(robot, "joint_scale", np.ones(result.n)), dtype=float)
+    ball, tol = delta * scale, tolerance * scale
     note = ""
     if result.t[-1] <= start + 1e-12:
         after = np.ones_like(result.t, dtype=bool)
@@ -194,8 +243,8 @@ def compute_metrics(
         eci_floor=float(np.sqrt(np.sum(floor_torque[after] ** 2, axis=1).mean())),
         max_abs_error=tuple(abs_e.max(axis=0).tolist()),
         max_abs_error_after_start=tuple(abs_e[after].max(axis=0).tolist()),
-        settling_time_delta=settling_time(result.t, np.all(abs_e <= delta, axis=1)),
-        settling_time_tolerance=settling_time(result.t, np.all(abs_e <= tolerance, axis=1)),
+        settling_time_delta=settling_time(result.t, np.all(abs_e <= ball, axis=1)),
+        settling_time_tolerance=settling_time(result.t, np.all(abs_e <= tol, axis=1)),
         reaching_time=settling_time(result.t, s_norm <= s_tolerance),
         max_abs_torque=tuple(np.abs(result.tau).max(axis=0).tolist()),
         chattering=tuple(np.abs(np.diff(result.tau, axis=0)).mean(axis=0).tolist()),
@@ -211,4 +260,6 @@ def compute_metrics(
         velocity_error_max=() if miss is None else tuple(miss.max(axis=0).tolist()),
         initial_abs_error=tuple(abs_e[0].tolist()),
         initial_limit_excursion=tuple(start_excursion.tolist()),
+        joint_scale=tuple(scale.tolist()),
+        units=getattr(robot, "units", None),
     )

@@ -25,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from ..control.design import SPEED_HORIZON, default_velocity_cap, reference_peak_speed
 from ..control.gains import SFSMCGains
+from ..control.switching import f, sig, switching_constants
 from ..exceptions import ScenarioError, SensingError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
@@ -65,7 +67,9 @@ PURPOSES = ("track", "bound", "compare")
 #: The default move of a bare robot: from the start pose by these offsets [rad], in 3 s.
 DEFAULT_MOVE = 0.5
 DEFAULT_MOVE_TIME = 3.0
-DEFAULT_INITIAL_OFFSET = -0.1
+#: A bare robot's case starts this many delta-balls off its reference on every joint (issue 20):
+#: outside the ball T_max bounds the time to, so every run measures the reaching it bounds.
+DEFAULT_INITIAL_OFFSET = 2.5
 
 _INITIAL_KEYS = ("q", "v")
 _VARIANT_KEYS = ("label", "gains", "initial_state")
@@ -314,25 +318,35 @@ def default_move(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A bare robot's case: start pose, goal and initial position, all inside the limits.
 
     The start pose is the neutral pose clipped into the limits shrunk by 10 % of each range;
-    the goal moves every joint by 0.5 rad (alternating sign, or back where that would leave the
-    shrunk box); the arm starts 0.1 rad off the start pose so the reaching phase shows. The move
-    must stay within reach: where following it (the true plant's inverse dynamics along the
-    quintic, sampled) would take more than :data:`REACH_MARGIN` of a joint's effort limit, or
-    its speed more than that share of the velocity limit, the move is halved, up to 4 times.
+    the goal moves every joint by 0.5 rad (a prismatic joint by 0.5 of its length per radian,
+    :attr:`Robot.joint_scale`; alternating sign, or back where that would leave the shrunk
+    box); the arm starts :data:`DEFAULT_INITIAL_OFFSET` delta-balls off the start pose on every
+    joint, on the side away from the move (the other side where the shrunk box ends first; a
+    joint whose box is too short for it starts as far as the box allows), so the run measures
+    the reaching phase T_max bounds. The move must stay within reach: where following it (the
+    true plant's inverse dynamics along the quintic, sampled) would take more than
+    :data:`REACH_MARGIN` of a joint's effort limit, or its speed more than that share of the
+    velocity limit, the move is halved, up to 4 times.
     """
     span = robot.upper - robot.lower
     inner_lo, inner_hi = robot.lower + 0.1 * span, robot.upper - 0.1 * span
     start = np.clip(np.zeros(robot.nv), inner_lo, inner_hi)
     signs = np.where(np.arange(robot.nv) % 2 == 0, 1.0, -1.0)
+    scale = np.asarray(robot.joint_scale, dtype=float)
     for halving in range(5):
-        move = DEFAULT_MOVE / 2**halving
+        move = DEFAULT_MOVE / 2**halving * scale
         goal = start + signs * move
         outside = (goal < inner_lo) | (goal > inner_hi)
         goal[outside] = (start - signs * move)[outside]
         goal = np.clip(goal, inner_lo, inner_hi)
         if _within_reach(robot, start, goal):
             break
-    initial = np.clip(start + DEFAULT_INITIAL_OFFSET, inner_lo, inner_hi)
+    offset = DEFAULT_INITIAL_OFFSET * SFSMCGains().delta * scale
+    away = np.where(goal >= start, -1.0, 1.0)  # start on the side away from the move
+    initial = start + away * offset
+    outside = (initial < inner_lo) | (initial > inner_hi)
+    initial[outside] = (start - away * offset)[outside]
+    initial = np.clip(initial, inner_lo, inner_hi)
     return start, goal, initial
 
 
@@ -362,7 +376,8 @@ def _plan_for_robot(
     """The default case of a bare robot name (documented in the README).
 
     A quintic move of 0.5 rad per joint in 3 s from the (clipped) neutral pose, the arm starting
-    0.1 rad off it at rest; Table 1 gains with a0, a1 estimated by eq 29 from the robot's own
+    2.5 delta (0.75 rad) off it at rest (:func:`default_move`); Table 1 gains with a0, a1
+    estimated by eq 29 from the robot's own
     models, K1, K2 and rho_w ``"auto"`` (Table 1's for the implicit law, capped per joint for
     the sampling period for the explicit one), ``switching = "auto"`` (the set-valued sign for
     the implicit inertia-shaped law, tanh else); the robot's default uncertainty; eq 72
@@ -384,7 +399,14 @@ def _plan_for_robot(
     base.check_joints(robot.nv)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
     sensing = _sensing(
-        {}, overrides["sensing"], robot, simulation, reference, robot.name, gains=base
+        {},
+        overrides["sensing"],
+        robot,
+        simulation,
+        reference,
+        robot.name,
+        gains=base,
+        start=(initial, np.zeros(robot.nv)),
     )
     resolved = {
         "scenario": None,
@@ -501,6 +523,7 @@ def _plan_from_scenario(
             reference,
             where,
             gains=gains or scenario.gains,
+            start=(q0, v0),
         )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
@@ -578,6 +601,7 @@ def _sensing(
     *,
     gains: SFSMCGains | None = None,
     reference_acceleration: float | None = None,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SensingSettings:
     """``[sensing]`` with the ``--sensing`` keys over it, checked against the run and the robot.
 
@@ -617,27 +641,47 @@ def _sensing(
         )
     if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
         return settings
+    gains = gains or SFSMCGains()
     if reference is not None:
         times = np.linspace(0.0, simulation.duration, 2001)
         peak = np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0)
-    else:
-        peak = np.full(plant.nv, reference_acceleration or 0.0)
-    return settings.resolve_gain(
-        needed_acceleration(peak, gains or SFSMCGains(), plant.nv), simulation.dt
-    )
+        speed = (
+            np.ones(plant.nv) if start is None else reaching_speed(plant, gains, *start, reference)
+        )
+    else:  # an online reference starts where the robot is: no reaching to follow
+        peak, speed = np.full(plant.nv, reference_acceleration or 0.0), np.ones(plant.nv)
+    return settings.resolve_gain(needed_acceleration(peak, gains, plant.nv, speed), simulation.dt)
 
 
-def needed_acceleration(reference_peak: np.ndarray, gains: SFSMCGains, n: int) -> np.ndarray:
+def needed_acceleration(
+    reference_peak: np.ndarray, gains: SFSMCGains, n: int, reaching_speed: np.ndarray
+) -> np.ndarray:
     """The accelerations a run needs per joint [rad/s^2]: twice the reference's peak |a_d| and
-    the reaching law's K1 + K2 (its acceleration at |S| = 1 rad/s in the inertia-shaped form,
-    where the gains are accelerations; Table 1's 5 each where left "auto"). What the law asks
-    of a joint beyond the reference is the reaching law's correction: the disturbance and the
-    model error are cancelled by the torque, not by the joint's motion, so the worst case of
-    effort over inertia (which made L 2e6 to 2.4e7 on UR5 and Panda) is not what the
-    differentiator has to follow (readings item 34)."""
+    the reaching law's K1 |S0|^nu1 + K2 |S0|^nu2 at the |S| the run starts from (at least
+    1 rad/s; the inertia-shaped form's gains are accelerations; Table 1's 5 where "auto").
+    The disturbance and the model error are cancelled by the torque, not by the joint's motion,
+    so the worst case of effort over inertia (which set L to 2e6-2.4e7 on UR5 and Panda) is not
+    what the differentiator has to follow (readings item 34)."""
     k1 = np.broadcast_to(np.asarray(5.0 if gains.k1 is None else gains.k1, float), (n,))
     k2 = np.broadcast_to(np.asarray(5.0 if gains.k2 is None else gains.k2, float), (n,))
-    return 2.0 * np.asarray(reference_peak, float) + k1 + k2
+    s = np.maximum(np.asarray(reaching_speed, dtype=float), 1.0)
+    return 2.0 * np.asarray(reference_peak, float) + k1 * s**gains.nu1 + k2 * s**gains.nu2
+
+
+def reaching_speed(
+    robot: Robot, gains: SFSMCGains, q0: np.ndarray, v0: np.ndarray, reference: Reference
+) -> np.ndarray:
+    """|S_i| of eq 36 at a run's start (q0, v0) [rad/s]: |e_dot| plus the e-part, capped as the
+    implicit law caps it (:func:`sfsmc.control.design.default_velocity_cap`)."""
+    q_d, v_d, _ = (np.asarray(x, dtype=float).reshape(-1) for x in reference.evaluate(0.0))
+    c = switching_constants(gains.delta, gains.alpha, gains.r)
+    e = np.asarray(q0, float) - q_d
+    part = np.abs(
+        gains.vector("c1", robot.nv) * f(e, c) + gains.vector("c2", robot.nv) * sig(e, gains.beta)
+    )
+    speed = reference_peak_speed(reference, SPEED_HORIZON, 1e-2)
+    cap = np.asarray(default_velocity_cap(robot, speed), dtype=float)
+    return np.abs(np.asarray(v0, float) - v_d) + np.minimum(part, cap)
 
 
 def _online_acceleration(online: Mapping[str, Any]) -> float:

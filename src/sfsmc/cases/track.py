@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..control.controllers.controller import Controller
-from ..control.fixed_time import T_MAX_MEANING
 from ..model.robot import Robot
 from ..simulation.sensing import describe_sensing
 from ..version import versions
@@ -52,10 +53,10 @@ class TrackRun:
                 "gains": d.gains.to_dict(),
                 "initial_state": {"q": o.case.q0.tolist(), "v": o.case.v0.tolist()},
                 "design": d.to_dict(),
-                "T_max": d.t_max,
-                "T_max_paper": d.settling.T_max,
-                "T_max_rigorous": d.settling.T_max_rigorous,
-                "T_max_tight": d.settling.T_max_tight,
+                **d.t_max_fields(),
+                "T_max_run": o.run_bound.T_max if o.run_bound else None,
+                "run_bound": o.run_bound.to_dict() if o.run_bound else None,
+                "assumptions": dict(o.verdict.assumptions),
                 "metrics": o.metrics.to_dict(),
                 "controller": o.result.controller,
                 "problems": o.verdict.to_dict(),
@@ -80,14 +81,14 @@ class TrackRun:
             "sensing": dataclasses.asdict(plan.sensing),
             "form": first.design.form,
             "form_reason": first.design.reason,
-            "T_max": first.design.t_max,
             "discretization": first.design.discretization,
-            "T_max_meaning": T_MAX_MEANING,
+            **first.design.t_max_fields(),
+            "T_max_run": first.run_bound.T_max if first.run_bound else None,
             "metrics": first.metrics.to_dict(),
             "tracked": self.tracked,
             "problems": [f"[{label}] {text}" for label, text in self.problems()],
             "cases": cases,
-            "paper": dict(plan.paper),
+            "published": dict(plan.paper),
             "versions": versions(),
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "null": NULL_MEANING,
@@ -128,15 +129,23 @@ class TrackRun:
                 "",
                 f"[{o.case.label}]  {d.discretization} law, sigma = {d.sigma:.4g} (1/(1 - sigma) "
                 f"= {d.amplification:.3g}), a0 = {d.a0:.4g}, a1 = {d.a1:.4g} ({d.a0_source})",
-                f"  T_max = {s.T_max:.3f} s (paper eqs 46-48), {s.T_max_rigorous:.3f} s "
-                f"(rigorous), {s.T_max_tight:.3f} s (tight); T_s = {s.T_s:.3f} s",
             ]
             if d.implicit is not None:
-                b = d.implicit
+                b, run = d.implicit, o.run_bound
                 lines.append(
-                    f"  T_max = {b.T_max:.3f} s for the implicit law as shipped (T_r {b.T_r:.3f} s "
-                    f"per joint, T_s {b.T_s:.3f} s{' with the velocity cap' if b.capped else ''}"
-                    f"; reaching in at most {b.reaching_samples} samples)"
+                    f"  T_max = {b.T_max:.3f} s from any start the limits allow, "
+                    f"{run.T_max:.3f} s from this one (the implicit law as shipped; reaching "
+                    f"in at most {b.reaching_samples} samples)"
+                )
+                lines.append(
+                    f"  the paper's law: T_max = {s.T_max:.3f} s (eqs 46-48), "
+                    f"{s.T_max_rigorous:.3f} s (rigorous), {s.T_max_tight:.3f} s (tight)"
+                )
+            else:
+                lines.append(
+                    f"  T_max = {s.T_max:.3f} s (the paper's law, eqs 46-48), "
+                    f"{s.T_max_rigorous:.3f} s (rigorous), {s.T_max_tight:.3f} s (tight); "
+                    f"T_s = {s.T_s:.3f} s"
                 )
             paper = plan.paper.get(o.case.label, plan.paper) if plan.paper else {}
             for label, value in o.metrics.rows():
@@ -196,14 +205,18 @@ def track(
         result, metrics = simulate_case(
             plan, controller, case.q0, case.v0, delta=delta, progress=callback
         )
+        start = np.array([result.q_d[0], result.v_d[0], result.a_d[0]])
+        run_bound = case_design.run_bounds(case.q0, case.v0, start)
         verdict = assess(
             plan.plant,
             metrics,
             duration=plan.simulation.duration,
             effort_limits=plan.simulation.effort_limits,
             t_max=case_design.t_max,
+            t_max_run=None if run_bound is None else run_bound.T_max,
+            reaching=None if run_bound is None else run_bound.T_r_sampled,
         )
-        outcomes.append(CaseResult(case, result, metrics, case_design, verdict))
+        outcomes.append(CaseResult(case, result, metrics, case_design, verdict, run_bound))
     return TrackRun(plan, tuple(outcomes))
 
 

@@ -6,6 +6,7 @@ Both are computed from what the run did (its metrics), never from what it was me
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,8 @@ from .metrics import Metrics
 
 #: A run that saturates more than this share of its samples is not tracked.
 SATURATED_LIMIT = 0.5
+#: A tolerance reached only in the run's last share is reported (it may be a ripple crossing).
+LATE_SHARE = 0.1
 
 
 @dataclass(frozen=True)
@@ -25,6 +28,7 @@ class Verdict:
 
     failures: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    assumptions: tuple[tuple[str, bool | None], ...] = ()
 
     def to_dict(self) -> dict[str, list[str]]:
         return {"failures": list(self.failures), "warnings": list(self.warnings)}
@@ -37,6 +41,8 @@ def assess(
     duration: float,
     effort_limits: bool,
     t_max: float | None = None,
+    t_max_run: float | None = None,
+    reaching: float | None = None,
 ) -> Verdict:
     """Did the run do what was asked? A run that did not says so (readings items 6, 35).
 
@@ -48,8 +54,13 @@ def assess(
       moved away from the reference;
     * more than :data:`SATURATED_LIMIT` of the samples saturated (the command sat on the effort
       box): the law was not in control;
-    * the run covered T_max (eqs 46-48) but the error was not inside the ball |e_i| <= delta by
-      T_max.
+    * the run covered T_max (the law's: eqs 46-48 for the explicit law, the implicit law's
+      readings items 28, 36) but the error was not inside the ball |e_i| <= delta by T_max, or
+      it covered ``t_max_run``, the bound from its own start, T_max(e0, v0), and settled after.
+
+    The implicit law's T_max assumes (``IMPLICIT_ASSUMPTIONS``) an effort box that does not
+    bind and sliding once S is reached; the verdict records whether the run kept to them
+    (``assumptions``), and warns when a run settled in time while leaning on one that failed.
 
     Warnings: a run shorter than T_max (the claim is not checked), a start or an excursion
     outside the limits within the tolerance, commands above the URDF's effort limits (clipped
@@ -71,6 +82,28 @@ def assess(
                 f"the error did not settle into |e_i| <= {metrics.delta:g} by T_max = "
                 f"{t_max:.3f} s ({when}; final |e| = {max(metrics.final_abs_error):.3g})"
             )
+    settle = metrics.settling_time_delta
+    if t_max_run is not None and duration + 1e-9 >= t_max_run and not settle <= t_max_run:
+        when = "never" if settle == float("inf") else f"only at {settle:.3f} s"
+        failures.append(
+            f"the error did not settle into |e_i| <= {metrics.delta:g} by T_max(e0, v0) = "
+            f"{t_max_run:.3f} s, the bound from this run's own start ({when})"
+        )
+    assumptions: list[tuple[str, bool | None]] = []
+    if reaching is not None:
+        box = metrics.saturated_fraction == 0
+        sliding = metrics.reaching_time <= reaching
+        assumptions = [
+            ("torque_box_not_binding", box),
+            ("estimate_within_w", None),  # not measurable from the run's arrays
+            ("sliding_once_reached", sliding),
+        ]
+        if not box and t_max is not None and settle <= t_max:
+            warnings.append(
+                f"T_max assumes an effort box that does not bind; it bound in "
+                f"{_share(metrics.saturated_fraction)} of the samples (the run settled within "
+                "T_max regardless)"
+            )
     beyond = np.asarray(metrics.limit_excursion)
     start = np.asarray(metrics.initial_limit_excursion or np.zeros_like(beyond))
     if start.size and start.max() > 0:
@@ -88,12 +121,13 @@ def assess(
             warnings.append(text)
     final, initial = np.asarray(metrics.final_abs_error), np.asarray(metrics.initial_abs_error)
     if final.size and initial.size:
-        grew = final - np.maximum(initial, metrics.delta)
+        ball = metrics.joint_delta
+        grew = final - np.maximum(initial, ball)
         if grew.max() > 0:
             j = int(np.argmax(grew))
             failures.append(
                 f"joint '{names[j]}' ended {final[j]:.3g} off the reference, farther than it "
-                f"started ({initial[j]:.3g}) and than delta = {metrics.delta:g}"
+                f"started ({initial[j]:.3g}) and than delta = {ball[j]:g}"
             )
     if metrics.saturated_fraction > SATURATED_LIMIT:
         failures.append(
@@ -109,9 +143,15 @@ def assess(
             f"{_share(metrics.over_effort_fraction)} of the samples (peak {ratio[j]:.3g}x on "
             f"joint '{names[j]}'), {what}"
         )
+    late = metrics.settling_time_tolerance
+    if math.isfinite(late) and late > (1.0 - LATE_SHARE) * duration and duration > 0:
+        warnings.append(
+            f"|e_i| reached the tolerance {metrics.tolerance:g} only at {late:.3f} s, in the last "
+            f"{LATE_SHARE:.0%} of the run: a longer run would say whether it stays there"
+        )
     if metrics.window_note:
         warnings.append(metrics.window_note)
-    return Verdict(tuple(failures), tuple(warnings))
+    return Verdict(tuple(failures), tuple(warnings), tuple(assumptions))
 
 
 def _share(fraction: float) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
+from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE
 from .options import (
     add_robot_options,
     add_sensing_option,
@@ -42,9 +42,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument(
         "--velocity-range",
         type=float,
-        default=DEFAULT_VELOCITY_RANGE,
         metavar="V",
-        help=f"initial velocities in [-V, V] rad/s (default {DEFAULT_VELOCITY_RANGE:g})",
+        help="initial velocities in [-V, V] rad/s or m/s (default: up to each joint's URDF "
+        "velocity limit)",
     )
     parser.add_argument(
         "--position-range",

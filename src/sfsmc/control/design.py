@@ -36,12 +36,19 @@ from ..model.bounds import (
     estimate_inertia_bounds,
     estimate_model_error_bounds,
     estimate_uncertainty_bounds,
-    sampling_box,
 )
 from ..model.robot import Robot
 from .controllers.controller import DesignContext, check_gains
 from .controllers.sfsmc import DISCRETIZATIONS, FORMS, SFSMC
-from .fixed_time import ImplicitBounds, SettlingBounds, implicit_bounds, settling_bounds
+from .fixed_time import (
+    IMPLICIT_ASSUMPTIONS,
+    PAPER_MEANING,
+    T_MAX_MEANING,
+    ImplicitBounds,
+    SettlingBounds,
+    implicit_bounds,
+    settling_bounds,
+)
 from .gains import SFSMCGains
 from .measurement import MeasurementChain, MeasurementSetup
 from .sampled_loop import LoopChoice, analyse, choose_loop, law_model, reaching_ratio_range
@@ -158,6 +165,50 @@ class Design:
         as shipped for the implicit one (readings item 28) [s]."""
         return self.settling.T_max if self.implicit is None else self.implicit.T_max
 
+    def run_bounds(
+        self, q0: np.ndarray, v0: np.ndarray, reference: np.ndarray, law: SFSMC | None = None
+    ) -> ImplicitBounds | None:
+        """T_max(e0, v0): the implicit law's bound from one run's own start (readings item 36):
+        the traversal from its |e_i(0)| (wrapped for a continuous joint), the reaching from its
+        |S_i(0)| (eq 36 at the start); None for the explicit law (eqs 46-48 have no such
+        form). ``reference``: (q_d, v_d, a_d) at t = 0, shape (3, n); ``law``: this design's
+        controller, if already built (many starts)."""
+        if self.implicit is None:
+            return None
+        law = self.controller() if law is None else law
+        surface = law.surface(
+            np.asarray(q0, float), np.asarray(v0, float), np.asarray(reference, float)
+        )
+        e0 = np.asarray(q0, float) - np.asarray(reference, float)[0]
+        e0 = np.where(self.robot.continuous, (e0 + math.pi) % (2 * math.pi) - math.pi, e0)
+        return implicit_bounds(
+            self.gains,
+            self.robot.nv,
+            inertia_scale=1.0 if self.m0 is None else self.m0,
+            cap=self.velocity_cap,
+            ranges=np.abs(e0),
+            dt=self.dt,
+            s_initial=np.abs(surface[0]),
+            deltas=law.joint_delta,
+        )
+
+    def t_max_fields(self) -> dict[str, Any]:
+        """T_max under the same keys in ``bound --json``, summary.json and certify's summary:
+        ``T_max`` is the law that runs (its reaching and sliding parts beside it), ``paper``
+        holds eqs 46-48 and their readings, bounds of the paper's law."""
+        law = self.implicit
+        return {
+            "T_max": self.t_max,
+            "T_r": law.T_r_sampled if law else self.settling.T_r,
+            "T_s": law.T_s if law else self.settling.T_s,
+            "T_max_of": "the implicit law as shipped (readings items 28, 36)"
+            if law
+            else "the paper's law, explicit (eqs 46-48)",
+            "T_max_assumes": list(IMPLICIT_ASSUMPTIONS) if law else ["ideal sliding"],
+            "T_max_meaning": T_MAX_MEANING,
+            "paper": {**self.settling.to_dict(), "meaning": PAPER_MEANING},
+        }
+
     @property
     def amplification(self) -> float:
         """The factor 1/(1 - sigma) on the switching gain of eq 44."""
@@ -226,7 +277,7 @@ class Design:
             "step": self.step,
             "tde_filter": self.tde_filter,
             "spectrum_Minv_Mn": list(self.spectrum),
-            "T_max_law": self.t_max,
+            **self.t_max_fields(),
             "implicit": self.implicit.to_dict() if self.implicit else None,
             "sampled_loop": self.loop.to_dict() if self.loop else None,
         }
@@ -376,7 +427,7 @@ def design(
     if not implicit or velocity_cap is False:
         cap = None
     elif velocity_cap is True:
-        cap = _velocity_cap(robot, reference_speed)
+        cap = default_velocity_cap(robot, reference_speed)
     else:
         cap = tuple(float(x) for x in velocity_cap)
         if len(cap) != robot.nv:
@@ -400,14 +451,15 @@ def design(
             tde_filter=tde_filter,
             step=step,
         )
-        span = sampling_box(robot)
         bounds = implicit_bounds(
             gains,
             robot.nv,
-            inertia_scale=1.0 if m0 is None else m0,
+            inertia_scale=scale,
             cap=cap,
-            ranges=tuple(span[1] - span[0]),
+            ranges=error_ranges(robot),
             dt=dt,
+            s_initial=start_speeds(robot, cap, reference_speed),
+            deltas=gains.delta * robot.joint_scale,
         )
     result = Design(
         form=form,
@@ -548,11 +600,32 @@ def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: boo
     return "unit" if deadbeat else "tanh"
 
 
+def error_ranges(robot: Robot) -> np.ndarray:
+    """The largest |e_i(0)| a start and a reference within the URDF limits allow [rad or m]: the
+    whole range of a bounded joint (up to 4 pi for the UR arms' +-2 pi), pi for a continuous
+    one, whose error the law wraps (readings item 36)."""
+    return np.where(robot.continuous, math.pi, np.asarray(robot.upper) - np.asarray(robot.lower))
+
+
+def start_speeds(
+    robot: Robot, cap: Sequence[float] | None, reference_speed: Sequence[float] | None
+) -> np.ndarray:
+    """The largest |S_i(0)| a start within the URDF velocity limits allows [rad/s or m/s]:
+    |e_dot| <= v_lim + max |qd_d|, plus the capped e-part P_i; inf where a joint has no limit
+    or no cap (the reaching bound is then stated from |S(0)| = 100 rad/s)."""
+    limit = np.asarray(robot.velocity_limit, dtype=float)
+    speed = np.zeros(robot.nv) if reference_speed is None else np.abs(reference_speed)
+    part = np.full(robot.nv, np.inf) if cap is None else np.asarray(cap, dtype=float)
+    return limit + speed + part
+
+
 #: The cap leaves this share of the velocity limit to the reference and the reaching transient.
 CAP_SHARE = 0.8
 
 
-def _velocity_cap(robot: Robot, reference_speed: Sequence[float] | None) -> tuple[float, ...]:
+def default_velocity_cap(
+    robot: Robot, reference_speed: Sequence[float] | None
+) -> tuple[float, ...]:
     """P_i = max(0.8 v_lim,i - max |qd_d,i|, 0.1 v_lim,i) [rad/s]; inf where no limit is given.
 
     On S = 0 the joint is then asked for at most |qd_d,i| + P_i <= 0.8 of its URDF velocity

@@ -21,6 +21,7 @@ the smooth switching of eqs 66-67 S reaches only a neighbourhood of 0.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -33,6 +34,20 @@ T_MAX_MEANING = (
     "T_max bounds the time to reach |e_i| <= delta assuming ideal sliding (S = 0 once reached); "
     "inside that ball convergence is only asymptotic, and with tanh switching S only reaches a "
     "neighbourhood of 0."
+)
+
+
+#: What the implicit law's T_max assumes, each checked by the runs that lean on it
+#: (:func:`sfsmc.cases.verdict.assess`; readings item 36).
+IMPLICIT_ASSUMPTIONS = (
+    "the effort box does not bind (the law's correction is not saturated)",
+    "the time-delay estimate's error stays within the robust gain w",
+    "S stays in its band once reached (sliding)",
+)
+#: What eqs 46-48 and their readings bound: the paper's law, in continuous time.
+PAPER_MEANING = (
+    "eqs 46-48 and their rigorous and tight readings bound the paper's law in continuous time "
+    "(readings items 4, 5, 15), not the sampled implicit law"
 )
 
 
@@ -147,26 +162,30 @@ def settling_bounds(gains: SFSMCGains, n: int, l: float) -> SettlingBounds:
     )
 
 
-# -- the implicit law as shipped (readings items 25-28) -----------------------------------------
+# -- the implicit law as shipped (readings items 25-28, 36) -------------------------------------
 @dataclass(frozen=True)
 class ImplicitBounds:
     """The settling bound of the implicit law as shipped (:mod:`sfsmc.control.controllers.sfsmc`)
-    [s].
+    [s], from every state the robot allows or from one run's own start (readings items 28, 36).
 
     Attributes:
-        T_r: Reaching time, the least upper bound of the scalar system
-            |S_i|' = -k1 |S_i|^nu1 - k2 |S_i|^nu2 of the worst joint (k the law's gains as
-            accelerations: K / m0 in the paper's form): with an element-wise F each S_i is a
-            scalar system, so no n or V-to-||S|| factor enters (readings item 28).
+        T_r: Reaching time of the flow, the worst joint's: the scalar system
+            |S_i|' = -k1 |S_i|^nu1 - k2 |S_i|^nu2 (k the law's gains as accelerations: K / m0 in
+            the paper's form) from |S_i(0)| (from anywhere: its least upper bound); with an
+            element-wise F each S_i is a scalar system, so no n or V-to-||S|| factor enters.
+        T_r_sampled: The sampled law's reaching bound, ``reaching_samples`` dt: what T_max adds.
         T_s: Sliding time of the worst joint: with the velocity cap P_i, the error is traversed
             at the speed P_i down to e_P,i (where C1 f + C2 sig^beta = P_i), then eq 59's
             sliding from e_P,i (not from infinity) to delta.
-        T_max: T_r + T_s.
+        T_max: T_r_sampled + T_s.
         I_S: sup of int |S| dt over the reaching phase [rad] (bounds the drift of e then).
-        reaching_samples: Samples to S = 0 (unit switching) from |S| = 100 rad/s with the band
-            h w = 1e-2 rad/s: ceil(T_r / h) + 1 + ln(F(100) / w) (the implicit sequence lags
-            the flow by at most a log term: practically fixed-time, readings item 28).
+        reaching_samples: Samples to S = 0 (unit switching) from the largest |S(0)| the
+            velocity limits allow (``s_initial``) down to the band h w = 1e-2 rad/s:
+            ceil(T_r / h) + 1 + ceil(ln(F(S(0)) h / 1e-2)) (the implicit sequence lags the flow
+            by at most a log term: practically fixed-time, readings item 28).
         capped: The velocity cap is on.
+        e_initial: The |e_i(0)| the traversal starts from, per joint [rad or scaled units].
+        s_initial: The |S_i(0)| the reaching starts from, per joint [rad/s].
     """
 
     T_r: float
@@ -175,6 +194,9 @@ class ImplicitBounds:
     I_S: float
     reaching_samples: int
     capped: bool
+    T_r_sampled: float = math.nan
+    e_initial: tuple[float, ...] = ()
+    s_initial: tuple[float, ...] = ()
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -211,9 +233,24 @@ def capped_sliding_time(
     return traverse + rest
 
 
-#: The reaching bound in samples is stated from this |S(0)| [rad/s] down to this band [rad/s].
+#: Without a velocity limit the reaching bound in samples is stated from this |S(0)| [rad/s];
+#: it always ends in this band [rad/s].
 SAMPLES_FROM = 100.0
 SAMPLES_BAND = 1e-2
+
+
+def reaching_time_from(k1: float, k2: float, nu1: float, nu2: float, s0: float) -> float:
+    """int_0^s0 ds / (k1 s^nu1 + k2 s^nu2): the flow's time from |S| = s0 to 0 [s]; the least
+    upper bound over every start for s0 = inf (:func:`worst_case_time`)."""
+    whole = worst_case_time(k2, k1, nu2, nu1)
+    if math.isinf(s0):
+        return whole
+    if s0 <= 0:
+        return 0.0
+    # the supremum less the tail beyond s0 (one quadrature over [0, s0] misses the mass near 0
+    # for a large s0)
+    tail, _ = integrate.quad(lambda s: 1.0 / (k1 * s**nu1 + k2 * s**nu2), s0, math.inf, limit=200)
+    return float(whole - tail)
 
 
 def implicit_bounds(
@@ -222,8 +259,10 @@ def implicit_bounds(
     *,
     inertia_scale: float,
     cap: tuple[float, ...] | None,
-    ranges: tuple[float, ...],
+    ranges: Sequence[float],
     dt: float,
+    s_initial: Sequence[float] | None = None,
+    deltas: Sequence[float] | None = None,
 ) -> ImplicitBounds:
     """T_max of the implicit law as shipped (:class:`ImplicitBounds`).
 
@@ -234,13 +273,25 @@ def implicit_bounds(
         inertia_scale: m0 for the paper's form (the law's accelerations are its torques over
             m0), 1 for the inertia-shaped form.
         cap: P_i [rad/s] per joint (inf where none), or None without the cap.
-        ranges: E_i, the largest |e_i(0)| per joint [rad] (the joint range, at most a turn).
+        ranges: E_i, the largest |e_i(0)| per joint [rad]: the full joint range for a bounded
+            joint (a start and a reference both within limits wider than a turn are up to the
+            whole range apart), pi for a continuous one (the law wraps its error), or one
+            run's own |e_i(0)|.
         dt: Sampling period [s].
+        s_initial: |S_i(0)| per joint [rad/s] the reaching starts from (the largest the
+            velocity limits allow, or one run's own); None: :data:`SAMPLES_FROM` for the sampled
+            bound and the flow's supremum over every start for T_r.
+        deltas: Each joint's ball radius [rad or m] (a prismatic joint's scales with its
+            stroke); None: the gains' delta for every joint.
     """
     gains.check_joints(n)
     k1 = gains.vector("k1", n) / inertia_scale
     k2 = gains.vector("k2", n) / inertia_scale
-    reach = [worst_case_time(b, a, gains.nu2, gains.nu1) for a, b in zip(k1, k2, strict=True)]
+    start = np.full(n, math.inf) if s_initial is None else np.asarray(s_initial, dtype=float)
+    reach = [
+        reaching_time_from(a, b, gains.nu1, gains.nu2, s0)
+        for a, b, s0 in zip(k1, k2, start, strict=True)
+    ]
     t_r = float(max(reach))
     worst = int(np.argmax(reach))
     # int_0^inf s ds / (k1 s^nu1 + k2 s^nu2): the same closed form, exponents less one
@@ -249,6 +300,13 @@ def implicit_bounds(
         if gains.nu1 > 2.0
         else math.inf
     )
+    samples = 0
+    for j in range(n):  # the worst joint in samples, from its own |S(0)|
+        s0 = SAMPLES_FROM if not math.isfinite(start[j]) else start[j]
+        f0 = float(k1[j] * s0**gains.nu1 + k2[j] * s0**gains.nu2)
+        log_term = math.ceil(math.log(f0 * dt / SAMPLES_BAND)) if f0 * dt > SAMPLES_BAND else 0
+        samples = max(samples, math.ceil(reach[j] / dt) + 1 + log_term)
+    t_r_sampled = samples * dt
     c1, c2 = gains.vector("c1", n), gains.vector("c2", n)
     sliding = [
         capped_sliding_time(
@@ -256,22 +314,23 @@ def implicit_bounds(
             c2[i],
             gains.alpha,
             gains.beta,
-            gains.delta,
+            gains.delta if deltas is None else deltas[i],
             math.inf if cap is None else cap[i],
             ranges[i],
-            t_r,
+            t_r_sampled,
             i_s,
         )
         for i in range(n)
     ]
     t_s = float(max(sliding))
-    f0 = float(k1[worst] * SAMPLES_FROM**gains.nu1 + k2[worst] * SAMPLES_FROM**gains.nu2)
-    samples = math.ceil(t_r / dt) + 1 + math.ceil(math.log(f0 * dt / SAMPLES_BAND))
     return ImplicitBounds(
         T_r=t_r,
         T_s=t_s,
-        T_max=t_r + t_s,
+        T_max=t_r_sampled + t_s,
         I_S=i_s,
         reaching_samples=samples,
         capped=cap is not None,
+        T_r_sampled=t_r_sampled,
+        e_initial=tuple(float(x) for x in ranges),
+        s_initial=tuple(float(x) for x in start),
     )

@@ -79,6 +79,12 @@ W_DECAY = 0.99
 PAPER, SHAPED = 0, 1
 
 
+#: Rows of :func:`surface`'s per-joint ``gains``: C1, C2, the velocity cap, f's K_a and K_b
+#: and ball radius delta (eqs 30-31), whether the error wraps (a continuous joint).
+C1_ROW, C2_ROW, CAP_ROW, KA_ROW, KB_ROW, DELTA_ROW, WRAP_ROW = range(7)
+SURFACE_ROWS = 7
+
+
 @njit(cache=True)
 def surface(
     q: np.ndarray,
@@ -92,33 +98,37 @@ def surface(
 
     q, v: one state (n,) or states (B, n); reference: (q_d, v_d, a_d) rows (3, n), or (3, B n)
     for one reference per state (an online reference planned from each run's start); gains:
-    (C1, C2) diagonals (2, n); constants: (K_a, K_b, delta, alpha, r, beta, beta_factor) of
-    eqs 30-31, 36 and readings item 3; out (3, B n): S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot
-    and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
+    per joint (``C1_ROW ...``, (SURFACE_ROWS, n)): C1, C2, the cap, K_a, K_b and delta of eqs
+    30-31 (delta per joint: a prismatic joint's ball scales with its stroke), and whether e
+    wraps into [-pi, pi] (a continuous joint: the short way round, readings item 36);
+    constants: (alpha, r, beta, beta_factor) of eqs 30, 36 and readings item 3; out (3, B n):
+    S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
     """
     qf, vf = q.reshape(-1), v.reshape(-1)
     n = gains.shape[1]
-    K_a, K_b, delta, alpha, r = constants[0], constants[1], constants[2], constants[3], constants[4]
-    beta, beta_factor = constants[5], constants[6]
-    log_delta = math.log(delta)
+    alpha, r, beta, beta_factor = constants[0], constants[1], constants[2], constants[3]
     per_row = reference.shape[1] != n
     for i in range(qf.shape[0]):
         j = i % n
         ri = i if per_row else j
         x = qf[i] - reference[0, ri]
+        if gains[WRAP_ROW, j] > 0:
+            x -= 2.0 * math.pi * math.floor((x + math.pi) / (2.0 * math.pi))
         x_dot = vf[i] - reference[1, ri]
         a = abs(x)
+        delta = gains[DELTA_ROW, j]
         if a < delta:  # eq 30, inner branch, and its derivative h of eq 32
+            K_a, K_b = gains[KA_ROW, j], gains[KB_ROW, j]
             power = a ** (r - 1.0)
             exp = delta**a
             f = (K_a * power + K_b * exp) * x
-            h = K_a * r * power + K_b * (a * log_delta + 1.0) * exp
+            h = K_a * r * power + K_b * (a * math.log(delta) + 1.0) * exp
         else:
             power = a ** (alpha - 1.0)
             f = power * x
             h = alpha * power
         d_beta = a ** (beta - 1.0)
-        c1, c2, cap = gains[0, j], gains[1, j], gains[2, j]
+        c1, c2, cap = gains[C1_ROW, j], gains[C2_ROW, j], gains[CAP_ROW, j]
         part = c1 * f + c2 * d_beta * x
         if abs(part) < cap:
             rate = (c1 * h + beta_factor * c2 * d_beta) * x_dot

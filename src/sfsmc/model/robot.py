@@ -61,6 +61,41 @@ class JointInfo:
     attached_to_base: bool
 
 
+@dataclass(frozen=True)
+class JointUnits:
+    """The units of each joint's position, velocity and effort: a revolute or continuous joint's
+    rad, rad/s, N m; a prismatic joint's m, m/s, N."""
+
+    prismatic: tuple[bool, ...]
+
+    @property
+    def mixed(self) -> bool:
+        return any(self.prismatic) and not all(self.prismatic)
+
+    def position(self, j: int | None = None) -> str:
+        return self._pick(j, "rad", "m", "rad or m")
+
+    def velocity(self, j: int | None = None) -> str:
+        return self._pick(j, "rad/s", "m/s", "rad/s or m/s")
+
+    def effort(self, j: int | None = None) -> str:
+        return self._pick(j, "N m", "N", "N m or N")
+
+    def _pick(self, j: int | None, rotary: str, linear: str, both: str) -> str:
+        if j is not None:
+            return linear if self.prismatic[j] else rotary
+        if not any(self.prismatic):
+            return rotary
+        return linear if all(self.prismatic) else both
+
+    def vector(self, values, kind: str = "position", fmt: str = ".3g") -> str:
+        """``[v1, v2, ...] unit``, or each value with its own unit when the kinds are mixed."""
+        pick = getattr(self, kind)
+        if self.mixed:
+            return "[" + ", ".join(f"{x:{fmt}} {pick(j)}" for j, x in enumerate(values)) + "]"
+        return "[" + ", ".join(format(x, fmt) for x in values) + "] " + pick()
+
+
 class Robot:
     """True and nominal Pinocchio models of a fixed-base robot, in joint coordinates.
 
@@ -96,12 +131,23 @@ class Robot:
         self.upper = np.array([j.upper for j in self.joints])
         self.effort_limit = np.array([j.effort for j in self.joints])
         self.velocity_limit = np.array([j.velocity for j in self.joints])
+        kinds = np.array([j.kind for j in self.joints])
+        self.prismatic, self.continuous = kinds == "prismatic", kinds == "continuous"
+        # what the delta-ball, the tolerance and the error of a joint scale by: 1 for a
+        # revolute joint, a prismatic joint's stroke over one turn [m per rad], at most 1 m
+        stroke = np.where(self.prismatic, self.upper - self.lower, 2 * np.pi)
+        self.joint_scale = np.where(self.prismatic, np.minimum(stroke / (2 * np.pi), 1.0), 1.0)
         self._build_coordinate_maps()
 
     # -- coordinates -------------------------------------------------------------------------
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
+
+    @property
+    def units(self) -> JointUnits:
+        """Per joint: the position, velocity and effort units (rad, rad/s, N m or m, m/s, N)."""
+        return JointUnits(tuple(bool(x) for x in self.prismatic))
 
     @property
     def gravity(self) -> np.ndarray:

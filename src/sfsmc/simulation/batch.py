@@ -42,6 +42,7 @@ from .loop import (
     error_limits,
     nominal_acceleration,
     prepare_loop,
+    tracking_error,
     warn_if_the_law_ignores_the_box,
 )
 from .references import Reference
@@ -90,6 +91,9 @@ class BatchResult:
             say when and why (NaN and "" otherwise).
         velocity_error_rms, velocity_error_max: Over the run and the joints, the RMS and the
             largest |v_measured - v| the controller saw [rad/s] (0 without sensing).
+        initial_abs_error: |e_i| at the first sample.
+        limit_excursion: How much farther beyond its position limits each joint went than it
+            started [rad or m] (0: it did not leave them).
         trajectories: With ``record=True``: ``q, v, tau, tau_commanded, e, S`` (B, K+1, n),
             and with sensing ``q_measured, v_measured``, NaN after a divergence; else None.
     """
@@ -118,6 +122,8 @@ class BatchResult:
     velocity_error_rms: np.ndarray | None = None
     velocity_error_max: np.ndarray | None = None
     trajectories: dict[str, np.ndarray] | None = None
+    initial_abs_error: np.ndarray | None = None
+    limit_excursion: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -192,7 +198,8 @@ def simulate_batch(
         plants: The true plant: one model for all runs or one per run (default the robot's).
         dt, substeps, duration, effort_limits: As :func:`sfsmc.simulation.loop.simulate`.
         delta: Radius of the ball for the settling time (default the gains' delta, eq 30).
-        tolerance: Second settling threshold [rad]; s_tolerance: threshold on ||S||.
+        tolerance: Second settling threshold [rad]; s_tolerance: threshold on ||S||. Both
+            balls scale on a prismatic joint (:attr:`sfsmc.model.robot.Robot.joint_scale`).
         record: Keep the trajectories (memory B (K+1) n x 6 floats).
         backend, threads: Of :class:`sfsmc.model.dynamics.Dynamics`, for the plant and the
             controller's nominal model.
@@ -248,6 +255,11 @@ def simulate_batch(
     integrator = Integrator(acceleration, grid, q.shape)
     unstable, error_limit = np.zeros(count, dtype=bool), error_limits(robot)
 
+    scale = np.asarray(robot.joint_scale, dtype=float)  # a prismatic joint's ball scales
+    ball, tol = delta * scale, tolerance * scale
+    bounded = ~np.asarray(robot.continuous)
+    lower, upper = np.asarray(robot.lower), np.asarray(robot.upper)
+    farthest = np.full((count, n), -np.inf)
     last_out_delta = np.full(count, -1)
     last_out_tol, last_out_s = last_out_delta.copy(), last_out_delta.copy()
     max_e, max_tau = np.zeros((count, n)), np.zeros((count, n))
@@ -300,11 +312,15 @@ def simulate_batch(
                 command[rows] = 0.0
             tau = np.clip(command, -limit, limit)
             last_tau = tau
-            e = q - references[k, 0].reshape(-1, n)
+            e = tracking_error(q, references[k, 0].reshape(-1, n), robot)
             abs_e = np.abs(e)
             live = ~failed
-            last_out_delta[live & np.any(abs_e > delta, axis=1)] = k
-            last_out_tol[live & np.any(abs_e > tolerance, axis=1)] = k
+            last_out_delta[live & np.any(abs_e > ball, axis=1)] = k
+            last_out_tol[live & np.any(abs_e > tol, axis=1)] = k
+            outside = np.where(bounded, np.maximum(lower - q, q - upper), 0.0)
+            if k == 0:
+                initial_e, start_outside = abs_e.copy(), np.maximum(outside, 0.0)
+            np.maximum(farthest, np.where(live[:, None], outside, -np.inf), out=farthest)
             last_out_s[live & ~(np.linalg.norm(S, axis=1) <= s_tolerance)] = k
             np.maximum(max_e, np.where(live[:, None], abs_e, 0.0), out=max_e)
             np.maximum(max_tau, np.where(live[:, None], np.abs(tau), 0.0), out=max_tau)
@@ -349,6 +365,8 @@ def simulate_batch(
         reaching_time=_settling(t, np.maximum(last_out_s, never), steps),
         max_abs_error=max_e,
         final_abs_error=np.where(failed[:, None], np.nan, final_e),
+        initial_abs_error=initial_e,
+        limit_excursion=np.maximum(np.maximum(farthest, 0.0) - start_outside, 0.0),
         max_abs_torque=max_tau,
         saturated_fraction=clipped / (steps + 1),
         over_effort=over,

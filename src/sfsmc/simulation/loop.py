@@ -339,16 +339,28 @@ def diverged_rows(
 
 
 def error_limits(plant: Robot | Plant) -> np.ndarray:
-    """|e_i| beyond which a run has run away [rad or m]: the joint's range plus half a turn.
+    """|e_i| beyond which a run has run away [rad or m]: a bounded joint's whole range plus half
+    a turn (a prismatic joint's: twice its stroke); none for a continuous joint, whose error the
+    law wraps (a continuous joint may turn for ever; its speed is still checked).
 
     No position in the limits is that far from any reference inside them, so an error this
-    large is a controller that lost the joint (or a joint spinning off), not a transient.
+    large is a controller that lost the joint (or a joint spinning off), not a transient; every
+    state inside the limits is below it (readings item 36).
     """
     if not isinstance(plant, Robot):
         return np.full(plant.nv, np.inf)
-    span = np.minimum(plant.upper - plant.lower, 2 * np.pi)
-    kinds = np.array([j.kind for j in plant.joints])
-    return np.where(kinds == "prismatic", 2 * (plant.upper - plant.lower), span + np.pi)
+    span = plant.upper - plant.lower
+    limit = np.where(plant.prismatic, 2 * span, span + np.pi)
+    return np.where(plant.continuous, np.inf, limit)
+
+
+def tracking_error(q: np.ndarray, q_d: np.ndarray, plant: Robot | Plant) -> np.ndarray:
+    """e = q - q_d, wrapped into [-pi, pi) on continuous joints as the law wraps it."""
+    e = q - q_d
+    continuous = getattr(plant, "continuous", None)
+    if continuous is None or not np.any(continuous):
+        return e
+    return np.where(continuous, (e + np.pi) % (2 * np.pi) - np.pi, e)
 
 
 def diverged(
@@ -510,7 +522,7 @@ def simulate(
         a_d=grid.a_d,
         tau=taus,
         tau_commanded=commanded,
-        e=qs - grid.q_d,
+        e=tracking_error(qs, grid.q_d, robot),
         S=sliding,
         disturbance=grid.disturbance_at_samples,
         joint_names=robot.joint_names,

@@ -159,12 +159,26 @@ class SFSMC(Controller):
         self._chain = measurement.packed()
         self.velocity_cap = None if velocity_cap is None else np.asarray(velocity_cap, float)
         self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, float)
-        c = switching_constants(gains.delta, gains.alpha, gains.r)
         beta_factor = 1.0 if paper_literal else gains.beta  # readings item 3
         cap = np.full(n, np.inf) if self.velocity_cap is None else self.velocity_cap
         # the kernels' packed parameters (sfsmc.control.sfsmc_step)
-        self._surface_gains = np.array([gains.vector("c1", n), gains.vector("c2", n), cap])
-        self._constants = np.array([c.K_a, c.K_b, c.delta, c.alpha, c.r, gains.beta, beta_factor])
+        # f of eq 30 has one power alpha and r (the gains'); a prismatic joint's ball scales
+        # with its stroke, its K_a, K_b by continuity there (switching_constants)
+        c = switching_constants(gains.delta, gains.alpha, gains.r)
+        self.joint_delta = gains.delta * np.asarray(robot.joint_scale, dtype=float)
+        balls = [
+            c if d == c.delta else switching_constants(d, c.alpha, c.r) for d in self.joint_delta
+        ]
+        surface_gains = np.zeros((sfsmc_step.SURFACE_ROWS, n))
+        surface_gains[sfsmc_step.C1_ROW] = gains.vector("c1", n)
+        surface_gains[sfsmc_step.C2_ROW] = gains.vector("c2", n)
+        surface_gains[sfsmc_step.CAP_ROW] = cap
+        surface_gains[sfsmc_step.KA_ROW] = [c.K_a for c in balls]
+        surface_gains[sfsmc_step.KB_ROW] = [c.K_b for c in balls]
+        surface_gains[sfsmc_step.DELTA_ROW] = self.joint_delta
+        surface_gains[sfsmc_step.WRAP_ROW] = np.asarray(robot.continuous, dtype=float)
+        self._surface_gains = surface_gains
+        self._constants = np.array([c.alpha, c.r, gains.beta, beta_factor])
         self._joint = np.array(
             [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n)]
         )
