@@ -277,6 +277,8 @@ def load_robot(
     full = _build_model(checked.xml, source.urdf, source.srdf, srdf_text)
     movable = [full.names[j] for j in range(1, full.njoints)]
     locked = _joints_to_lock(movable, lock, keep, source.urdf)
+    locked = _lock_empty_ranges(checked, source, movable, locked, keep)
+    _check_mimics(checked, movable, locked, lock, keep, source.urdf)
     if len(locked) == len(movable):
         raise ModelFileError(f"{source.urdf}: every joint is locked; nothing left to control")
     checked, locked = _rename_clashing_locked_joints(checked, locked)
@@ -365,6 +367,91 @@ def _joints_to_lock(
     return [n for n in movable if n in chosen and n not in keep]
 
 
+#: How a robot folder's ``robot.toml`` (or sfsmc's list of known robots) reads revolute limits
+#: written as lower == upper: ``lock`` (the default: a joint that cannot move is part of the
+#: structure) or ``full_turn`` (its exporter wrote [0, 0] for "no limit given").
+EMPTY_RANGE_READINGS = ("lock", "full_turn")
+
+
+def _lock_empty_ranges(
+    checked: CheckedUrdf,
+    source: RobotSource,
+    movable: list[str],
+    locked: list[str],
+    keep: Iterable[str],
+) -> list[str]:
+    """``locked`` with every revolute joint whose limits are lower == upper, said in one line.
+
+    Such a joint cannot move, so it is welded where its limits hold it. A robot whose folder
+    sets ``empty_range = "full_turn"`` (example-robot-data's double pendulum) keeps them as
+    full turns instead (:func:`_reduce` says so). A joint kept explicitly is refused: it has no
+    range to control.
+    """
+    reading = source.defaults.get("empty_range", "lock")
+    if reading not in EMPTY_RANGE_READINGS:
+        raise ScenarioError(
+            f"{source.name}: empty_range = {reading!r} must be one of "
+            f"{', '.join(EMPTY_RANGE_READINGS)}"
+        )
+    empty = [n for n in checked.empty_range_joints if n in movable and n not in locked]
+    if not empty or reading == "full_turn":
+        return locked
+    kept = [n for n in empty if n in set(keep)]
+    if kept:
+        raise ModelFileError(
+            f"{source.urdf}: joint '{kept[0]}' is kept but its limits are lower = upper: it "
+            "cannot move (give its range, or make it continuous)"
+        )
+    names = ", ".join(f"'{n}'" for n in empty)
+    warnings.warn(
+        f"{source.urdf.name}: revolute joint{'s' if len(empty) > 1 else ''} {names} "
+        f"{'have' if len(empty) > 1 else 'has'} limits lower = upper, so cannot move: locked "
+        "there (give a range, or make it continuous, to control it)",
+        SfsmcWarning,
+        stacklevel=3,
+    )
+    return [n for n in movable if n in locked or n in empty]
+
+
+def _check_mimics(
+    checked: CheckedUrdf,
+    movable: list[str],
+    locked: list[str],
+    lock: Iterable[str] | None,
+    keep: Iterable[str],
+    urdf: Path,
+) -> None:
+    """Never drive a ``<mimic>`` joint as an independent joint unless the user asks.
+
+    sfsmc drives every kept joint independently; Pinocchio's model of a mimic joint (one that
+    follows another) is not one the law or the compiled step handle. So a mimic joint that only
+    the default locking rule would leave driven is refused: lock it (with the joint it follows),
+    or keep it explicitly (``--keep``, or a ``--lock`` list that leaves it out) to drive it on
+    its own, which is then said in one line, as is a mimic joint welded while its leader moves.
+    """
+    chosen = set(keep) | (set(movable) - set(lock) if lock is not None else set())
+    for follower, leader in checked.mimics.items():
+        if follower not in movable:
+            continue
+        if follower not in locked and follower not in chosen:
+            raise ModelFileError(
+                f"{urdf}: joint '{follower}' mimics '{leader}' (<mimic>) and would be driven as "
+                f"an independent joint; lock it with its leader (--lock {follower} --lock "
+                f"{leader}), or --keep {follower} to drive it on its own"
+            )
+        if follower not in locked:
+            what = f"'{follower}' mimics '{leader}' but is kept: driven on its own"
+        elif leader in movable and leader not in locked:
+            what = f"'{follower}' mimics '{leader}' but is locked while '{leader}' moves"
+        else:
+            continue
+        warnings.warn(
+            f"{urdf.name}: {what}; the <mimic> coupling is not modelled",
+            SfsmcWarning,
+            stacklevel=4,
+        )
+
+
 def _rename_clashing_locked_joints(
     checked: CheckedUrdf, locked: list[str]
 ) -> tuple[CheckedUrdf, list[str]]:
@@ -389,7 +476,7 @@ def _rename_clashing_locked_joints(
     xml = etree.tostring(root, encoding="unicode")
     types = {renamed.get(k, k): v for k, v in checked.joint_types.items()}
     return (
-        CheckedUrdf(checked.path, xml, types, checked.empty_range_joints),
+        CheckedUrdf(checked.path, xml, types, checked.empty_range_joints, checked.mimics),
         [renamed.get(n, n) for n in locked],
     )
 
@@ -430,7 +517,7 @@ def _reduce(
             )
         if joint.nq == 2:
             kind, lower, upper = "continuous", -math.pi, math.pi
-        elif name in checked.empty_range_joints:
+        elif name in checked.empty_range_joints:  # robot.toml: empty_range = "full_turn"
             warnings.warn(
                 f"{urdf.name}: revolute joint '{name}' has limits [0, 0] (no range given); "
                 "treated as a full turn [-pi, pi]",
@@ -461,6 +548,16 @@ def _reduce(
                 velocity=velocity if velocity > 0 else math.inf,
                 attached_to_base=model.parents[jid] == 0,
             )
+        )
+    unlimited = [j.name for j in joints if not math.isfinite(j.effort)]
+    if unlimited:  # said, not silently taken: a joint with 0 N m could not move at all
+        names = ", ".join(f"'{n}'" for n in unlimited)
+        warnings.warn(
+            f"{urdf.name}: joint{'s' if len(unlimited) > 1 else ''} {names} give"
+            f"{'' if len(unlimited) > 1 else 's'} effort = 0: read as no effort limit given, "
+            "so the command there is never clipped (write the real limit to have it clipped)",
+            SfsmcWarning,
+            stacklevel=4,
         )
     return model, joints
 

@@ -47,6 +47,7 @@ class ExampleRobot:
     urdf: str
     srdf: str | None = None
     description: str = ""
+    defaults: dict[str, Any] = field(default_factory=dict)  # as a folder's robot.toml
 
 
 #: The example-robot-data robots sfsmc knows by name (fixed-base arms and pendulums).
@@ -54,6 +55,7 @@ EXAMPLE_ROBOTS: dict[str, ExampleRobot] = {
     "double_pendulum": ExampleRobot(
         "double_pendulum_description/urdf/double_pendulum.urdf",
         description="Double pendulum (joint limits written as [0, 0]: treated as a full turn)",
+        defaults={"empty_range": "full_turn"},
     ),
     "double_pendulum_continuous": ExampleRobot(
         "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
@@ -99,7 +101,15 @@ EXAMPLE_ROBOTS: dict[str, ExampleRobot] = {
 
 
 #: The keys of a robot folder's ``robot.toml``.
-FOLDER_KEYS = ("description", "urdf", "srdf", "gravity", "uncertainty", "effort_limits")
+FOLDER_KEYS = (
+    "description",
+    "urdf",
+    "srdf",
+    "gravity",
+    "uncertainty",
+    "effort_limits",
+    "empty_range",  # "lock" (default) or "full_turn": how revolute limits lower = upper read
+)
 
 
 @functools.cache
@@ -266,6 +276,7 @@ def _from_example(name: str) -> RobotSource:
         urdf=urdf,
         srdf=srdf if srdf and srdf.is_file() else None,
         package_dirs=(share.parent,),
+        defaults=dict(entry.defaults),
         description=entry.description,
     )
 

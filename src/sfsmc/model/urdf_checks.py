@@ -4,9 +4,10 @@ Pinocchio accepts several broken models without a word (a link with two parents,
 negative masses, floating joints) and reports a malformed file only as "does not contain a
 valid URDF model". So every URDF passes through here first: the XML is parsed with entity
 expansion, DTD loading and network access all off (a DOCTYPE that declares entities is refused
-outright), then its structure is read with yourdfpy and checked rule by rule. Each failure is a
-:class:`~sfsmc.exceptions.ModelFileError` whose one-line message names the file and the
-joint, link or rule at fault.
+outright), then its structure is read from lxml's tree and checked rule by rule (yourdfpy, used
+before, imports trimesh and networkx: about a second for what a walk over the tree does). Each
+failure is a :class:`~sfsmc.exceptions.ModelFileError` whose one-line message names the file and
+the joint, link or rule at fault.
 """
 
 from __future__ import annotations
@@ -14,8 +15,7 @@ from __future__ import annotations
 import io
 import math
 import re
-import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,14 +43,17 @@ class CheckedUrdf:
         path: The file.
         xml: Its text, safe to hand to Pinocchio.
         joint_types: Movable joint name -> URDF type, in file order.
-        empty_range_joints: Revolute joints written with ``lower == upper`` (a common exporter
-            convention for "no limit given"), which sfsmc treats as a full turn.
+        empty_range_joints: Revolute joints written with ``lower == upper``: they cannot move,
+            so :func:`sfsmc.model.robot.load_robot` locks them (or, for a robot whose folder
+            says its exporter meant "no limit given", treats them as a full turn).
+        mimics: Movable joints written with ``<mimic joint=..>`` -> the joint they follow.
     """
 
     path: Path
     xml: str
     joint_types: dict[str, str]
     empty_range_joints: tuple[str, ...]
+    mimics: dict[str, str] = field(default_factory=dict)
 
 
 def read_urdf(path: str | Path) -> CheckedUrdf:
@@ -66,7 +69,7 @@ def read_urdf(path: str | Path) -> CheckedUrdf:
     root = _parse_safely(path, text)
     if root.tag != "robot":
         raise ModelFileError(f"{path}: root element is <{root.tag}>, a URDF needs <robot>")
-    return check_structure(path, text)
+    return check_structure(path, text, root)
 
 
 def _read_text(path: Path, kind: str) -> str:
@@ -146,90 +149,148 @@ def _float_or_none(raw: str | None) -> float | None:
         return None
 
 
-def check_structure(path: Path, text: str) -> CheckedUrdf:
-    """Check the kinematic tree, the joint types and limits, and the inertias.
+def check_structure(path: Path, text: str, root: etree._Element | None = None) -> CheckedUrdf:
+    """Check the kinematic tree, the joint types, limits and origins, and the inertias.
 
     Rules: link and joint names unique; every joint's parent and child links exist; no link has
     two parents; exactly one root link (a tree, no loops); no floating or planar joints (sfsmc
     controls fixed-base arms); every revolute and prismatic joint has ``lower`` and ``upper``
-    limits with ``lower <= upper`` (a prismatic joint needs ``lower < upper``); every mass and
-    inertia entry finite, masses >= 0, inertia tensors positive semi-definite.
+    limits with ``lower <= upper`` (a prismatic joint needs ``lower < upper``); every origin
+    and axis finite (an axis not zero); every mass and inertia entry finite, masses in
+    [0, :data:`MAX_LINK_MASS`] kg, inertia entries at most :data:`MAX_LINK_INERTIA` kg m^2 and
+    tensors positive semi-definite. The file is read with lxml (``root`` when the caller parsed
+    it already), as URDF's specification defines each element.
     """
-    import yourdfpy
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            urdf = yourdfpy.URDF.load(
-                io.BytesIO(text.encode("utf-8")),
-                build_scene_graph=False,
-                build_collision_scene_graph=False,
-                load_meshes=False,
-                load_collision_meshes=False,
-            )
-    except Exception as error:  # yourdfpy raises bare ValueError/TypeError/AttributeError
-        raise ModelFileError(f"{path}: not a valid URDF: {_one_line(error)}") from None
-    robot = urdf.robot
-    links = {}
-    for link in robot.links:
-        if link.name in links:
-            raise ModelFileError(f"{path}: link '{link.name}' is defined twice")
-        links[link.name] = link
+    if root is None:
+        root = _parse_safely(path, text)
+    links: dict[str, etree._Element] = {}
+    for link in root.findall("link"):
+        name = _name(path, link, "link")
+        if name in links:
+            raise ModelFileError(f"{path}: link '{name}' is defined twice")
+        links[name] = link
     if not links:
         raise ModelFileError(f"{path}: the URDF has no links")
 
     parent_of: dict[str, str] = {}
     joint_types: dict[str, str] = {}
     empty_range: list[str] = []
+    mimics: dict[str, str] = {}
     seen_joints: set[str] = set()
-    for joint in robot.joints:
-        name = joint.name
+    for joint in root.findall("joint"):
+        name = _name(path, joint, "joint")
         if name in seen_joints:
             raise ModelFileError(f"{path}: joint '{name}' is defined twice")
         seen_joints.add(name)
-        for role, link_name in (("parent", joint.parent), ("child", joint.child)):
+        kind = joint.get("type")
+        ends = {}
+        for role in ("parent", "child"):
+            element = joint.find(role)
+            link_name = element.get("link") if element is not None else None
+            if link_name is None:
+                raise ModelFileError(f"{path}: joint '{name}' has no <{role} link=..>")
             if link_name not in links:
                 raise ModelFileError(
                     f"{path}: joint '{name}' names {role} link '{link_name}', which is not defined"
                 )
-        if joint.child in parent_of:
+            ends[role] = link_name
+        child = ends["child"]
+        if child in parent_of:
             raise ModelFileError(
-                f"{path}: link '{joint.child}' has two parents (joints "
-                f"'{parent_of[joint.child]}' and '{name}'); a URDF must be a tree"
+                f"{path}: link '{child}' has two parents (joints "
+                f"'{parent_of[child]}' and '{name}'); a URDF must be a tree"
             )
-        parent_of[joint.child] = name
-        if joint.type in ("floating", "planar"):
+        parent_of[child] = name
+        if kind in ("floating", "planar"):
             raise ModelFileError(
-                f"{path}: joint '{name}' is {joint.type}; sfsmc controls fixed-base arms only "
+                f"{path}: joint '{name}' is {kind}; sfsmc controls fixed-base arms only "
                 "(revolute, continuous, prismatic and fixed joints)"
             )
-        if joint.type not in (*CONTROLLED_TYPES, "fixed"):
-            raise ModelFileError(f"{path}: joint '{name}' has unknown type '{joint.type}'")
-        if joint.type in ("revolute", "prismatic") and _has_empty_range(
-            path, name, joint.type, joint.limit
+        if kind not in (*CONTROLLED_TYPES, "fixed"):
+            raise ModelFileError(f"{path}: joint '{name}' has unknown type '{kind}'")
+        _check_origin(path, joint.find("origin"), f"joint '{name}'")
+        if kind != "fixed":
+            _check_axis(path, name, joint.find("axis"))
+        if kind in ("revolute", "prismatic") and _has_empty_range(
+            path, name, kind, joint.find("limit")
         ):
             empty_range.append(name)
-        if joint.type != "fixed":
-            joint_types[name] = joint.type
+        if kind != "fixed":
+            joint_types[name] = kind
+            mimic = joint.find("mimic")
+            if mimic is not None:
+                mimics[name] = str(mimic.get("joint"))
 
     roots = [name for name in links if name not in parent_of]
     if len(roots) != 1:
         detail = "none (the joints form a loop)" if not roots else ", ".join(roots)
         raise ModelFileError(f"{path}: a URDF needs exactly one root link, found {detail}")
-    for link in links.values():
-        _check_inertial(path, link)
+    for name, link in links.items():
+        _check_inertial(path, name, link.find("inertial"))
     if not joint_types:
         raise ModelFileError(f"{path}: the URDF has no movable joint")
-    return CheckedUrdf(path, text, joint_types, tuple(empty_range))
+    return CheckedUrdf(path, text, joint_types, tuple(empty_range), mimics)
 
 
-def _has_empty_range(path: Path, name: str, kind: str, limit) -> bool:
-    if limit is None or limit.lower is None or limit.upper is None:
+def _name(path: Path, element: etree._Element, kind: str) -> str:
+    name = element.get("name")
+    if not name:
+        raise ModelFileError(f"{path}: a <{kind}> at line {element.sourceline} has no name")
+    return name
+
+
+def _numbers(path: Path, raw: str | None, count: int, what: str, default: str) -> np.ndarray:
+    """``count`` numbers written as "a b c", or one line naming the element and the value."""
+    text = default if raw is None else raw
+    try:
+        values = np.array([float(x) for x in text.split()], dtype=float)
+    except ValueError:
+        values = np.array([])
+    if values.shape != (count,):
+        raise ModelFileError(f"{path}: {what} = '{text}' is not {count} numbers")
+    if not np.all(np.isfinite(values)):
+        raise ModelFileError(f"{path}: {what} = '{text}' must be finite")
+    return values
+
+
+def _check_origin(path: Path, origin: etree._Element | None, owner: str) -> None:
+    """A joint's or an inertial's ``<origin xyz rpy>``: three finite numbers each."""
+    if origin is None:
+        return
+    _numbers(path, origin.get("xyz"), 3, f"{owner} origin xyz", "0 0 0")
+    _numbers(path, origin.get("rpy"), 3, f"{owner} origin rpy", "0 0 0")
+
+
+def _check_axis(path: Path, name: str, axis: etree._Element | None) -> None:
+    if axis is None:
+        return
+    values = _numbers(path, axis.get("xyz"), 3, f"joint '{name}' axis xyz", "1 0 0")
+    if not np.any(values):
+        raise ModelFileError(
+            f"{path}: joint '{name}' has axis xyz = '0 0 0'; an axis needs a direction"
+        )
+
+
+def _limit_value(path: Path, name: str, limit: etree._Element, key: str) -> float | None:
+    raw = limit.get(key)
+    if raw is None:
+        return None
+    try:
+        return float(raw)
+    except ValueError:
+        raise ModelFileError(f"{path}: joint '{name}' has {key} = '{raw}', not a number") from None
+
+
+def _has_empty_range(path: Path, name: str, kind: str, limit: etree._Element | None) -> bool:
+    lower = upper = None
+    if limit is not None:
+        lower = _limit_value(path, name, limit, "lower")
+        upper = _limit_value(path, name, limit, "upper")
+    if lower is None or upper is None:
         raise ModelFileError(
             f"{path}: {kind} joint '{name}' has no position limits; give "
             "<limit lower=.. upper=..>" + (" or make it continuous" if kind == "revolute" else "")
         )
-    lower, upper = float(limit.lower), float(limit.upper)
     if not (math.isfinite(lower) and math.isfinite(upper)) or lower > upper:
         raise ModelFileError(
             f"{path}: {kind} joint '{name}' has limits [{lower}, {upper}]; they must be finite "
@@ -244,28 +305,72 @@ def _has_empty_range(path: Path, name: str, kind: str, limit) -> bool:
     return False
 
 
-def _check_inertial(path: Path, link) -> None:
-    inertial = link.inertial
+#: The heaviest link, and the largest inertia entry, sfsmc accepts: above any manipulator's (an
+#: industrial arm's heaviest link is about a tonne), so a larger value is a unit or typing slip.
+MAX_LINK_MASS = 1e5  # [kg]
+MAX_LINK_INERTIA = 1e5  # [kg m^2]
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _check_inertial(path: Path, name: str, inertial: etree._Element | None) -> None:
     if inertial is None:
         return
-    mass = inertial.mass
+    element = inertial.find("mass")
+    raw = element.get("value") if element is not None else None
+    try:
+        mass = float(raw) if raw is not None else None
+    except ValueError:
+        mass = None
     if mass is None or not math.isfinite(mass) or mass < 0:
+        shown = "missing" if raw is None else raw
         raise ModelFileError(
-            f"{path}: link '{link.name}' has mass {mass}; a mass must be finite and >= 0"
+            f"{path}: link '{name}' has mass {shown}; a mass must be finite and >= 0"
         )
-    inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
-    if not np.all(np.isfinite(inertia)):
-        raise ModelFileError(f"{path}: link '{link.name}' has a non-finite inertia entry")
-    smallest = float(np.linalg.eigvalsh(0.5 * (inertia + inertia.T))[0])
+    if mass > MAX_LINK_MASS:
+        raise ModelFileError(
+            f"{path}: link '{name}' has mass {mass:g} kg, out of range: sfsmc accepts link "
+            f"masses up to {MAX_LINK_MASS:g} kg (a unit or typing slip?)"
+        )
+    tensor = inertial.find("inertia")
+    entries = {}
+    for key in _INERTIA_KEYS:
+        raw = tensor.get(key) if tensor is not None else None
+        try:
+            entries[key] = 0.0 if raw is None else float(raw)
+        except ValueError:
+            raise ModelFileError(
+                f"{path}: link '{name}' has inertia {key} = '{raw}', not a number"
+            ) from None
+    values = np.array(list(entries.values()))
+    if not np.all(np.isfinite(values)):
+        raise ModelFileError(f"{path}: link '{name}' has a non-finite inertia entry")
+    if np.abs(values).max() > MAX_LINK_INERTIA:
+        key = _INERTIA_KEYS[int(np.argmax(np.abs(values)))]
+        raise ModelFileError(
+            f"{path}: link '{name}' has inertia {key} = {entries[key]:g} kg m^2, out of range: "
+            f"sfsmc accepts entries up to {MAX_LINK_INERTIA:g} kg m^2"
+        )
+    e = entries
+    inertia = np.array(
+        [
+            [e["ixx"], e["ixy"], e["ixz"]],
+            [e["ixy"], e["iyy"], e["iyz"]],
+            [e["ixz"], e["iyz"], e["izz"]],
+        ]
+    )
+    smallest = float(np.linalg.eigvalsh(inertia)[0])
     if smallest < -1e-9 * max(1.0, float(np.abs(inertia).max())):
         raise ModelFileError(
-            f"{path}: link '{link.name}' has an inertia tensor that is not positive "
+            f"{path}: link '{name}' has an inertia tensor that is not positive "
             f"semi-definite (smallest eigenvalue {smallest:.3g} kg m^2)"
         )
-    if inertial.origin is not None and not np.all(np.isfinite(inertial.origin)):
-        raise ModelFileError(f"{path}: link '{link.name}' has a non-finite inertial origin")
-
-
-def _one_line(error: BaseException) -> str:
-    text = str(error).strip().splitlines()
-    return text[0] if text else type(error).__name__
+    origin = inertial.find("origin")
+    if origin is not None:
+        for key in ("xyz", "rpy"):
+            try:
+                _numbers(path, origin.get(key), 3, f"link '{name}' inertial origin {key}", "0 0 0")
+            except ModelFileError:
+                raise ModelFileError(
+                    f"{path}: link '{name}' has a non-finite inertial origin"
+                ) from None

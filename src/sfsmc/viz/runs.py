@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -249,7 +250,9 @@ def _run_robot(summary: dict[str, Any], summary_file: Path) -> Robot:
             "so a robot from a folder or URDF path cannot be found again: re-run it"
         ) from None
     if joints and list(robot.joint_names) != joints:
-        every = load_robot(source, lock=[]).joint_names
+        with warnings.catch_warnings():  # only the joints' names are read from this one
+            warnings.simplefilter("ignore")
+            every = load_robot(source, lock=[]).joint_names
         robot = load_robot(source, lock=[n for n in every if n not in joints])
     return robot
 
