@@ -24,7 +24,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import integrate, optimize, special
 
 from .gains import SFSMCGains
 
@@ -75,6 +74,8 @@ def worst_case_time(a: float, b: float, p: float, q: float) -> float:
     ``Gamma(m_p) Gamma(m_q) / (q - p) * a^(-m_q) * b^(-m_p)``, m_p = (1-p)/(q-p),
     m_q = (q-1)/(q-p).
     """
+    from scipy import special  # scipy's subpackages cost seconds to import: only where used
+
     m_p, m_q = (1 - p) / (q - p), (q - 1) / (q - p)
     return special.gamma(m_p) * special.gamma(m_q) / (q - p) * a ** (-m_q) * b ** (-m_p)
 
@@ -91,6 +92,8 @@ def sliding_time_lemma1(c1: float, c2: float, alpha: float, beta: float) -> floa
 
 def sliding_time_tight(c1: float, c2: float, alpha: float, beta: float, delta: float) -> float:
     """Exact worst-case time for eq 59 to bring |e| from anywhere down to delta [s]."""
+    from scipy import integrate
+
     value, _ = integrate.quad(lambda e: 1.0 / (c1 * e**alpha + c2 * e**beta), delta, math.inf)
     return float(value)
 
@@ -201,6 +204,8 @@ def capped_sliding_time(
     """
     if not math.isfinite(cap):
         return sliding_time_tight(c1, c2, alpha, beta, delta)
+
+    from scipy import integrate, optimize
 
     def part(e: float) -> float:  # C1 f(e) + C2 sig^beta(e) on the outer branch, e >= delta
         return c1 * e**alpha + c2 * e**beta

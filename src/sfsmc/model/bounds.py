@@ -38,8 +38,6 @@ from typing import Any, TypeVar
 
 import numpy as np
 import pinocchio as pin
-from scipy import optimize
-from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
 from ..exceptions import BoundsError
@@ -199,6 +197,8 @@ def sampling_box(robot: Robot, include_base_joints: bool = True) -> tuple[np.nda
 
 def _sobol(lower: np.ndarray, upper: np.ndarray, samples: int, seed: int) -> np.ndarray:
     """``samples`` scrambled Sobol points in the box (fixed coordinates held)."""
+    from scipy.stats import qmc  # 0.7 s to import: only the sampling needs it
+
     free = upper > lower
     points = np.repeat(lower[None, :], samples, axis=0)
     if free.any():
@@ -484,6 +484,8 @@ def _polish(
 ) -> tuple[float, np.ndarray]:
     """Minimise ``sign * lambda_which(M(q))`` over the free coordinates, from ``q0``
     (L-BFGS-B with the exact gradient of :func:`eigenvalue_and_gradient`)."""
+    from scipy import optimize
+
     evaluate = eigenvalue_and_gradient(robot, which)
     if not free.any():
         return sign * evaluate(q0)[0], q0

@@ -51,12 +51,14 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import BSpline, make_interp_spline, make_smoothing_spline
 
 from ..exceptions import MissingFileError, ScenarioError
+
+if TYPE_CHECKING:  # scipy.interpolate costs 0.7 s to import: only the splines below need it
+    from scipy.interpolate import BSpline
 from ..specs import (
     FieldError,
     as_scalar,
@@ -293,6 +295,8 @@ class MinimumJerkSpline(Reference):
                 f"[{i}] = {fmt(times[i])} must be > times[{i - 1}] = {fmt(times[i - 1])}",
             )
         rest = [(1, np.zeros(positions.shape[1])), (2, np.zeros(positions.shape[1]))]
+        from scipy.interpolate import make_interp_spline
+
         spline = make_interp_spline(times, positions, k=5, bc_type=(rest, rest))
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "positions", positions)
@@ -355,6 +359,8 @@ class CsvReference(Reference):
             object.__setattr__(self, "smoothing", lam)
         t, q = _read_samples(path, self.n)
         object.__setattr__(self, "n", q.shape[1])
+        from scipy.interpolate import BSpline, make_smoothing_spline
+
         fits = [make_smoothing_spline(t, q[:, j], lam=self.smoothing) for j in range(q.shape[1])]
         # the knots depend on t only, so the joints share them: one vector-valued spline
         knots = fits[0].t
