@@ -162,3 +162,41 @@ def test_error_figure_zoom_panel_uses_late_data():
 
 def test_errors_zoom_beyond_the_run(tmp_path):
     assert_png(figures.plot_errors(synthetic(2), tmp_path / "e.png", zoom_after=100.0))
+
+
+# -- drawn with what the pixels can show (issue 22) -----------------------------------------------
+def test_a_single_sample_spike_survives_the_decimation():
+    t = np.arange(20001) * 1e-3
+    y = 1e-3 * np.sin(7 * t)
+    y[12345], y[777] = 5.0, -2.0  # one sample each
+    tt, yy = figures.envelope(t, y, columns=300)
+    assert len(tt) <= 600 and np.all(np.diff(tt) > 0)
+    assert yy.max() == 5.0 and tt[np.argmax(yy)] == t[12345]
+    assert yy.min() == -2.0 and tt[np.argmin(yy)] == t[777]
+    # every pixel column keeps its own extremes
+    edges = np.linspace(0, len(y), 301).astype(int)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        inside = (tt >= t[lo]) & (tt <= t[hi - 1])
+        assert yy[inside].max() == y[lo:hi].max() and yy[inside].min() == y[lo:hi].min()
+    short = figures.envelope(t[:100], y[:100], columns=300)
+    assert np.array_equal(short[1], y[:100])
+
+
+def test_a_drawn_line_holds_no_more_points_than_its_pixels_and_keeps_its_spike():
+    r = synthetic(2, steps=20000, dt=1e-3)
+    r.tau[15000, 1] = 1e3
+    fig = figures._figure(2)
+    axes = figures._joint_axes(fig, ["a", "b"], "tau")
+    (line,) = figures._plot(axes[1], r.t, r.tau[:, 1])
+    width = axes[1].get_window_extent().width
+    assert len(line.get_xdata()) <= 2 * width + 2 and max(line.get_ydata()) == 1e3
+
+
+def test_titles_stay_inside_the_image(tmp_path):
+    r = synthetic(6)
+    object.__setattr__(r, "controller", "SFSMC(" + ", ".join(f"k{i}={i}" for i in range(30)) + ")")
+    fig = figures._figure(2)
+    figures._title(fig, f"Joint positions (paper Fig. 3): {r.controller}")
+    fig.canvas.draw()
+    box = fig._suptitle.get_window_extent()
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width and box.y1 <= fig.bbox.height

@@ -4,6 +4,11 @@ Every function builds its own :class:`matplotlib.figure.Figure` on an Agg canvas
 global state), so figures can be drawn from several threads or processes at once. matplotlib
 is imported inside the functions: importing this module is cheap.
 
+A line is drawn with what its pixels can show: :func:`envelope` keeps, in every pixel column of
+its panel, the smallest and the largest sample (in the order they come), so no peak is lost and
+a 10 000-sample run costs a few hundred points a line. The margins are fixed (no layout engine:
+it cost more than the drawing) and sized for the titles, which wrap to the figure's width.
+
 Units: time [s], positions and errors [rad] (m for prismatic joints), torques [N m] (N),
 sliding variable S = e_dot + C1 F(e) + C2 Sig^beta(e) (eq. 36) [rad/s].
 """
@@ -37,6 +42,78 @@ OVERLAY_SIGNALS = {
 _LINE = {"lw": 1.0}
 _REF = {"ls": "--", "lw": 0.8, "color": "k"}
 
+#: Fixed margins [in]: room for the y tick labels and label, the x label, the panel titles.
+_LEFT, _RIGHT, _BOTTOM, _PANEL_TOP = 0.8, 0.15, 0.5, 0.3
+#: Height of one line of the figure's title [in], and the characters one inch of it holds.
+_TITLE_LINE, _TITLE_CHARS_PER_INCH = 0.24, 10.5
+
+
+def envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to what ``columns`` pixel columns can show, every peak kept.
+
+    The samples are cut into ``columns`` runs of consecutive samples; each run keeps its
+    smallest and its largest value, in the order they occur, with their own times. A line
+    through them covers, column by column, exactly the pixels the full line covers, so a
+    single-sample spike survives. Non-finite samples are dropped. Runs of at most
+    ``2 columns`` samples are returned as they are.
+
+    Args:
+        t: Sample times (K,) [s].
+        y: Values (K,), any unit.
+        columns: Pixel columns of the panel the line is drawn in.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    keep = np.isfinite(y)
+    if not keep.all():
+        t, y = t[keep], y[keep]
+    columns = max(int(columns), 1)
+    if len(y) <= 2 * columns:
+        return t, y
+    edges = np.linspace(0, len(y), columns + 1).astype(int)
+    starts = edges[:-1]
+    lows = np.minimum.reduceat(y, starts)
+    highs = np.maximum.reduceat(y, starts)
+    # the index of each run's extreme: the first sample equal to it within the run
+    run = np.repeat(np.arange(columns), np.diff(edges))
+    low_at = _first_index(y == lows[run], run, columns)
+    high_at = _first_index(y == highs[run], run, columns)
+    picked = np.sort(np.concatenate([low_at, high_at]))
+    picked = picked[np.concatenate([[True], np.diff(picked) > 0])]
+    return t[picked], y[picked]
+
+
+def _first_index(mask: np.ndarray, run: np.ndarray, columns: int) -> np.ndarray:
+    """For each run, the index of its first sample where ``mask`` holds (every run has one)."""
+    hits = np.flatnonzero(mask)
+    runs, first = np.unique(run[hits], return_index=True)
+    out = np.zeros(columns, dtype=int)
+    out[runs] = hits[first]
+    return out
+
+
+def upper_envelope(t: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """The largest sample of each of ``columns`` runs, at the run's middle time."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(y) <= 2 * columns:
+        return t, y
+    edges = np.linspace(0, len(y), max(int(columns), 1) + 1).astype(int)
+    highs = np.fmax.reduceat(y, edges[:-1])
+    middle = t[(edges[:-1] + edges[1:] - 1) // 2]
+    return middle, highs
+
+
+def _columns(ax: Axes) -> int:
+    """Pixel columns of a panel."""
+    return max(int(ax.get_window_extent().width), 1)
+
+
+def _plot(ax: Axes, t: np.ndarray, y: np.ndarray, *args, **kwargs):
+    """``ax.plot`` of one line reduced to the panel's pixel columns (:func:`envelope`)."""
+    tt, yy = envelope(t, y, _columns(ax))
+    return ax.plot(tt, yy, *args, **kwargs)
+
 
 def zoom_limits(
     t: np.ndarray, y: np.ndarray, after: float, pad: float = 0.05
@@ -68,11 +145,11 @@ def zoom_limits(
 def plot_positions(result: SimulationResult, path: str | Path) -> Path:
     """Joint positions q_i against the reference q_d,i [rad] (paper Fig. 3); returns ``path``."""
     fig = _figure(_grid_shape(result.n)[0])
-    fig.suptitle(f"Joint positions, {result.controller} (paper Fig. 3)")
-    axes = _joint_axes(fig, _names(result), "q [rad]")
+    lines = _title(fig, f"Joint positions (paper Fig. 3): {result.controller}")
+    axes = _joint_axes(fig, _names(result), "q [rad]", title_lines=lines)
     for i, ax in enumerate(axes):
-        ax.plot(result.t, result.q[:, i], label="q", **_LINE)
-        ax.plot(result.t, result.q_d[:, i], label="q_d", **_REF)
+        _plot(ax, result.t, result.q[:, i], label="q", **_LINE)
+        _plot(ax, result.t, result.q_d[:, i], label="q_d", **_REF)
     axes[0].legend(fontsize="small")
     return _save(fig, path)
 
@@ -104,13 +181,13 @@ def plot_torques(
     """
     limits = _effort_limits(effort_limit, result.n)
     fig = _figure(_grid_shape(result.n)[0])
-    fig.suptitle(f"Requested torques, {result.controller} (paper Fig. 6)")
-    axes = _joint_axes(fig, _names(result), "tau [N m]")
+    lines = _title(fig, f"Requested torques (paper Fig. 6): {result.controller}")
+    axes = _joint_axes(fig, _names(result), "tau [N m]", title_lines=lines)
     clipped = bool(np.any(result.saturated))
     for i, ax in enumerate(axes):
-        ax.plot(result.t, result.tau[:, i], drawstyle="steps-post", label="tau", **_LINE)
+        _plot(ax, result.t, result.tau[:, i], label="tau", **_LINE)
         if clipped:
-            ax.plot(result.t, result.tau_commanded[:, i], ":", lw=0.8, label="commanded")
+            _plot(ax, result.t, result.tau_commanded[:, i], ":", lw=0.8, label="commanded")
         if math.isfinite(limits[i]) and limits[i] > 0:
             ax.axhline(limits[i], label="effort limit", **_REF)
             ax.axhline(-limits[i], **_REF)
@@ -127,17 +204,18 @@ def plot_sliding(result: SimulationResult, path: str | Path) -> Path | None:
     if not np.any(np.isfinite(S)):
         return None
     fig = _figure(1)
-    fig.suptitle(f"Sliding variable, {result.controller} (eq. 36)")
+    lines = _title(fig, f"Sliding variable (eq. 36): {result.controller}")
     left, right = fig.subplots(1, 2)
+    _margins(fig, 1, 2, lines)
     for i, name in enumerate(_names(result)):
-        left.plot(result.t, S[:, i], label=name, **_LINE)
-    left.set(title="S_i", xlabel="time [s]", ylabel="S [rad/s]")
+        _plot(left, result.t, S[:, i], label=name, **_LINE)
+    _dress(left, title="S_i", xlabel="time [s]", ylabel="S [rad/s]")
     left.legend(fontsize="small")
     norm = np.linalg.norm(S, axis=1)
-    right.plot(result.t, np.where(norm > 0, norm, np.nan), color="k", **_LINE)
+    _plot(right, result.t, np.where(norm > 0, norm, np.nan), color="k", **_LINE)
     if np.any(norm > 0):
         right.set_yscale("log")
-    right.set(title="||S|| (log scale)", xlabel="time [s]", ylabel="||S|| [rad/s]")
+    _dress(right, title="||S|| (log scale)", xlabel="time [s]", ylabel="||S|| [rad/s]")
     for ax in (left, right):
         ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -169,17 +247,25 @@ def plot_overlay(
         raise ValueError("plot_overlay: the results have different numbers of joints")
     title, ylabel = OVERLAY_SIGNALS[signal]
     fig = _figure(_grid_shape(first.n)[0], wide=zoom_after is not None)
-    fig.suptitle(f"{title}, comparison")
+    lines = _title(fig, f"{title}, comparison")
     panes = [fig] if zoom_after is None else list(fig.subfigures(1, 2))
-    axes = _joint_axes(panes[0], _names(first), ylabel)
+    axes = _joint_axes(panes[0], _names(first), ylabel, title_lines=lines)
     _overlay_lines(axes, results, signal, after=None)
     if signal == "q":
         for i, ax in enumerate(axes):
-            ax.plot(first.t, first.q_d[:, i], label="q_d", **_REF)
+            _plot(ax, first.t, first.q_d[:, i], label="q_d", **_REF)
     axes[0].legend(fontsize="small")
     if zoom_after is not None:
-        panes[1].suptitle(f"zoom, t >= {zoom_after:g} s", fontsize="medium")
-        zoomed = _joint_axes(panes[1], _names(first), ylabel)
+        zoomed = _joint_axes(panes[1], _names(first), ylabel, title_lines=lines)
+        zoomed[0].annotate(
+            f"zoom, t >= {zoom_after:g} s",
+            (0.5, 1.0),
+            xycoords=panes[1].transSubfigure,
+            xytext=(0, -4),
+            textcoords="offset points",
+            ha="center",
+            va="top",
+        )
         _overlay_lines(zoomed, results, signal, after=zoom_after)
         for i, ax in enumerate(zoomed):
             data = [(r.t, getattr(r, signal)[:, i]) for r in results.values()]
@@ -214,19 +300,36 @@ def write_run_plots(
 
 
 def _errors_figure(result: SimulationResult, zoom_after: float, delta: float | None) -> Figure:
+    """e_i over the run (Fig. 4) and, for t >= ``zoom_after``, each joint's envelope (Fig. 5).
+
+    The zoom draws, per joint and pixel column, the smallest and the largest error as two thin
+    lines of the joint's colour: a fast ripple then reads as its amplitude, and a joint with a
+    smaller one shows inside the others instead of being painted over by their zig-zag.
+    """
     fig = _figure(1)
-    fig.suptitle(f"Tracking errors, {result.controller}")
+    lines = _title(fig, f"Tracking errors: {result.controller}")
     main, zoom = fig.subplots(1, 2)
+    _margins(fig, 1, 2, lines)
     after = result.t >= zoom_after
+    columns = _columns(zoom)
     for i, name in enumerate(_names(result)):
-        main.plot(result.t, result.e[:, i], label=name, **_LINE)
-        zoom.plot(result.t[after], result.e[after, i], **_LINE)
+        (line,) = _plot(main, result.t, result.e[:, i], label=name, **_LINE)
+        if after.any():
+            t_late, e_late = result.t[after], result.e[after, i]
+            tt, high = upper_envelope(t_late, e_late, columns)
+            _, low = upper_envelope(t_late, -e_late, columns)
+            zoom.plot(tt, high, color=line.get_color(), lw=0.8)
+            zoom.plot(tt, -low, color=line.get_color(), lw=0.8)
     if delta is not None:
         main.axhline(delta, label="delta-ball", **_REF)
         main.axhline(-delta, **_REF)
-    main.set(title="Tracking errors (paper Fig. 4)", xlabel="time [s]", ylabel="e [rad]")
+    _dress(
+        main, title="Tracking errors (paper Fig. 4)", xlabel="time [s]", ylabel="e [rad]", pad=14
+    )
     main.legend(fontsize="small")
-    zoom.set(title=f"Zoomed, t >= {zoom_after:g} s (paper Fig. 5)", xlabel="time [s]")
+    _dress(
+        zoom, title=f"Zoomed, t >= {zoom_after:g} s (Fig. 5): min, max", xlabel="time [s]", pad=14
+    )
     _apply_zoom(zoom, [(result.t, result.e)], zoom_after)
     for ax in (main, zoom):
         ax.grid(alpha=0.3)
@@ -236,12 +339,19 @@ def _errors_figure(result: SimulationResult, zoom_after: float, delta: float | N
 def _overlay_lines(
     axes: list[Axes], results: Mapping[str, SimulationResult], signal: str, after: float | None
 ) -> None:
-    style = {"drawstyle": "steps-post"} if signal == "tau" else {}
+    """One line per run and joint; on a zoom (``after``), each run's min and max per pixel
+    column as two thin lines (as :func:`_errors_figure`), so one run's ripple hides no other."""
     for label, r in results.items():
         keep = slice(None) if after is None else r.t >= after
         y = getattr(r, signal)
         for i, ax in enumerate(axes):
-            ax.plot(r.t[keep], y[keep, i], label=label, **style, **_LINE)
+            (line,) = _plot(ax, r.t[keep], y[keep, i], label=label, **_LINE)
+            if after is not None and np.any(keep):
+                line.remove()
+                tt, high = upper_envelope(r.t[keep], y[keep, i], _columns(ax))
+                _, low = upper_envelope(r.t[keep], -y[keep, i], _columns(ax))
+                ax.plot(tt, high, color=line.get_color(), lw=0.8, label=label)
+                ax.plot(tt, -low, color=line.get_color(), lw=0.8)
 
 
 def _apply_zoom(ax: Axes, data: list[tuple[np.ndarray, np.ndarray]], after: float) -> None:
@@ -269,27 +379,102 @@ def _figure(rows: int, wide: bool = False) -> Figure:
     from matplotlib.figure import Figure
 
     width = FIGSIZE[0] * (1.5 if wide else 1.0)
-    fig = Figure(figsize=(width, max(FIGSIZE[1], 1.8 * rows)), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=(width, max(FIGSIZE[1], 1.8 * rows)), dpi=DPI)
     FigureCanvasAgg(fig)
     return fig
 
 
-def _joint_axes(parent: Figure | SubFigure, names: list[str], ylabel: str) -> list[Axes]:
+def _title(fig: Figure, text: str) -> int:
+    """The figure's title, wrapped to its width so that it stays inside the image; its lines."""
+    import textwrap
+
+    width = int(fig.get_figwidth() * _TITLE_CHARS_PER_INCH)
+    wrapped = textwrap.wrap(text, width=width, break_on_hyphens=False) or [""]
+    fig.suptitle("\n".join(wrapped), fontsize="medium", y=1.0 - 0.06 / fig.get_figheight())
+    return len(wrapped)
+
+
+def _margins(parent: Figure | SubFigure, rows: int, cols: int, title_lines: int) -> None:
+    """Fixed margins in inches (room for the title's lines, tick labels, axis labels)."""
+    width, height = _size(parent)
+    top = _PANEL_TOP + 0.1 + title_lines * _TITLE_LINE
+    row_height = (height - top - _BOTTOM) / rows
+    parent.subplots_adjust(
+        left=_LEFT / width,
+        right=1.0 - _RIGHT / width,
+        bottom=_BOTTOM / height,
+        top=1.0 - top / height,
+        wspace=(1.0 if cols > 1 else 0.0) / max((width - _LEFT - _RIGHT) / cols, 0.1),
+        hspace=0.65 / max(row_height, 0.1) if rows > 1 else 0.0,
+    )
+
+
+def _size(parent: Figure | SubFigure) -> tuple[float, float]:
+    """Width and height of a figure or subfigure [in]."""
+    root = getattr(parent, "figure", None) or parent
+    if parent is root:
+        return root.get_figwidth(), root.get_figheight()
+    return parent.bbox.width / root.dpi, parent.bbox.height / root.dpi
+
+
+def _joint_axes(
+    parent: Figure | SubFigure, names: list[str], ylabel: str, title_lines: int = 1
+) -> list[Axes]:
     """One titled panel per joint on the grid of :func:`_grid_shape`; spare cells hidden."""
     n = len(names)
     rows, cols = _grid_shape(n)
     grid = parent.subplots(rows, cols, squeeze=False).ravel()
+    _margins(parent, rows, cols, title_lines)
     for ax in grid[n:]:
         ax.set_visible(False)
     for k, (ax, name) in enumerate(zip(grid, names, strict=False)):
-        ax.set_title(name, fontsize="small")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize="small")
-        if k + cols >= n:
-            ax.set_xlabel("time [s]", fontsize="small")
-        if k % cols == 0:
-            ax.set_ylabel(ylabel, fontsize="small")
+        _dress(
+            ax,
+            title=name,
+            xlabel="time [s]" if k + cols >= n else None,
+            ylabel=ylabel if k % cols == 0 else None,
+            fontsize="small",
+        )
     return list(grid[:n])
+
+
+def _dress(
+    ax: Axes,
+    *,
+    title: str | None = None,
+    xlabel: str | None = None,
+    ylabel: str | None = None,
+    fontsize: str = "medium",
+    pad: float = 6.0,
+) -> None:
+    """Title and axis labels at fixed places, and at most 5 ticks an axis (``pad`` [points]
+    between the panel and its title: room for a tick multiplier such as 1e-5).
+
+    matplotlib otherwise measures every tick label to place the title and the axis labels, at
+    each draw: most of a figure's cost. The margins of :func:`_margins` leave room for them.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    width, height = _axes_size(ax)
+    if title is not None:
+        ax.set_title(title, fontsize=fontsize, y=1.0, pad=pad)
+    if xlabel is not None:
+        ax.set_xlabel(xlabel, fontsize=fontsize)
+        ax.xaxis.set_label_coords(0.5, -0.27 / height)
+    if ylabel is not None:
+        ax.set_ylabel(ylabel, fontsize=fontsize)
+        ax.yaxis.set_label_coords(-0.5 / width, 0.5)
+    ax.xaxis.set_major_locator(MaxNLocator(4))
+    if ax.get_yscale() == "linear":
+        ax.yaxis.set_major_locator(MaxNLocator(4))
+
+
+def _axes_size(ax: Axes) -> tuple[float, float]:
+    """Width and height of a panel [in]."""
+    dpi = (getattr(ax.figure, "figure", None) or ax.figure).dpi
+    return ax.bbox.width / dpi, ax.bbox.height / dpi
 
 
 def _names(result: SimulationResult) -> list[str]:
@@ -308,5 +493,5 @@ def _effort_limits(effort_limit: float | Sequence[float] | np.ndarray | None, n:
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
-    fig.savefig(path, format="png", dpi=DPI)
+    fig.savefig(path, format="png", dpi=DPI, pil_kwargs={"compress_level": 1})
     return path
