@@ -17,21 +17,22 @@ from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
+from .design_cache import cached_design
 from .metrics import Metrics, compute_metrics
 from .plan import Case, Plan
 from .verdict import Verdict
 
 
 def design_case(plan, case) -> Design:
-    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance)."""
+    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance),
+    read from the design cache when the same robot, inputs and code made it before
+    (:mod:`sfsmc.cases.design_cache`)."""
     controller, sim = plan.controller, plan.simulation
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
     speed = reference_peak_speed(plan.reference, max(sim.duration, SPEED_HORIZON), sim.dt)
     effort = plan.robot.effort_limit if sim.effort_limits else None
-    return design(
-        plan.robot,
-        case.gains,
+    options = dict(
         form=plan.controller.form,
         disturbance_bound=plan.disturbance.bound,
         **plan.sampling.design_options(),
@@ -47,6 +48,11 @@ def design_case(plan, case) -> Design:
         tde_filter=tde_filter_for(controller.tde_filter, plan.sensing),
         exact_velocity=plan.sensing.velocity == "exact",
         reference_speed=speed,
+    )
+    return cached_design(
+        plan.robot,
+        {"gains": case.gains, **options},
+        lambda: design(plan.robot, case.gains, **options),
     )
 
 
