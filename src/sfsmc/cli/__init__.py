@@ -17,6 +17,8 @@ Imports: any layer (it is the top one); each verb imports its heavy modules insi
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import signal
 import sys
 import warnings
@@ -57,8 +59,24 @@ def _on_sigterm(signum, frame) -> None:
     raise _Terminated
 
 
+def console_main() -> None:
+    """The ``sfsmc`` console script (and ``python -m sfsmc.cli``): :func:`main`, then the exit.
+
+    The process ends with ``os._exit`` once stdout and stderr are flushed: tearing the
+    interpreter down would only free memory the system frees anyway, and numba's compiler
+    alone takes 0.4 to 0.9 s to finalise, a fifth of a warm main job. Every file a verb
+    writes is closed (and renamed into place) before :func:`main` returns, and worker
+    processes and servers are stopped by the verbs themselves.
+    """
+    status = main()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(status)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``sfsmc`` console script."""
+    """Run one ``sfsmc`` command; the exit status (also the entry point for tests)."""
     try:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
@@ -118,4 +136,4 @@ def one_line(message: object) -> str:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

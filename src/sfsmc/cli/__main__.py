@@ -1,7 +1,5 @@
 """``python -m sfsmc.cli``: the same as the ``sfsmc`` console script."""
 
-import sys
+from . import console_main
 
-from . import main
-
-sys.exit(main())
+console_main()
