@@ -15,8 +15,13 @@ sliding variable S = e_dot + C1 F(e) + C2 Sig^beta(e) (eq. 36) [rad/s].
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
-from collections.abc import Mapping, Sequence
+import os
+import signal
+import sys
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -294,6 +299,86 @@ def write_run_plots(
     ]
     sliding = plot_sliding(result, directory / "sliding.png")
     return paths if sliding is None else [*paths, sliding]
+
+
+def run_plot_jobs(
+    result: SimulationResult,
+    directory: Path,
+    delta: float | None = None,
+    effort_limit: float | Sequence[float] | np.ndarray | None = None,
+    zoom_after: float = 2.0,
+) -> list[Callable[[], Path | None]]:
+    """The figures of :func:`write_run_plots` as jobs for :func:`draw`, heaviest first."""
+    return [
+        functools.partial(plot_positions, result, directory / "positions.png"),
+        functools.partial(plot_torques, result, directory / "torques.png", effort_limit),
+        functools.partial(plot_errors, result, directory / "errors.png", zoom_after, delta),
+        functools.partial(plot_sliding, result, directory / "sliding.png"),
+    ]
+
+
+def draw(jobs: Sequence[Callable[[], object]]) -> None:
+    """Run figure jobs (each writes its own PNG), half of them in a forked process.
+
+    A figure costs matplotlib's Python (its artists, ticks and text) far more than the pixels
+    of its lines, and runs on one core; with two cores or more and a ``fork``, every other job
+    (heaviest first) is drawn by a child process on another core while this one draws the
+    rest. The child writes only its own files and ends with ``os._exit``; a job it could not
+    finish (an error, Ctrl-C) is drawn here again, and this process waits for it (killing it
+    on an interrupt) before it returns or raises, so nothing it writes outlives the call.
+    """
+    jobs = list(jobs)
+    if len(jobs) < 2 or not _can_fork():
+        for job in jobs:
+            job()
+        return
+    mine, theirs = jobs[0::2], jobs[1::2]
+    pid = os.fork()
+    if pid == 0:  # the child: its jobs, then gone without running any of the parent's cleanup
+        status = 1
+        try:
+            for job in theirs:
+                job()
+            status = 0
+        except BaseException:
+            pass
+        finally:
+            os._exit(status)
+    try:
+        for job in mine:
+            job()
+    except BaseException:
+        _stop(pid)
+        raise
+    if _wait(pid) != 0:
+        for job in theirs:
+            job()
+
+
+def _can_fork() -> bool:
+    """A ``fork`` that is cheap and safe here (Linux) and a second core to run the child on."""
+    if not hasattr(os, "fork") or not sys.platform.startswith("linux"):
+        return False
+    return len(os.sched_getaffinity(0)) > 1
+
+
+def _wait(pid: int) -> int:
+    """The child's exit status (its jobs are then written, or it failed)."""
+    while True:
+        try:
+            _, status = os.waitpid(pid, 0)
+        except ChildProcessError:
+            return 1
+        except InterruptedError:
+            continue
+        return os.waitstatus_to_exitcode(status)
+
+
+def _stop(pid: int) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGKILL)
+    with contextlib.suppress(ChildProcessError):
+        os.waitpid(pid, 0)
 
 
 # -- helpers -------------------------------------------------------------------------------

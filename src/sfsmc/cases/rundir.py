@@ -155,16 +155,19 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
 
 def write_track_run(run, out: Path) -> Path:
     """The run directory of a :class:`sfsmc.cases.track.TrackRun`, written atomically."""
-    from .figures import plot_overlay, write_run_plots
+    from functools import partial
+
+    from .figures import draw, plot_overlay, run_plot_jobs
 
     plan = run.plan
     with staged_directory(out) as staging:
         several = len(run.cases) > 1
+        jobs = []
         for o in run.cases:
             folder = staging / o.case.label if several else staging
             folder.mkdir(exist_ok=True)
             o.result.save(folder / TRAJECTORY)
-            write_run_plots(
+            jobs += run_plot_jobs(
                 o.result,
                 folder,
                 delta=o.case.gains.delta,
@@ -174,23 +177,30 @@ def write_track_run(run, out: Path) -> Path:
         if several:
             results = {o.case.label: o.result for o in run.cases}
             zoom = plan.metrics.start
-            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
-            plot_overlay(results, staging / "torques.png", signal="tau")
+            jobs.append(partial(plot_overlay, results, staging / "errors.png", "e", zoom))
+            jobs.append(partial(plot_overlay, results, staging / "torques.png", "tau"))
         write_json(staging / SUMMARY, run.summary())
+        draw(jobs)
     return out
 
 
 def write_compare_run(run, out: Path) -> Path:
     """The run directory of a :class:`sfsmc.cases.compare.CompareRun`, written atomically."""
-    from .figures import plot_overlay
+    from functools import partial
+
+    from .figures import draw, plot_overlay
 
     with staged_directory(out) as staging:
         results = {o.entry.label: o.result for o in run.outcomes if not o.diverged}
         zoom = run.plan.metrics.start
         if results:  # every controller may have diverged
-            plot_overlay(results, staging / "errors.png", signal="e", zoom_after=zoom)
-            plot_overlay(results, staging / "positions.png", signal="q")
-            plot_overlay(results, staging / "torques.png", signal="tau")
+            draw(
+                [
+                    partial(plot_overlay, results, staging / "errors.png", "e", zoom),
+                    partial(plot_overlay, results, staging / "positions.png", "q"),
+                    partial(plot_overlay, results, staging / "torques.png", "tau"),
+                ]
+            )
         for o in run.outcomes:
             if not o.diverged:
                 o.result.save(staging / f"trajectory-{o.entry.label}.npz")
