@@ -1,0 +1,188 @@
+"""Where the time of the main job goes: a warm ``sfsmc track ur5`` (10 s at 1 kHz), phase by phase.
+
+Each repeat is a fresh Python process (what a user's command is) that does what ``sfsmc track``
+does, in the same order, timing each phase:
+
+* ``start-up``: from the parent starting the process to the first line of this script;
+* ``imports``: ``sfsmc.cli`` and the modules the track verb imports before it starts (a module
+  imported later, inside a function, is counted in the phase that needs it);
+* ``plan and design``: :func:`sfsmc.cases.plan.build_plan` and the design of each case;
+* ``simulation``: the controller built and the closed loop run (:func:`sfsmc.simulation.loop.
+  simulate`);
+* ``outputs``: metrics, verdict, the run directory (trajectory, figures, summary.json) and the
+  printed table;
+* ``exit``: from the last phase to the parent seeing the process end (the interpreter's
+  teardown; the child ends as the ``sfsmc`` command of the same commit does).
+
+Then the real command, ``python -m sfsmc.cli track ur5 --out DIR --no-progress``, is timed from
+outside. "Warm" means the compiled step and any cache are built by one run before the timed
+ones. The machine is shared: the table gives the median of :data:`REPEATS` runs and their
+spread (min - max).
+
+Run: ``python benchmarks/main_job.py`` (``--repeats N``; ``--robot NAME``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+START = time.perf_counter()
+
+#: Timed runs of each kind (the median is printed).
+REPEATS = 5
+
+PHASES = ("start-up", "imports", "plan and design", "simulation", "outputs", "exit")
+
+
+def child(robot: str, out: Path) -> dict[str, float]:
+    """One main job in this process, phase by phase [s]."""
+    times: dict[str, float] = {}
+    mark = START  # the first line of this script: what came before is start-up
+
+    def lap(name: str) -> None:
+        nonlocal mark
+        now = time.perf_counter()
+        times[name] = now - mark
+        mark = now
+
+    import sfsmc.cli  # noqa: F401  - what `sfsmc` imports before it parses
+    from sfsmc.cases.case import design_case
+    from sfsmc.cases.metrics import compute_metrics
+    from sfsmc.cases.plan import build_plan
+    from sfsmc.cases.rundir import check_writable
+    from sfsmc.cases.serialize import jsonable  # noqa: F401
+    from sfsmc.cases.track import CaseResult, TrackRun
+    from sfsmc.cases.verdict import assess
+    from sfsmc.simulation.loop import simulate
+
+    lap("imports")
+    plan = build_plan(robot, purpose="track")
+    check_writable(out)
+    designs = [design_case(plan, case) for case in plan.cases]
+    lap("plan and design")
+    sim = plan.simulation
+    results = []
+    for case, design in zip(plan.cases, designs, strict=True):
+        results.append(
+            simulate(
+                plan.plant,
+                design.controller(),
+                plan.reference_from(case.q0, case.v0),
+                plan.disturbance,
+                case.q0,
+                case.v0,
+                dt=sim.dt,
+                substeps=sim.substeps,
+                duration=sim.duration,
+                effort_limits=sim.effort_limits,
+                sensing=plan.sensing,
+            )
+        )
+    lap("simulation")
+    outcomes = []
+    for case, design, result in zip(plan.cases, designs, results, strict=True):
+        met = plan.metrics
+        delta = met.delta if met.delta is not None else case.gains.delta
+        metrics = compute_metrics(
+            result,
+            plan.plant,
+            start=met.start,
+            delta=delta,
+            tolerance=met.tolerance,
+            s_tolerance=met.s_tolerance,
+        )
+        verdict = assess(
+            plan.plant,
+            metrics,
+            duration=sim.duration,
+            effort_limits=sim.effort_limits,
+            t_max=design.t_max,
+        )
+        outcomes.append(CaseResult(case, result, metrics, design, verdict))
+    run = TrackRun(plan, tuple(outcomes))
+    run.write(out)
+    text = str(run)
+    lap("outputs")
+    assert text
+    return times
+
+
+def timed_child(robot: str, folder: Path, index: int) -> dict[str, float]:
+    out = folder / f"child-{index}"
+    spawned = time.time()
+    started = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, __file__, "--child", robot, str(out)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    wall, ended = time.perf_counter() - started, time.time()
+    times = json.loads(done.stdout.strip().splitlines()[-1])
+    first, last = times.pop("_first"), times.pop("_last")
+    times["start-up"] = first - spawned
+    times["exit"] = ended - last
+    times["total"] = wall
+    return times
+
+
+def timed_command(robot: str, folder: Path, index: int) -> float:
+    out = folder / f"cli-{index}"
+    started = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "sfsmc.cli", "track", robot, "--out", str(out), "--no-progress"],
+        capture_output=True,
+        check=True,
+    )
+    return time.perf_counter() - started
+
+
+def spread(values: list[float]) -> str:
+    return f"{statistics.median(values):6.2f} s  ({min(values):.2f} - {max(values):.2f})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=REPEATS)
+    parser.add_argument("--robot", default="ur5")
+    parser.add_argument("--child", nargs=2, metavar=("ROBOT", "OUT"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        first = time.time() - (time.perf_counter() - START)
+        times = child(args.child[0], Path(args.child[1]))
+        print(json.dumps({**times, "_first": first, "_last": time.time()}), flush=True)
+        import sfsmc.cli
+
+        if hasattr(sfsmc.cli, "console_main"):  # the command ends so, from this commit on
+            os._exit(0)
+        return
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+    ).stdout.strip()
+    print(
+        f"sfsmc track {args.robot} (10 s at 1 kHz), warm; commit {commit or '?'}; "
+        f"{os.cpu_count()} cores; median (min - max) of {args.repeats} runs"
+    )
+    with tempfile.TemporaryDirectory(prefix="sfsmc-main-job-") as work:
+        folder = Path(work)
+        timed_command(args.robot, folder, -1)  # warm: compiled step, caches
+        children, commands = [], []
+        for index in range(args.repeats):  # interleaved: the machine's drift hits both alike
+            children.append(timed_child(args.robot, folder, index))
+            commands.append(timed_command(args.robot, folder, index))
+    for phase in PHASES:
+        print(f"  {phase:18s} {spread([c[phase] for c in children])}")
+    print(f"  {'total (phases)':18s} {spread([c['total'] for c in children])}")
+    print(f"  {'sfsmc track':18s} {spread(commands)}   (the command, timed from outside)")
+
+
+if __name__ == "__main__":
+    main()
