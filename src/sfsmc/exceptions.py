@@ -44,7 +44,15 @@ class BoundsError(SfsmcError, ValueError):
 
 
 class SimulationError(SfsmcError, RuntimeError):
-    """A closed-loop run that diverged or produced non-finite values."""
+    """A closed-loop run that diverged or produced non-finite values.
+
+    ``result`` holds the run's samples before it diverged (a
+    :class:`sfsmc.simulation.results.SimulationResult`), or None.
+    """
+
+    def __init__(self, *args: object, result: object = None) -> None:
+        super().__init__(*args)
+        self.result = result
 
 
 class CampaignError(SfsmcError, RuntimeError):
@@ -59,3 +67,29 @@ class ViewerError(SfsmcError, RuntimeError):
 class RunFileError(SfsmcError, ValueError):
     """A run directory's ``summary.json`` or trajectory that cannot be read: empty, truncated,
     corrupted, or holding a field of the wrong kind."""
+
+
+# -- Ctrl-C that Python swallowed ---------------------------------------------------------------
+# Python raises KeyboardInterrupt wherever the main thread is when SIGINT arrives; inside a
+# finaliser (a weakref.finalize callback, a __del__) it is printed as "Exception ignored in ..."
+# and dropped, and the run would go on to the end. The CLI's handler records every SIGINT here,
+# and the loops and the writing of a run call check_interrupt() at safe points to raise it again.
+_interrupted = False
+
+
+def note_interrupt() -> None:
+    """Record a SIGINT (called by the CLI's handler before it raises KeyboardInterrupt)."""
+    global _interrupted
+    _interrupted = True
+
+
+def clear_interrupt() -> None:
+    global _interrupted
+    _interrupted = False
+
+
+def check_interrupt() -> None:
+    """Raise KeyboardInterrupt if a SIGINT was recorded (and perhaps swallowed) since the last
+    :func:`clear_interrupt`."""
+    if _interrupted:
+        raise KeyboardInterrupt

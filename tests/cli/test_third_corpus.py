@@ -111,3 +111,212 @@ def test_zero_effort_is_said_not_silently_taken(capsys, tmp_path):
     assert status == 0, err
     (note,) = [w for w in warning_lines(err) if "effort = 0" in w]
     assert "'j1'" in note and "no effort limit" in note
+
+
+# -- a run that did not track is exit 1, with the run written -------------------------------------
+DIVERGING = """robot = "paper_2dof"
+[controller]
+discretization = "explicit"
+form = "paper"
+[gains]
+k1 = 5000.0
+k2 = 5000.0
+[simulation]
+duration = 0.5
+"""
+
+
+def test_a_diverging_loop_is_exit_1_with_the_run_written(capsys, tmp_path):
+    scenario = tmp_path / "diverging.toml"
+    scenario.write_text(DIVERGING)
+    out = tmp_path / "run"
+    status, stdout, err = run(
+        capsys, "track", str(scenario), "--out", str(out), "--samples", "64", "--no-progress"
+    )
+    assert status == 1, err
+    assert "DIVERGED: the closed loop diverged at t = " in stdout
+    assert any("diverged at t = " in w for w in warning_lines(err))
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["tracked"] is False and "diverged" in summary["cases"]["sfsmc"]["diverged"]
+    from sfsmc.viz import load_trajectory
+
+    kept = load_trajectory(out / "trajectory.npz")
+    assert 2 <= len(kept.t) < 500  # the samples before it diverged
+    assert (out / "errors.png").is_file()
+
+
+# -- exit 3 was bad input: now exit 2, one line, before the work ----------------------------------
+@pytest.mark.parametrize(
+    ("scenario", "expected"),
+    [
+        ('robot = "paper_2dof"\n[initial_state]\nq = ["a", "b"]\n', "initial_state.q = ['a', 'b']"),
+        (
+            'robot = "paper_2dof"\n[[variants]]\nlabel = "../escape"\n',
+            "variants[0].label = '../escape' cannot name a file of the run",
+        ),
+        (
+            'robot = "paper_2dof"\n[[variants]]\nlabel = "a/b"\n',
+            "variants[0].label = 'a/b' cannot name a file",
+        ),
+    ],
+)
+def test_bad_scenario_values_name_the_key(capsys, tmp_path, scenario, expected):
+    path = tmp_path / "s.toml"
+    path.write_text(scenario)
+    out = tmp_path / "run"
+    status, _, err = run(capsys, "track", str(path), "--out", str(out), "--no-progress")
+    assert status == 2 and expected in error_line(err)
+    assert not out.exists()
+
+
+def test_a_compare_label_with_dotdot_is_refused(capsys, tmp_path):
+    path = tmp_path / "cmp.toml"
+    path.write_text(
+        'robot = "paper_2dof"\n[reference]\nkind = "paper"\n'
+        '[[controllers]]\nkind = "sfsmc"\nlabel = "../../outside"\n'
+    )
+    status, _, err = run(capsys, "compare", str(path), "--out", str(tmp_path / "run"))
+    assert status == 2 and "controllers[0].label = '../../outside'" in error_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp.toml"]
+
+
+def test_counts_that_cannot_fit_in_memory_are_refused_up_front(capsys, tmp_path):
+    status, _, err = run(capsys, "bound", "paper_2dof", "--samples", "1000000000000")
+    assert status == 2 and "bounds.samples = 1000000000000 (--samples) needs" in error_line(err)
+    out = tmp_path / "campaign"
+    status, _, err = run(
+        capsys, "certify", "paper_1dof", "--initial-states", "1000000000000", "--out", str(out)
+    )
+    assert status == 2 and "--initial-states 1000000000000" in error_line(err)
+    assert "GiB" in error_line(err) and not out.exists()
+
+
+@pytest.mark.parametrize("where", ["dangling", "loop/run", "html-is-out", "html-inside-out"])
+def test_out_and_html_paths_refused_before_the_run(capsys, tmp_path, where):
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    out, html = tmp_path / where, None
+    if where == "html-is-out":
+        out, html = tmp_path / "run", tmp_path / "run"
+    elif where == "html-inside-out":
+        out, html = tmp_path / "run", tmp_path / "run" / "page.html"
+    argv = ["track", "paper_2dof", "--out", str(out), "--no-progress"]
+    argv += ["--html", str(html)] if html else []
+    before = sorted(p.name for p in tmp_path.iterdir())
+    status, _, err = run(capsys, *argv)
+    line = error_line(err)
+    assert status == 2, err
+    expected = {
+        "dangling": "is a symbolic link to",
+        "loop/run": "is a symbolic link that loops",
+        "html-is-out": "is the run directory --out",
+        "html-inside-out": "is inside the run directory --out",
+    }[where]
+    assert expected in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing made, nothing lost
+    assert (tmp_path / "dangling").is_symlink()
+
+
+def test_missing_meshes_with_html_are_named_before_the_run(capsys, tmp_path):
+    from sfsmc.model.sources import resolve_robot
+
+    text = resolve_robot("ur5").urdf.read_text()
+    mesh = "package://example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+    assert mesh in text
+    (tmp_path / "arm").mkdir()
+    (tmp_path / "arm" / "ur5.urdf").write_text(text.replace(mesh, "package://nowhere/gone.dae"))
+    out, html = tmp_path / "run", tmp_path / "run.html"
+    status, _, err = run(
+        capsys,
+        *("track", str(tmp_path / "arm" / "ur5.urdf"), "--out", str(out), "--html", str(html)),
+        "--no-progress",
+    )
+    line = error_line(err)
+    assert status == 2 and "package://nowhere/gone.dae" in line and "visual mesh" in line
+    assert not out.exists() and not html.exists()
+
+
+def test_two_tracks_to_one_out_the_second_is_refused_before_its_work(capsys, tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    first = subprocess.Popen(
+        [sys.executable, "-m", "sfsmc.cli", "track", "paper_2dof", "--out", str(out)]
+        + ["--duration", "4", "--samples", "64", "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for _ in range(600):  # the first holds its --out from its checks on
+        if out.exists() or first.poll() is not None:
+            break
+        time.sleep(0.05)
+    started = time.monotonic()
+    status, _, err = run(capsys, "track", "paper_2dof", "--out", str(out), "--no-progress")
+    assert status == 2 and "already exists" in error_line(err)
+    assert time.monotonic() - started < 15
+    _, first_err = first.communicate(timeout=300)
+    assert first.returncode == 0, first_err
+    assert (out / "summary.json").is_file() and (out / "trajectory.npz").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no reservation left
+
+
+def test_a_write_the_system_refuses_is_one_line_and_leaves_nothing(tmp_path):
+    """A full disk, as the system reports it: a file-size limit makes the writes fail."""
+    import subprocess
+    import sys
+
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, resource.RLIM_INFINITY))\n"
+        "from sfsmc.cli import main\n"
+        f"sys.exit(main(['track', 'paper_2dof', '--out', {str(tmp_path / 'run')!r}, "
+        "'--samples', '64', '--no-progress']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 2, done.stderr
+    line = error_line(done.stderr)
+    assert "could not be written (File too large" in line and "nothing was written" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigint_swallowed_in_a_finaliser_still_stops_the_run(tmp_path):
+    """Ctrl-C delivered while a finaliser runs is dropped by Python ("Exception ignored in
+    <finalize object>"); the run must stop anyway: exit 130, nothing written, no traceback."""
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    code = (
+        "import os, signal, sys, time, weakref\n"
+        "import sfsmc.cases.case as case\n"
+        "from sfsmc.cli import main\n"
+        "real = case.simulate\n"
+        "class Holder: pass\n"
+        "def fire():\n"
+        "    os.kill(os.getpid(), signal.SIGINT); time.sleep(0.2)\n"
+        "def simulate(*args, progress=None, **kwargs):\n"
+        "    def tick(done):\n"
+        "        if done == 500:\n"
+        "            holder = Holder(); weakref.finalize(holder, fire); del holder\n"
+        "    return real(*args, progress=tick, **kwargs)\n"
+        "case.simulate = simulate\n"
+        f"sys.exit(main(['track', 'paper_2dof', '--out', {str(out)!r}, '--samples', '64', "
+        "'--no-progress']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 130, done.stderr
+    assert "interrupted" in done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
+    assert list(tmp_path.iterdir()) == []
+    assert signal.SIGINT  # the child, not this process, was interrupted

@@ -168,6 +168,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     )
     if "target" not in plan.rebuild:
         raise ScenarioError(f"{plan.name}: certify needs a scenario file or a robot to rebuild")
+    check_campaign_size(plan.robot.nv, options["initial_states"], options["uncertainty_draws"])
     case = plan.cases[0]
     sim, met = plan.simulation, plan.metrics
     sfsmc_design = design_case(plan, case)
@@ -274,6 +275,32 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary = jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return CertifyReport(out=out, summary=summary, runs=runs)
+
+
+#: A campaign's per-run arrays (the samples, every chunk's indices, runs.npz) may take at most
+#: this much memory [bytes] (as one run may, sfsmc.simulation.loop.MEMORY_LIMIT).
+CAMPAIGN_MEMORY_LIMIT = 4 * 2**30
+
+
+def check_campaign_size(n: int, initial_states: int, draws: int) -> None:
+    """Refuse, before the design and any run, a campaign whose per-run arrays cannot fit.
+
+    Each run keeps its initial state (2 n values, and the Sobol sample it came from) and
+    its indices (len(RUN_FIELDS) values, several of them per joint) in memory and in
+    runs.npz; about 8 (4 n + 3 n + 14) bytes a run.
+
+    Raises:
+        ScenarioError: Naming the counts, the memory they need and the limit.
+    """
+    runs = initial_states * draws
+    needed = 8.0 * runs * (7 * n + 14)
+    if needed > CAMPAIGN_MEMORY_LIMIT:
+        raise ScenarioError(
+            f"--initial-states {initial_states} x --uncertainty-draws {draws} = {runs:.3g} runs "
+            f"need {needed / 2**30:.3g} GiB for their states and indices, above the "
+            f"{CAMPAIGN_MEMORY_LIMIT / 2**30:.0f} GiB sfsmc allows; run fewer (or several "
+            "campaigns with other seeds)"
+        )
 
 
 def _default_chunk_size(out: Path, resume: bool, count: int, workers: int) -> int:

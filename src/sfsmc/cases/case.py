@@ -65,6 +65,7 @@ class CaseResult:
     metrics: Metrics
     design: Design
     verdict: Verdict = field(default_factory=Verdict)
+    diverged: str | None = None  # why the run stopped early; its arrays end there
 
 
 def simulate_case(
@@ -77,8 +78,12 @@ def simulate_case(
     progress: Callable[[int], None] | None = None,
 ) -> tuple[SimulationResult, Metrics]:
     """One closed-loop run with the plan's ``[simulation]`` and ``[sensing]`` settings (an
-    online reference planned from its measured start), and its ``[metrics]``."""
-    sim, met = plan.simulation, plan.metrics
+    online reference planned from its measured start), and its ``[metrics]``.
+
+    Raises:
+        SimulationError: The run diverged; ``error.result`` holds the samples before.
+    """
+    sim = plan.simulation
     result = simulate(
         plan.plant,
         controller,
@@ -93,7 +98,13 @@ def simulate_case(
         progress=progress,
         sensing=plan.sensing,
     )
-    measured = compute_metrics(
+    return result, measure(plan, result, delta)
+
+
+def measure(plan: Plan, result: SimulationResult, delta: float) -> Metrics:
+    """The plan's ``[metrics]`` of one run (a whole one, or the samples before it diverged)."""
+    met = plan.metrics
+    return compute_metrics(
         result,
         plan.plant,
         start=met.start,
@@ -101,4 +112,3 @@ def simulate_case(
         tolerance=met.tolerance,
         s_tolerance=met.s_tolerance,
     )
-    return result, measured

@@ -18,6 +18,7 @@ process.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -609,7 +610,7 @@ def _cases(
         if "v" not in initial:  # the scenario's [initial_state] v, not zero
             vv0 = v0
         label = str(variant.get("label", "sfsmc" if not scenario.variants else f"case{i + 1}"))
-        cases.append(Case(label, gains, vq0, vv0))
+        cases.append(Case(check_label(label, f"{vwhere}.label"), gains, vq0, vv0))
     labels = [c.label for c in cases]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"{where}: variant labels must be unique, got {labels}")
@@ -636,7 +637,8 @@ def _entries(scenario: Scenario, where: str) -> tuple[ControllerEntry, ...]:
         gains = table.get("gains", {})
         if not isinstance(gains, dict):
             raise ScenarioError(f"{where}: controllers[{i}].gains must be a table")
-        entries.append(ControllerEntry(kind, str(table.get("label", kind)), dict(gains)))
+        label = check_label(str(table.get("label", kind)), f"{where}: controllers[{i}].label")
+        entries.append(ControllerEntry(kind, label, dict(gains)))
     labels = [e.label for e in entries]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"{where}: controller labels must be unique, got {labels}")
@@ -644,6 +646,21 @@ def _entries(scenario: Scenario, where: str) -> tuple[ControllerEntry, ...]:
 
 
 # -- small helpers ------------------------------------------------------------------------------
+_LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+=,()-]{0,63}")
+
+
+def check_label(label: str, where: str) -> str:
+    """A case or controller label, which names a folder or file of the run directory: letters,
+    digits, spaces and ``_.+=,()-``, starting with a letter or digit, at most 64 characters
+    (so never ``..``, a ``/`` or a hidden name)."""
+    if not _LABEL.fullmatch(label) or ".." in label:
+        raise ScenarioError(
+            f"{where} = {label!r} cannot name a file of the run: use letters, digits, spaces "
+            "and _.+=,()- (starting with a letter or digit, at most 64 characters, no '..')"
+        )
+    return label
+
+
 def _present(values: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
@@ -657,7 +674,8 @@ def _gain_fields(gains: SFSMCGains) -> dict[str, Any]:
 
 
 def _vector(value: Any, n: int, where: str) -> np.ndarray:
-    if isinstance(value, bool) or not isinstance(value, list | tuple | int | float):
+    items = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(x, bool) or not isinstance(x, int | float) for x in items):
         raise ScenarioError(f"{where} = {value!r} must be a number or a list of {n} numbers")
     array = np.array(value if isinstance(value, list | tuple) else [value] * n, dtype=float)
     if array.shape != (n,):

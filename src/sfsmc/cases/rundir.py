@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import errno
 import os
 import shutil
 import tempfile
@@ -24,12 +25,18 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import ScenarioError
+from ..exceptions import ScenarioError, check_interrupt
 
 
 def refuse_existing(out: Path) -> None:
-    """Raise if ``out`` exists: sfsmc never overwrites what the user has."""
-    if out.exists():
+    """Raise if ``out`` exists (a symbolic link too, even one to nothing): sfsmc never
+    overwrites what the user has."""
+    if out.is_symlink() and not out.exists():
+        raise ScenarioError(
+            f"{out}: is a symbolic link to {os.readlink(out)}, which does not exist; sfsmc "
+            "never writes through or over a link (choose --out)"
+        )
+    if out.exists() or out.is_symlink():
         raise ScenarioError(f"{out}: already exists; sfsmc never overwrites a run (choose --out)")
 
 
@@ -38,12 +45,21 @@ def check_writable(out: Path) -> None:
 
     The nearest existing ancestor must be a folder in which a folder can be made (probed with
     a temporary folder, removed at once: read-only file systems, /proc and missing permissions
-    all fail here, not after minutes of simulation).
+    all fail here, not after minutes of simulation); a path through a symbolic link that loops
+    or leads nowhere is refused, naming the link.
     """
     refuse_existing(out)
     ancestor = out.absolute().parent
     while not ancestor.exists():
+        if ancestor.is_symlink():
+            raise ScenarioError(f"{out}: cannot be created: {ancestor} is {_broken_link(ancestor)}")
         ancestor = ancestor.parent
+    try:
+        ancestor.resolve(strict=True)
+    except (OSError, RuntimeError):
+        raise ScenarioError(
+            f"{out}: cannot be created: {ancestor} is a symbolic link that loops"
+        ) from None
     if not ancestor.is_dir():
         raise ScenarioError(f"{out}: cannot be created: {ancestor} is not a folder")
     try:
@@ -52,6 +68,75 @@ def check_writable(out: Path) -> None:
         reason = error.strerror or type(error).__name__
         raise ScenarioError(f"{out}: cannot write in {ancestor} ({reason})") from None
     os.rmdir(probe)
+
+
+def _broken_link(path: Path) -> str:
+    """What is wrong with a symbolic link that does not lead to anything."""
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:
+        return "a symbolic link that loops"
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            return "a symbolic link that loops"
+    return f"a symbolic link to {os.readlink(path)}, which does not exist"
+
+
+#: A run's reservation of its ``--out``: a file beside it holding the pid of the process.
+RESERVATION_SUFFIX = ".sfsmc-reserved"
+
+_RESERVED: set[Path] = set()
+
+
+@contextlib.contextmanager
+def reserved(out: Path) -> Iterator[Path]:
+    """Hold ``out`` for this process, from the checks before the work until it is written.
+
+    ``out`` is made at once as an empty folder (``mkdir`` either makes it or fails: of two
+    commands given the same ``--out``, the second is refused before its work), with a
+    reservation file beside it naming this process. :func:`staged_directory` then replaces
+    that empty folder by the complete run. On any exit before that (an error, Ctrl-C) the empty
+    folder and the file are removed; a reservation left by a process that was killed outright
+    is removed by the next run writing beside it (:func:`remove_stale_staging`).
+
+    Raises:
+        ScenarioError: ``out`` exists (another run's too) or cannot be created.
+    """
+    out = Path(out)
+    parent = out.absolute().parent
+    if parent.is_dir():
+        remove_stale_staging(parent)
+    check_writable(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.mkdir(out)
+    except FileExistsError:
+        raise ScenarioError(
+            f"{out}: already exists (another run is writing it?); sfsmc never overwrites a run "
+            "(choose --out)"
+        ) from None
+    except OSError as error:
+        raise ScenarioError(f"{out}: cannot be created ({error.strerror or error})") from None
+    mark = _reservation(out)
+    key = out.absolute()
+    try:
+        mark.write_text(f"{os.getpid()}\n")
+        _RESERVED.add(key)
+        yield out
+    finally:
+        _RESERVED.discard(key)
+        with contextlib.suppress(OSError):
+            mark.unlink()
+        with contextlib.suppress(OSError):
+            out.rmdir()  # only while still the empty reservation: a written run is kept
+
+
+def _reservation(out: Path) -> Path:
+    return out.parent / f".{out.name}{RESERVATION_SUFFIX}"
+
+
+def _is_reserved_here(out: Path) -> bool:
+    return out.absolute() in _RESERVED and out.is_dir() and not any(out.iterdir())
 
 
 def default_run_directory(name: str, root: Path = Path("runs")) -> Path:
@@ -77,21 +162,53 @@ def staged_directory(out: Path) -> Iterator[Path]:
     removed and ``out`` is never created. A staging folder left by a process that was killed
     outright (SIGKILL, a power cut) is removed by the next run writing beside it.
     """
-    refuse_existing(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out.parent)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    reserved_here = _is_reserved_here(out)
+    if not reserved_here:
+        refuse_existing(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not reserved_here:
+            remove_stale_staging(out.parent)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    except OSError as error:
+        raise ScenarioError(f"{out}: cannot be written ({error.strerror or error})") from None
     umask = os.umask(0)
     os.umask(umask)
     staging.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run is an ordinary folder
     mark = staging / STAGING_MARK
     try:
-        mark.write_text(f"{os.getpid()}\n")
-        yield staging
-        mark.unlink()
-        os.replace(staging, out)
+        try:
+            mark.write_text(f"{os.getpid()}\n")
+            yield staging
+            check_interrupt()  # an interrupt swallowed on the way stops the run here
+            mark.unlink()
+            _commit(staging, out, reserved_here)
+        except OSError as error:  # a full disk, a quota: the user's input, not a bug
+            raise ScenarioError(
+                f"{out}: the run could not be written ({error.strerror or error}"
+                f"{'' if not error.filename else ': ' + str(error.filename)}); nothing was "
+                "written"
+            ) from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def _commit(staging: Path, out: Path, reserved_here: bool) -> None:
+    """Rename the complete run into place; never over what another process made meanwhile."""
+    if not reserved_here and (out.exists() or out.is_symlink()):
+        raise ScenarioError(
+            f"{out}: appeared while this run was computed (another run wrote it); nothing of it "
+            "was touched and this run was not written"
+        )
+    try:
+        os.replace(staging, out)  # over our own empty reservation, or onto nothing
+    except OSError as error:
+        if error.errno in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+            raise ScenarioError(
+                f"{out}: was filled or replaced while this run was computed; nothing of it was "
+                "touched and this run was not written"
+            ) from None
         raise
 
 
@@ -103,17 +220,29 @@ def remove_stale_staging(folder: Path) -> list[Path]:
     """
     removed = []
     for candidate in folder.glob(".*"):
+        if candidate.name.endswith(RESERVATION_SUFFIX) and candidate.is_file():
+            target = folder / candidate.name[1 : -len(RESERVATION_SUFFIX)]
+            if _stale(candidate):  # a killed run's reservation: its empty folder and the file
+                with contextlib.suppress(OSError):
+                    target.rmdir()
+                with contextlib.suppress(OSError):
+                    candidate.unlink()
+                    removed.append(candidate)
+            continue
         mark = candidate / STAGING_MARK
-        if not mark.is_file():
-            continue
-        try:
-            pid = int(mark.read_text().strip())
-        except (OSError, ValueError):
-            continue
-        if not _running(pid):
+        if mark.is_file() and _stale(mark):
             shutil.rmtree(candidate, ignore_errors=True)
             removed.append(candidate)
     return removed
+
+
+def _stale(mark: Path) -> bool:
+    """The pid in ``mark`` names no running process."""
+    try:
+        pid = int(mark.read_text().strip())
+    except (OSError, ValueError):
+        return False
+    return not _running(pid)
 
 
 def _running(pid: int) -> bool:

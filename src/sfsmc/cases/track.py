@@ -23,10 +23,11 @@ from typing import Any
 
 from ..control.controllers.controller import Controller
 from ..control.fixed_time import T_MAX_MEANING
+from ..exceptions import SimulationError
 from ..model.robot import Robot
 from ..simulation.sensing import describe_sensing
 from ..version import versions
-from .case import CaseResult, design_case, simulate_case
+from .case import CaseResult, design_case, measure, simulate_case
 from .plan import Plan, build_plan, robot_source
 from .serialize import NULL_MEANING
 from .verdict import assess
@@ -59,6 +60,7 @@ class TrackRun:
                 "metrics": o.metrics.to_dict(),
                 "controller": o.result.controller,
                 "problems": o.verdict.to_dict(),
+                "diverged": o.diverged,
             }
         first = self.cases[0]
         robot = plan.robot
@@ -138,6 +140,8 @@ class TrackRun:
                     f"per joint, T_s {b.T_s:.3f} s{' with the velocity cap' if b.capped else ''}"
                     f"; reaching in at most {b.reaching_samples} samples)"
                 )
+            if o.diverged:
+                lines.append(f"  DIVERGED: {o.diverged}; the rows below measure the run until then")
             paper = plan.paper.get(o.case.label, plan.paper) if plan.paper else {}
             for label, value in o.metrics.rows():
                 key = (
@@ -193,17 +197,25 @@ def track(
             controller = wrap(controller)
         callback = progress(case.label, plan.simulation.steps) if progress is not None else None
         delta = plan.metrics.delta if plan.metrics.delta is not None else case.gains.delta
-        result, metrics = simulate_case(
-            plan, controller, case.q0, case.v0, delta=delta, progress=callback
-        )
+        diverged = None
+        try:
+            result, metrics = simulate_case(
+                plan, controller, case.q0, case.v0, delta=delta, progress=callback
+            )
+        except SimulationError as error:  # did not track: measured and written, exit status 1
+            if error.result is None or len(error.result.t) < 2:
+                raise
+            result, diverged = error.result, str(error)
+            metrics = measure(plan, result, delta)
         verdict = assess(
             plan.plant,
             metrics,
             duration=plan.simulation.duration,
             effort_limits=plan.simulation.effort_limits,
             t_max=case_design.t_max,
+            diverged=diverged,
         )
-        outcomes.append(CaseResult(case, result, metrics, case_design, verdict))
+        outcomes.append(CaseResult(case, result, metrics, case_design, verdict, diverged))
     return TrackRun(plan, tuple(outcomes))
 
 

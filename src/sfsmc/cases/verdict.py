@@ -34,17 +34,21 @@ def assess(
     duration: float,
     effort_limits: bool,
     t_max: float | None = None,
+    diverged: str | None = None,
 ) -> Verdict:
     """Did the run do what was asked? A run that did not says so (readings item 6).
 
-    A failure: the run covered T_max (eqs 46-48) but the error was not inside the ball
-    |e_i| <= delta by T_max. Warnings: a run shorter than T_max (the claim is not checked),
-    joints beyond their limits, commands above the URDF's effort limits (clipped when they are
-    on: saturation), metrics taken over the whole run because it ends before ``start``.
+    A failure: the run diverged (``diverged``, the reason), or it covered T_max (eqs 46-48) but
+    the error was not inside the ball |e_i| <= delta by T_max. Warnings: a run shorter than
+    T_max (the claim is not checked), joints beyond their limits, commands above the URDF's
+    effort limits (clipped when they are on: saturation), metrics taken over the whole run
+    because it ends before ``start``.
     """
     failures, warnings = [], []
     names = plant.joint_names
-    if t_max is not None:
+    if diverged is not None:  # the run stopped there: the metrics are of the samples before
+        failures.append(diverged)
+    if t_max is not None and diverged is None:
         settle = metrics.settling_time_delta
         if duration + 1e-9 < t_max:
             warnings.append(

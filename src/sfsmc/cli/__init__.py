@@ -7,8 +7,10 @@ Each verb module (``bound``, ``track``, ``compare``, ``view``, ``certify``, ``ro
 Every error sfsmc raises on bad input becomes one line on stderr (``sfsmc: error: ...``) and
 exit status 2; warnings become ``sfsmc: warning: ...`` lines. Anything else is a bug: one line
 (``sfsmc: internal error: ...``) and exit status 3, the traceback with ``--debug``. Ctrl-C is
-``sfsmc: interrupted`` and status 130; SIGTERM unwinds the same way (status 143), so a run
-directory being written is removed, never left half-written.
+``sfsmc: interrupted`` and status 130, always: one that Python swallowed inside a finaliser is
+recorded by the handler and raised again at the next safe point (the loops, the writing of a
+run); SIGTERM unwinds the same way (status 143), so a run directory being written is removed,
+never left half-written.
 
 Imports: any layer (it is the top one); each verb imports its heavy modules inside ``run``
 (``tests/test_layers.py``).
@@ -59,6 +61,27 @@ def _on_sigterm(signum, frame) -> None:
     raise _Terminated
 
 
+def _on_sigint(signum, frame) -> None:
+    """Ctrl-C: recorded (so that one swallowed inside a finaliser is raised again at the next
+    safe point, :func:`sfsmc.exceptions.check_interrupt`), then raised."""
+    from ..exceptions import note_interrupt
+
+    note_interrupt()
+    raise KeyboardInterrupt
+
+
+def _quiet_unraisable(previous):
+    """An unraisablehook that drops a KeyboardInterrupt or SIGTERM raised inside a finaliser
+    (it is raised again where the run can stop) and passes anything else on."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt | _Terminated):
+            return
+        previous(unraisable)
+
+    return hook
+
+
 def console_main() -> None:
     """The ``sfsmc`` console script (and ``python -m sfsmc.cli``): :func:`main`, then the exit.
 
@@ -82,20 +105,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sfsmc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    from ..exceptions import clear_interrupt
+
+    clear_interrupt()
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous_int = signal.signal(signal.SIGINT, _on_sigint)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _quiet_unraisable(sys.unraisablehook)
     try:
         return _run(args)
     finally:
+        sys.unraisablehook = previous_hook
+        signal.signal(signal.SIGINT, previous_int)
         signal.signal(signal.SIGTERM, previous)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..exceptions import SfsmcError
+    from ..exceptions import SfsmcError, check_interrupt
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             status = args.run(args)
+            check_interrupt()  # a Ctrl-C swallowed on the way: the command did not finish
         except SfsmcError as error:
             _print_warnings(caught)
             print(f"sfsmc: error: {one_line(error)}", file=sys.stderr)

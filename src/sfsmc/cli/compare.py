@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import progress_bar, report_problems, sampling_bar
+from .options import check_html_beside, progress_bar, report_problems, sampling_bar
 
 
 def add_parser(verbs) -> None:
@@ -33,37 +33,35 @@ def add_parser(verbs) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..cases.analyses import run_analysis
     from ..cases.compare import compare
-    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.plan import build_plan
+    from ..cases.rundir import default_run_directory, reserved
     from ..cases.scenario import load_scenario
     from ..cases.serialize import jsonable
     from ..exceptions import ScenarioError
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
-    check_writable(out)
     if args.html:
         if scenario.analysis or scenario.plant:
             raise ScenarioError(f"--html: {scenario.name} has no robot motion to draw")
-        from ..viz import check_html_path
-
-        check_html_path(Path(args.html))
+        check_html_beside(Path(args.html), out)
     status = 0
-    if scenario.analysis:
-        table, payload = run_analysis(scenario, out)
-    else:
-        with sampling_bar(not args.no_progress):
-            result = compare(
-                scenario,
-                progress=None if args.no_progress else progress_bar,
-                duration=args.duration,
-            )
-        result.write(out)
-        table, payload = str(result), result.summary()
-        status = report_problems(result.problems(), failed=not result.tracked)
-        if args.html:
-            from ..viz import export_html
+    with reserved(out):  # checked and held before the runs
+        if scenario.analysis:
+            table, payload = run_analysis(scenario, out)
+        else:
+            plan = build_plan(scenario, purpose="compare", duration=args.duration)
+            if args.html:
+                plan.robot.visual_model()  # every mesh found, before the runs
+            with sampling_bar(not args.no_progress):
+                result = compare(plan, progress=None if args.no_progress else progress_bar)
+            result.write(out)
+            table, payload = str(result), result.summary()
+            status = report_problems(result.problems(), failed=not result.tracked)
+    if args.html and not scenario.analysis:
+        from ..viz import export_html
 
-            export_html(out, Path(args.html))
+        export_html(out, Path(args.html))
     if args.json:
         print(json.dumps(jsonable({**payload, "out": str(out)}), indent=2))
     else:

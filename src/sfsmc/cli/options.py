@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
@@ -138,6 +139,23 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
             bar.close()
 
     return update
+
+
+def check_html_beside(html: Path, out: Path) -> None:
+    """``--html FILE`` checked before any work: a new file in an existing folder, and neither
+    the run directory ``--out`` itself nor a file inside it (the run is written whole, the
+    HTML beside it)."""
+    from ..exceptions import ScenarioError
+    from ..viz import check_html_path
+
+    target, run_dir = html.absolute(), out.absolute()
+    if target == run_dir:
+        raise ScenarioError(f"--html {html} is the run directory --out {out}; give another file")
+    if run_dir in target.parents:
+        raise ScenarioError(
+            f"--html {html} is inside the run directory --out {out}; write it beside the run"
+        )
+    check_html_path(html)
 
 
 #: Exit status of a run that ran but did not do what was asked (did not track, diverged).

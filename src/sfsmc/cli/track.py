@@ -10,6 +10,7 @@ from pathlib import Path
 from .options import (
     add_robot_options,
     add_sensing_option,
+    check_html_beside,
     positive,
     progress_bar,
     report_problems,
@@ -57,7 +58,7 @@ def add_parser(verbs) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..cases.plan import build_plan
-    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.rundir import default_run_directory, reserved
     from ..cases.serialize import jsonable
     from ..cases.track import track
 
@@ -75,28 +76,28 @@ def run(args: argparse.Namespace) -> int:
         sensing=sensing_overrides(args.sensing),
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
-    check_writable(out)  # before minutes of simulation, and again when writing
     if args.html:
-        from ..viz import check_html_path
+        check_html_beside(Path(args.html), out)
+    if args.html or args.view:
+        plan.robot.visual_model()  # every mesh found, before the simulation, not after it
+    with reserved(out):  # checked and held before minutes of simulation
+        viewer = None
+        if args.view:
+            from ..viz import LiveViewer
 
-        check_html_path(Path(args.html))
-    viewer = None
-    if args.view:
-        from ..viz import LiveViewer
-
-        viewer = LiveViewer(plan.robot)
-        print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
-    try:
-        with sampling_bar(not args.no_progress):
-            result = track(
-                plan,
-                progress=None if args.no_progress else progress_bar,
-                wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
-            )
-    finally:
-        if viewer is not None:
-            viewer.close()
-    result.write(out)
+            viewer = LiveViewer(plan.robot)
+            print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
+        try:
+            with sampling_bar(not args.no_progress):
+                result = track(
+                    plan,
+                    progress=None if args.no_progress else progress_bar,
+                    wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
+                )
+        finally:
+            if viewer is not None:
+                viewer.close()
+        result.write(out)
     if args.html:
         from ..viz import export_html
 

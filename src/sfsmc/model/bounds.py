@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
-from ..exceptions import BoundsError
+from ..exceptions import BoundsError, ScenarioError, check_interrupt
 from .robot import Robot
 
 #: Joint-space samples of the bounds that are not searched to convergence (eq 29's, C, g).
@@ -229,8 +229,10 @@ def reporting(progress: SamplingProgress | None) -> Iterator[None]:
 
 def _report(done: int, total: int, what: str) -> None:
     progress = _PROGRESS.get()
-    if progress is not None and (done % 256 == 0 or done == total):
-        progress(done, total, what)
+    if done % 256 == 0 or done == total:
+        check_interrupt()  # a Ctrl-C swallowed in a finaliser stops the sampling here
+        if progress is not None:
+            progress(done, total, what)
 
 
 def _mass_matrices(robot: Robot, qs: np.ndarray, nominal: bool = False) -> np.ndarray:
@@ -314,6 +316,7 @@ def inertia_samples(robot: Robot, samples: int = DEFAULT_SAMPLES, seed: int = 0)
     scrambled Sobol points, then each projected onto its nearest corner (:func:`_snapped`)."""
     if samples < 1:
         raise BoundsError(f"samples = {samples} must be >= 1")
+    check_samples(robot, samples)
 
     def sample() -> InertiaSamples:
         lower, upper = sampling_box(robot, include_base_joints=False)
@@ -524,6 +527,29 @@ def _check_not_singular(robot: Robot, qs: np.ndarray, eig: np.ndarray) -> None:
     )
 
 
+#: The bounds' samples may take at most this much memory [bytes] (as a run, sfsmc.simulation).
+SAMPLES_MEMORY_LIMIT = 4 * 2**30
+
+
+def check_samples(robot: Robot, samples: int) -> None:
+    """Refuse, before any sampling, a count whose arrays would not fit in memory.
+
+    The inertia search keeps each point and its corner projection with M and M_hat there and
+    their inverses: about 2 samples (nv + 6 nv^2) float64 values.
+
+    Raises:
+        ScenarioError: Naming the count, the memory it needs and the limit.
+    """
+    n = robot.nv
+    needed = 8.0 * 2 * samples * (n + 6 * n * n)
+    if needed > SAMPLES_MEMORY_LIMIT:
+        raise ScenarioError(
+            f"bounds.samples = {samples} (--samples) needs {needed / 2**30:.3g} GiB for the "
+            f"{n}-joint arm's inertia samples, above the {SAMPLES_MEMORY_LIMIT / 2**30:.0f} GiB "
+            "sfsmc allows; leave it out (the default converges) or give fewer"
+        )
+
+
 def estimate_uncertainty_bounds(
     robot: Robot,
     sigma: float,
@@ -538,6 +564,7 @@ def estimate_uncertainty_bounds(
     2 at that (q, direction). The sampled maxima are kept per (robot, samples, seed); sigma and
     d_M only enter a0 and a1.
     """
+    check_samples(robot, samples)
     g_max, dg_max, c_max, dc_max = _cached(
         robot,
         ("uncertainty", samples, seed),

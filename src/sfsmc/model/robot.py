@@ -216,13 +216,23 @@ class Robot:
 
         Mesh ``package://`` paths resolve against :attr:`RobotSource.package_dirs`. The
         returned model has the same joints, in the same order, as :attr:`model`.
+
+        Raises:
+            ModelFileError: A visual mesh that cannot be found or read (named).
         """
         full = pin.buildModelFromXML(self.urdf_xml)
         dirs = [str(p) for p in self.source.package_dirs]
         with _captured_stderr():
-            geometry = pin.buildGeomFromUrdfString(
-                full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
-            )
+            try:
+                geometry = pin.buildGeomFromUrdfString(
+                    full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
+                )
+            except (RuntimeError, ValueError) as error:  # a mesh that cannot be found or read
+                reason = " ".join(str(error).split()).rstrip(".")
+                raise ModelFileError(
+                    f"{self.source.urdf}: {reason}: drawing the robot needs every visual mesh "
+                    f"(looked up in {', '.join(dirs) or 'no package folder'})"
+                ) from None
         if not self._locked_internal:
             return full, geometry
         reference = _lock_reference(full)

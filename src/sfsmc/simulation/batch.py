@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..control.controllers.controller import Controller
-from ..exceptions import ScenarioError
+from ..exceptions import ScenarioError, check_interrupt
 from ..model.dynamics import Dynamics
 from ..model.robot import Robot
 from ..settings import DEFAULT_SUBSTEPS
@@ -312,6 +312,8 @@ def simulate_batch(
             if k == steps:
                 final_e = abs_e
                 break
+            if k % 100 == 99:
+                check_interrupt()  # a Ctrl-C swallowed in a finaliser stops the batch here
             integrator.advance(k, q, v, tau)
             bad = diverged(q, v, references[k + 1, 0], error_limit, unstable)
             if bad.any():

@@ -30,7 +30,7 @@ import pinocchio as pin
 from numba import njit
 
 from ..control.controllers.controller import Controller
-from ..exceptions import ScenarioError, SfsmcWarning, SimulationError
+from ..exceptions import ScenarioError, SfsmcWarning, SimulationError, check_interrupt
 from ..model.plant import Plant
 from ..model.robot import Robot
 from ..settings import DEFAULT_SUBSTEPS, SimulationSettings
@@ -432,7 +432,8 @@ def simulate(
 
     Raises:
         SimulationError: The state or the torque became non-finite or a velocity exceeded
-            1e4 rad/s; the message gives the time and the joint.
+            1e4 rad/s; the message gives the time and the joint, and ``error.result`` holds
+            the samples before (None when the first command already failed).
     """
     grid = prepare_loop(robot, reference, disturbance, dt=dt, substeps=substeps, duration=duration)
     n, steps = robot.nv, grid.steps
@@ -454,6 +455,31 @@ def simulate(
     taus, commanded = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     sliding = np.full((steps + 1, n), np.nan)
     law_saturated = None
+
+    def record(rows: int) -> SimulationResult:
+        """The run's first ``rows`` samples (all of them, or those before a divergence)."""
+        part = slice(0, rows)
+        return SimulationResult(
+            t=grid.t[part],
+            q=qs[part],
+            v=vs[part],
+            q_d=grid.q_d[part],
+            v_d=grid.v_d[part],
+            a_d=grid.a_d[part],
+            tau=taus[part],
+            tau_commanded=commanded[part],
+            e=qs[part] - grid.q_d[part],
+            S=sliding[part],
+            disturbance=grid.disturbance_at_samples[part],
+            joint_names=robot.joint_names,
+            dt=dt,
+            substeps=substeps,
+            controller=repr(controller),
+            law_saturated=None if law_saturated is None else law_saturated[part],
+            q_measured=None if sensor is None else q_seen[part],
+            v_measured=None if sensor is None else v_seen[part],
+        )
+
     controller.reset()
     for k in range(steps + 1):
         time = grid.t[k]
@@ -467,7 +493,8 @@ def simulate(
         if command.shape != (n,) or not clip_into(command, limit, tau):
             raise SimulationError(
                 f"{controller!r} returned a non-finite or mis-shaped torque at t = {time:.4f} s"
-                f" (shape {command.shape})"
+                f" (shape {command.shape})",
+                result=record(k) if k > 0 else None,
             )
         qs[k], vs[k], commanded[k] = q, v, command
         diagnostics = controller.diagnostics()
@@ -485,27 +512,11 @@ def simulate(
         diverged_rows(q, v, q_d[k + 1], error_limit, DIVERGENCE_VELOCITY, unstable)
         if unstable[0]:  # diverged(), without its wrapper: this is the hot path
             raise SimulationError(
-                divergence_reason(robot.joint_names, time + dt, q, v, q_d[k + 1], error_limit)
+                divergence_reason(robot.joint_names, time + dt, q, v, q_d[k + 1], error_limit),
+                result=record(k + 1),
             )
-        if progress is not None and (k + 1) % 100 == 0:
-            progress(k + 1)
-    return SimulationResult(
-        t=grid.t,
-        q=qs,
-        v=vs,
-        q_d=grid.q_d,
-        v_d=grid.v_d,
-        a_d=grid.a_d,
-        tau=taus,
-        tau_commanded=commanded,
-        e=qs - grid.q_d,
-        S=sliding,
-        disturbance=grid.disturbance_at_samples,
-        joint_names=robot.joint_names,
-        dt=dt,
-        substeps=substeps,
-        controller=repr(controller),
-        law_saturated=law_saturated,
-        q_measured=None if sensor is None else q_seen,
-        v_measured=None if sensor is None else v_seen,
-    )
+        if (k + 1) % 100 == 0:
+            check_interrupt()  # a Ctrl-C swallowed in a finaliser stops the run here
+            if progress is not None:
+                progress(k + 1)
+    return record(steps + 1)
