@@ -23,6 +23,12 @@ class RobotNotFoundError(SfsmcError, LookupError):
         return str(self.args[0]) if self.args else ""
 
 
+class ArgumentError(SfsmcError, TypeError):
+    """A Python argument of the wrong kind: a string where a number goes, an array where a
+    flag goes. (A number of the wrong value or an array of the wrong shape is a
+    :class:`ScenarioError`, a ValueError, as when it comes from a scenario file.)"""
+
+
 class ModelFileError(SfsmcError, ValueError):
     """A URDF or SRDF that cannot be read, or that describes a robot sfsmc cannot control."""
 

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from .exceptions import ScenarioError
+from .exceptions import ArgumentError, ScenarioError
 
 #: certify: runs per chunk (one batch, one file, the unit of retry and of resume).
 DEFAULT_CHUNK_SIZE = 100
@@ -58,6 +59,13 @@ class SimulationSettings:
     effort_limits: bool | None = None
 
     def __post_init__(self) -> None:
+        for key in ("dt", "duration"):
+            check_number(f"simulation.{key}", getattr(self, key), "[s]")
+        if self.effort_limits is not None and not _is_flag(self.effort_limits):
+            raise ArgumentError(
+                f"simulation.effort_limits = {self.effort_limits!r} must be true or false "
+                "(whether the URDF's effort limits clip the command)"
+            )
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise ScenarioError(f"simulation.dt = {self.dt} must be > 0 [s]")
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int):
@@ -246,6 +254,24 @@ def _kind(field: dataclasses.Field) -> type:
         if annotation.split(" |")[0] == kind.__name__:
             return kind
     raise TypeError(f"settings field {field.name}: {annotation} is not a scalar type")
+
+
+def _is_flag(value: Any) -> bool:
+    """True or False, as Python's or numpy's bool (numpy is not imported here)."""
+    return isinstance(value, bool) or type(value).__name__ in ("bool", "bool_")
+
+
+def check_flag(name: str, value: Any, meaning: str) -> bool:
+    """``value`` as a bool, or an :class:`ArgumentError` naming it (an array, a string)."""
+    if not _is_flag(value):
+        raise ArgumentError(f"{name} = {value!r} must be True or False ({meaning})")
+    return bool(value)
+
+
+def check_number(name: str, value: Any, unit: str = "") -> None:
+    """Refuse a value that is not a real number (a string, a list, a flag), naming it."""
+    if _is_flag(value) or not isinstance(value, numbers.Real):
+        raise ArgumentError(f"{name} = {value!r} must be a number {unit}".rstrip())
 
 
 def _check_seed(name: str, seed: Any) -> None:

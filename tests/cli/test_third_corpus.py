@@ -320,3 +320,244 @@ def test_sigint_swallowed_in_a_finaliser_still_stops_the_run(tmp_path):
     assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
     assert list(tmp_path.iterdir()) == []
     assert signal.SIGINT  # the child, not this process, was interrupted
+
+
+# -- the Python API: the toolkit's own one-line errors, naming the argument ------------------------
+@pytest.fixture(scope="module")
+def ur5_law():
+    import numpy as np
+
+    from sfsmc.cases.case import design_case
+    from sfsmc.cases.plan import build_plan
+
+    plan = build_plan("ur5", samples=256)
+    law = design_case(plan, plan.cases[0]).controller()
+    sample = np.array([x[0] for x in plan.reference.evaluate(np.array([0.5]))])
+    return plan, law, sample
+
+
+def api_calls():
+    import numpy as np
+
+    nan6 = np.full(6, np.nan)
+    return [
+        (
+            "law: q of 5",
+            lambda p, law, r: law(0.0, np.zeros(5), np.zeros(5), r),
+            "q has shape (5,)",
+        ),
+        ("law: strings", lambda p, law, r: law(0.0, ["a"] * 6, [0.0] * 6, r), "q = ['a'"),
+        ("law: NaN q", lambda p, law, r: law(0.0, nan6, np.zeros(6), r), "q = [nan"),
+        ("law: NaN v", lambda p, law, r: law(0.0, np.zeros(6), nan6, r), "v = [nan"),
+        (
+            "law: bad reference",
+            lambda p, law, r: law(0.0, np.zeros(6), np.zeros(6), r[:, :3]),
+            "reference has shape (3, 3)",
+        ),
+        (
+            "law: q, v differ",
+            lambda p, law, r: law(0.0, np.zeros((2, 6)), np.zeros(6), r),
+            "q has shape (2, 6) and v (6,)",
+        ),
+        (
+            "simulate: effort_limits array",
+            lambda p, law, r: _simulate(p, law, effort_limits=np.ones(6)),
+            "effort_limits = array(",
+        ),
+        (
+            "simulate: duration string",
+            lambda p, law, r: _simulate(p, law, duration="0.2"),
+            "simulation.duration = '0.2' must be a number",
+        ),
+        ("simulate: NaN start", lambda p, law, r: _simulate(p, law, q0=nan6), "initial_state.q"),
+        (
+            "track: duration string",
+            lambda p, law, r: _track(duration="0.2"),
+            "duration = '0.2' must be a number",
+        ),
+        ("track: seed string", lambda p, law, r: _track(seed="1"), "--seed = '1'"),
+        ("robot: NaN q", lambda p, law, r: p.robot.mass_matrix(nan6), "must be finite"),
+    ]
+
+
+def _simulate(plan, law, q0=None, **kwargs):
+    from sfsmc.simulation.loop import simulate
+
+    start = plan.cases[0].q0 if q0 is None else q0
+    options = {"duration": 0.01, **kwargs}
+    return simulate(plan.robot, law, plan.reference, plan.disturbance, start, **options)
+
+
+def _track(**kwargs):
+    from sfsmc.cases.track import track
+
+    return track("paper_1dof", **kwargs)
+
+
+@pytest.mark.parametrize(("what", "call", "expected"), api_calls(), ids=[c[0] for c in api_calls()])
+def test_the_python_api_raises_its_own_errors(ur5_law, what, call, expected):
+    from sfsmc.exceptions import SfsmcError
+
+    plan, law, sample = ur5_law
+    law.reset()
+    with pytest.raises(SfsmcError) as caught:
+        call(plan, law, sample)
+    text = str(caught.value)
+    assert expected in text and "\n" not in text, text
+    assert "hxx" not in text and "truth value" not in text
+
+
+def test_a_list_state_is_taken_as_an_array_and_the_law_recovers_after_a_nan(ur5_law):
+    import numpy as np
+
+    plan, law, sample = ur5_law
+    q = plan.cases[0].q0
+    law.reset()
+    expected = law(0.0, q, np.zeros(6), sample)
+    law.reset()
+    assert np.array_equal(law(0.0, list(q), [0.0] * 6, tuple(sample)), expected)
+    with pytest.raises(ValueError, match="must be finite"):
+        law(0.001, np.full(6, np.nan), np.zeros(6), sample)
+    assert np.array_equal(law(0.0, q, np.zeros(6), sample), expected)  # reset by the refusal
+
+
+# -- nothing lost or mixed: campaigns, runs and compiled code record what they are ----------------
+CERTIFY = [
+    *("--initial-states", "4", "--duration", "0.1", "--position-range", "0.2"),
+    *("--workers", "1", "--chunk-size", "2", "--no-progress"),
+]
+
+
+def test_resume_refuses_a_chunk_of_another_campaign(capsys, tmp_path):
+    one, other = tmp_path / "seed0", tmp_path / "seed1"
+    assert run(capsys, "certify", "paper_1dof", *CERTIFY, "--out", str(one))[0] == 0
+    assert (
+        run(capsys, "certify", "paper_1dof", *CERTIFY, "--seed", "1", "--out", str(other))[0] == 0
+    )
+    mine = one / "chunks" / "chunk-00001.npz"
+    mine.unlink()
+    import shutil
+
+    shutil.copy(other / "chunks" / "chunk-00001.npz", mine)
+    status, _, err = run(capsys, "certify", "paper_1dof", *CERTIFY, "--out", str(one), "--resume")
+    line = error_line(err)
+    assert status == 2 and "chunk-00001.npz: belongs to another campaign" in line
+    assert mine.is_file()  # the user's file is named, not deleted
+
+
+def test_resume_refuses_a_robot_whose_urdf_changed(capsys, tmp_path):
+    import shutil
+
+    from .test_front_door import ROBOT_FOLDER
+
+    arm = tmp_path / "arm"
+    shutil.copytree(ROBOT_FOLDER, arm)
+    urdf_file = arm / "paper_2dof.urdf"
+    out = tmp_path / "campaign"
+    assert run(capsys, "certify", str(urdf_file), *CERTIFY, "--out", str(out))[0] == 0
+    (out / "chunks" / "chunk-00001.npz").unlink()
+    urdf_file.write_text(urdf_file.read_text().replace('value="0.5"', 'value="0.6"', 1))
+    status, _, err = run(capsys, "certify", str(urdf_file), *CERTIFY, "--out", str(out), "--resume")
+    line = error_line(err)
+    assert status == 2 and "identity.robot_files_sha256.urdf differs" in line
+    assert "the robot's URDF changed" in line
+
+
+def test_view_of_a_run_whose_urdf_was_edited_refuses(capsys, tmp_path):
+    import shutil
+
+    from .test_front_door import ROBOT_FOLDER
+
+    arm = tmp_path / "arm"
+    shutil.copytree(ROBOT_FOLDER, arm)
+    urdf_file = arm / "paper_2dof.urdf"
+    out = tmp_path / "run"
+    argv = ["track", str(urdf_file), "--duration", "0.1", "--samples", "64", "--out", str(out)]
+    assert run(capsys, *argv, "--no-progress")[0] == 0
+    html = tmp_path / "before.html"
+    assert run(capsys, "view", str(out), "--html", str(html))[0] == 0
+    urdf_file.write_text(urdf_file.read_text().replace('value="0.5"', 'value="0.6"', 1))
+    status, _, err = run(capsys, "view", str(out), "--html", str(tmp_path / "after.html"))
+    line = error_line(err)
+    assert status == 2 and "paper_2dof.urdf: changed since the run was made" in line
+    assert not (tmp_path / "after.html").exists()
+
+
+def test_a_truncated_compiled_library_is_rebuilt_with_a_warning_not_a_bus_error(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import os, shutil, warnings\n"
+        "from sfsmc.simulation.plant_step import build\n"
+        "real = build.library_path(build.pinocchio_prefix(), build.compiler())\n"
+        "build.load()\n"
+        f"os.environ['SFSMC_CACHE_DIR'] = {str(tmp_path)!r}\n"
+        "path = build.library_path(build.pinocchio_prefix(), build.compiler())\n"
+        "shutil.copy(build.digest_path(real), build.digest_path(path))\n"
+        "path.write_bytes(real.read_bytes()[: real.stat().st_size // 2])  # truncated\n"
+        "def copy(prefix, cxx, output):  # the build, spared its 30 s: the real library\n"
+        "    shutil.copy(real, output); shutil.copy(build.digest_path(real), build.digest_path(output))\n"
+        "build.build = copy\n"
+        "build.load.cache_clear()\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    library = build.load()\n"
+        "assert library.sfsmc_plant_step is not None\n"
+        "assert path.read_bytes() == real.read_bytes()\n"
+        "print('WARNED', [str(w.message) for w in caught])\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, (done.returncode, done.stderr)  # -7 was SIGBUS
+    assert "do not match their recorded hash" in done.stdout and "building it again" in done.stdout
+
+
+# -- what a run needs, not more --------------------------------------------------------------------
+def test_a_csv_reference_covering_the_run_but_shorter_than_10_s_is_accepted(capsys, tmp_path):
+    import numpy as np
+
+    t = np.arange(0.0, 3.0001, 0.01)
+    rows = ["t, q1, q2", *(f"{x:.2f}, {0.2 * np.sin(x):.6f}, {0.1 * np.cos(x):.6f}" for x in t)]
+    (tmp_path / "ref.csv").write_text("\n".join(rows) + "\n")
+    scenario = tmp_path / "csv.toml"
+    scenario.write_text(
+        'robot = "paper_2dof"\n[reference]\nkind = "csv"\nfile = "ref.csv"\n'
+        "[simulation]\nduration = 2.0\n"
+    )
+    argv = ["track", str(scenario), "--samples", "64", "--no-progress"]
+    status, _, err = run(capsys, *argv, "--out", str(tmp_path / "run"))
+    assert status in (0, 1) and "outside the sampled span" not in err, err
+    assert (tmp_path / "run" / "summary.json").is_file()
+    status, _, err = run(capsys, *argv, "--duration", "4", "--out", str(tmp_path / "long"))
+    assert status == 2 and "outside the sampled span [0, 3]" in error_line(err)  # not covered
+
+
+def test_certify_of_a_scenario_runs_its_duration_and_says_so(capsys, tmp_path):
+    scenario = tmp_path / "short.toml"
+    scenario.write_text('robot = "paper_1dof"\n[simulation]\nduration = 0.3\n')
+    out = tmp_path / "campaign"
+    status, stdout, err = run(
+        capsys, "certify", str(scenario), *CERTIFY[4:], "--initial-states", "2", "--out", str(out)
+    )
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["duration"] == 0.3 and "the scenario's [simulation] duration" in stdout
+    assert "short.toml" in summary["duration_rule"]
+
+
+def test_workers_beyond_the_cores_are_capped_with_a_note(capsys, tmp_path):
+    import os
+
+    cores = len(os.sched_getaffinity(0))
+    out = tmp_path / "campaign"
+    argv = ["certify", "paper_1dof", "--initial-states", "4", "--duration", "0.05"]
+    status, stdout, err = run(capsys, *argv, "--workers", "1000", "--out", str(out), "--json")
+    assert status == 0, err
+    (note,) = [w for w in warning_lines(err) if "--workers 1000" in w]
+    assert "starting " in note and f"{cores} usable cores" in note and "GiB" in note
+    import json
+
+    assert json.loads(stdout)["throughput"]["workers"] <= cores

@@ -80,7 +80,9 @@ def test_bad_scenarios_leave_no_run_directory(capsys, tmp_path, extra, expected)
     assert not out.exists() and not (tmp_path / "runs").exists()
 
 
-def test_a_diverging_run_is_reported_and_leaves_nothing(capsys, tmp_path):
+def test_a_diverging_run_is_reported_and_written(capsys, tmp_path):
+    """Issue 22: a run that diverged did not track (exit 1, as the README says), and its samples
+    up to then are written; before, it was exit 2 with nothing written."""
     scenario = tmp_path / "wild.toml"
     scenario.write_text(
         'robot = "paper_1dof"\n[gains]\na0 = 1e4\nrho_w = 100.0\n'
@@ -89,9 +91,10 @@ def test_a_diverging_run_is_reported_and_leaves_nothing(capsys, tmp_path):
     )
     out = tmp_path / "runs" / "wild"
     status, _, err = track(capsys, str(scenario), "--out", str(out))
-    assert status == 2 and "diverged at t =" in err and "joint1" in err
-    assert not out.exists()
-    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    assert status == 1 and "diverged at t =" in err and "joint1" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["tracked"] is False and summary["cases"]["sfsmc"]["diverged"]
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["wild"]
     # the same gains and 10 ms sample with the implicit law: no divergence, it settles
     status, _, err = track(
         capsys, str(scenario), "--discretization", "implicit", "--out", str(tmp_path / "calm")

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ScenarioError
+from ..exceptions import CampaignError, ScenarioError, SfsmcWarning
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE, check_seed
 from .chunks import CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
@@ -86,7 +87,9 @@ def certify(
         out: Campaign directory (default ``runs/<name>-certify-<time>``).
         resume: Complete the campaign already in ``out`` (same definition), running only the
             chunks that have no file yet.
-        duration: Simulated time per run [s]; default :func:`default_duration`.
+        duration: Simulated time per run [s]; default the scenario's ``[simulation]
+            duration`` when the target is a scenario that sets one, else
+            :func:`default_duration`.
         velocity_range: Initial velocities in [-range, range] [rad/s], one value or one a joint.
         robot_options: ``--srdf``, ``--lock``, ``--keep`` (:class:`sfsmc.cases.plan.RobotOptions`).
         discretization: ``implicit`` or ``explicit`` over the target's.
@@ -174,6 +177,9 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     sfsmc_design = design_case(plan, case)
     duration = options["duration"]
     rule = "given"
+    if duration is None and _scenario_sets_duration(plan):
+        duration = sim.duration
+        rule = f"the scenario's [simulation] duration ({plan.scenario.name})"
     if duration is None:
         duration = default_duration(sfsmc_design, sim.dt)
         rule = (
@@ -206,13 +212,14 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
     if not out.exists():
         check_writable(out)  # before any run, not after the first chunk
-    workers = options["workers"] or len(os.sched_getaffinity(0))
+    workers = local_workers(options["workers"]) if kind == "local" else options["workers"] or 1
     chunk_size = options["chunk_size"] or _default_chunk_size(
         out, options["resume"], count, workers if kind == "local" else 1
     )
     chunks = make_chunks(q0, v0, factors, chunk_size)
     digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
     definition = {
+        "identity": campaign_identity(plan),  # first: a changed robot is said before its effects
         "target": plan.rebuild["target"],
         "initial_states": count,
         "uncertainty_draws": draws,
@@ -226,12 +233,13 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         "samples_sha256": digest,
     }
     _prepare(out, definition, options["resume"])
-    finished = {c.index for c in chunks if _read_chunk(_chunk_path(out, c.index)) is not None}
+    campaign = definition_digest(definition)
+    finished = {c.index for c in chunks if _finished(out, c.index, campaign)}
     todo = [c for c in chunks if c.index not in finished]
     counter = [len(finished)]
 
     def done(chunk: Chunk, result: dict) -> None:
-        _write_chunk(out, chunk.index, result)
+        _write_chunk(out, chunk.index, {**result, "campaign": np.array(campaign)})
         counter[0] += 1
         if options["progress"] is not None:
             options["progress"](counter[0], len(chunks))
@@ -277,6 +285,44 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     return CertifyReport(out=out, summary=summary, runs=runs)
 
 
+#: Memory one local worker process takes [bytes]: measured 0.32 GiB resident (Python, numpy,
+#: Pinocchio, numba, the plan rebuilt and a chunk: UR5, 8 runs of 2 s on 2 workers).
+WORKER_MEMORY = 0.35 * 2**30
+
+
+def local_workers(requested: int | None) -> int:
+    """Worker processes to start: ``requested`` (default: the usable cores), at most one a core
+    and as many as the available memory holds at :data:`WORKER_MEMORY` each; a cap is said in
+    one warning line."""
+    cores = len(os.sched_getaffinity(0))
+    available = _available_memory()
+    by_memory = max(1, int(available // WORKER_MEMORY)) if available is not None else cores
+    cap = max(1, min(cores, by_memory))
+    wanted = requested or cores
+    if wanted <= cap:
+        return wanted
+    memory = f", {available / 2**30:.1f} GiB available" if available is not None else ""
+    warnings.warn(
+        f"--workers {wanted}: starting {cap}, as this machine has {cores} usable cores{memory} "
+        f"and a worker takes about {WORKER_MEMORY / 2**30:.1f} GiB",
+        SfsmcWarning,
+        stacklevel=3,
+    )
+    return cap
+
+
+def _available_memory() -> float | None:
+    """MemAvailable of /proc/meminfo [bytes], None where there is none (not Linux)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
 #: A campaign's per-run arrays (the samples, every chunk's indices, runs.npz) may take at most
 #: this much memory [bytes] (as one run may, sfsmc.simulation.loop.MEMORY_LIMIT).
 CAMPAIGN_MEMORY_LIMIT = 4 * 2**30
@@ -301,6 +347,61 @@ def check_campaign_size(n: int, initial_states: int, draws: int) -> None:
             f"{CAMPAIGN_MEMORY_LIMIT / 2**30:.0f} GiB sfsmc allows; run fewer (or several "
             "campaigns with other seeds)"
         )
+
+
+def campaign_identity(plan) -> dict[str, Any]:
+    """What makes a campaign itself: the resolved plan, the robot's files, sfsmc's version.
+
+    Recorded in campaign.json (``identity``); its hash goes into every chunk, so that
+    ``--resume`` refuses a chunk of another campaign, and a campaign whose robot files changed.
+    """
+    from ..cases.serialize import jsonable
+    from ..version import __version__
+
+    plan_text = json.dumps(
+        jsonable({"rebuild": plan.rebuild, "resolved": plan.resolved}), sort_keys=True
+    )
+    return {
+        "plan_sha256": hashlib.sha256(plan_text.encode()).hexdigest(),
+        "robot_files_sha256": plan.robot.file_digests(),
+        "sfsmc": __version__,
+    }
+
+
+def definition_digest(definition: Mapping[str, Any]) -> str:
+    """The campaign's identity as one hash (every chunk file holds it as ``campaign``)."""
+    text = json.dumps(json.loads(json.dumps(definition)), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _finished(out: Path, index: int, campaign: str) -> bool:
+    """Whether chunk ``index`` is done for this campaign; a chunk of another one is refused.
+
+    Raises:
+        CampaignError: The chunk file is readable but records another campaign (copied from
+            another seed's or robot's campaign) or none (written before chunks recorded it).
+    """
+    path = _chunk_path(out, index)
+    arrays = _read_chunk(path)
+    if arrays is None:
+        return False
+    stored = str(arrays["campaign"]) if "campaign" in arrays else None
+    if stored != campaign:
+        why = "records no campaign" if stored is None else "belongs to another campaign"
+        raise CampaignError(
+            f"{path}: {why} (its identity is not this campaign's: copied from elsewhere?); "
+            "--resume never mixes campaigns: remove the file to run that chunk again"
+        )
+    return True
+
+
+def _scenario_sets_duration(plan) -> bool:
+    """Whether the plan's scenario file sets ``[simulation] duration`` (then certify runs it)."""
+    if plan.scenario is None:
+        return False
+    from ..cases.scenario import load_scenario
+
+    return "duration" in load_scenario(plan.scenario).simulation
 
 
 def _default_chunk_size(out: Path, resume: bool, count: int, workers: int) -> int:

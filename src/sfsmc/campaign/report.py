@@ -252,6 +252,8 @@ def format_report(summary: dict[str, Any]) -> str:
         f"{s['uncertainty_draws']} plant draws), {s['duration']:g} s each at dt = "
         f"{s['dt'] * 1e3:g} ms, form {s['form']}",
     ]
+    if s.get("duration_rule") and s["duration_rule"] != "given":
+        lines.append(f"  duration: {s['duration_rule']}")
     for key, label in (
         ("settling_time_delta", f"to |e_i| <= delta = {s['delta']:g}"),
         ("settling_time_tolerance", f"to |e_i| <= {s['tolerance']:g}"),

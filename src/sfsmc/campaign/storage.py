@@ -62,15 +62,27 @@ def _prepare(out: Path, definition: dict[str, Any], resume: bool) -> None:
         difference = _first_difference(stored, json.loads(json.dumps(definition)))
         if difference is not None:
             key, there, now = difference
+            what = _IDENTITY_MEANING.get(key, "")
             raise CampaignError(
                 f"{out}: cannot resume: {key} differs from the campaign stored there "
-                f"({_short(there)} there, {_short(now)} now)"
+                f"({_short(there)} there, {_short(now)} now){what}"
             )
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     if not record.is_file():
         staging = record.with_name(".campaign.json.tmp")
         staging.write_text(json.dumps(definition, indent=2))
         os.replace(staging, record)
+
+
+#: What a differing identity key means, said after it when --resume is refused.
+_IDENTITY_MEANING = {
+    "identity": ": the campaign predates the identity record; start a new one",
+    "identity.plan_sha256": ": the resolved case (scenario, robot options, settings) changed",
+    "identity.robot_files_sha256.urdf": ": the robot's URDF changed since the campaign began",
+    "identity.robot_files_sha256.srdf": ": the robot's SRDF changed since the campaign began",
+    "identity.robot_files_sha256.nominal_urdf": ": the nominal URDF changed since it began",
+    "identity.sfsmc": ": another sfsmc version started it",
+}
 
 
 def _first_difference(stored: Any, wanted: Any, path: str = "") -> tuple[str, Any, Any] | None:

@@ -30,7 +30,7 @@ def design_case(plan, case) -> Design:
     controller, sim = plan.controller, plan.simulation
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
-    speed = reference_peak_speed(plan.reference, max(sim.duration, SPEED_HORIZON), sim.dt)
+    speed = reference_peak_speed(plan.reference, speed_horizon(plan.reference, sim), sim.dt)
     effort = plan.robot.effort_limit if sim.effort_limits else None
     options = dict(
         form=plan.controller.form,
@@ -54,6 +54,21 @@ def design_case(plan, case) -> Design:
         {"gains": case.gains, **options},
         lambda: design(plan.robot, case.gains, **options),
     )
+
+
+def speed_horizon(reference, sim) -> float:
+    """The span [0, horizon] over which the velocity cap reads the reference's speed [s].
+
+    :data:`sfsmc.control.design.SPEED_HORIZON` (10 s) or the run if longer, so that a law does
+    not change with the length of the run; but never beyond what a sampled reference covers
+    (a CSV file's last sample, :attr:`sfsmc.simulation.references.CsvReference.span`) when the
+    run needs less: a file that covers the run is enough.
+    """
+    horizon = max(sim.duration, SPEED_HORIZON)
+    span = getattr(reference, "span", None)
+    if span is not None:
+        horizon = max(sim.duration, min(horizon, float(span[1])))
+    return horizon
 
 
 @dataclass(frozen=True)

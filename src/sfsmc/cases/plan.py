@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..control.gains import SFSMCGains
-from ..exceptions import ScenarioError
+from ..exceptions import ArgumentError, ScenarioError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
 from ..settings import (
@@ -35,6 +35,7 @@ from ..settings import (
     MetricsSettings,
     SamplingSettings,
     SimulationSettings,
+    check_number,
     check_seed,
     from_table,
 )
@@ -217,6 +218,16 @@ def build_plan(
     """
     if purpose not in PURPOSES:
         raise ValueError(f"purpose = {purpose!r} is not one of {', '.join(PURPOSES)}")
+    for name, value, unit in (("duration", duration, "[s]"), ("rho_w", rho_w, "")):
+        if value is not None:
+            check_number(name, value, unit)
+    for name, value in (("form", form), ("discretization", discretization)):
+        if value is not None and not isinstance(value, str):
+            raise ArgumentError(f"{name} = {value!r} must be a string")
+    if robot_options is not None and not isinstance(robot_options, RobotOptions):
+        raise ArgumentError(f"robot_options = {robot_options!r} must be a RobotOptions")
+    if sensing is not None and not isinstance(sensing, Mapping):
+        raise ArgumentError(f"sensing = {sensing!r} must be a table of [sensing] keys")
     if seed is not None:
         check_seed(seed, "--seed")
     if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)):
@@ -706,4 +717,5 @@ def robot_source(robot: Robot) -> dict[str, Any]:
         "keep": [],
         "gravity": robot.gravity.tolist(),
         "package_dirs": [str(Path(p).resolve()) for p in robot.source.package_dirs],
+        "files_sha256": robot.file_digests(),  # `sfsmc view` refuses a file edited since
     }

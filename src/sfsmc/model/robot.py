@@ -240,8 +240,32 @@ class Robot:
         model, geometry = pin.buildReducedModel(full, geometry, ids, reference)
         return model, geometry
 
+    def file_digests(self) -> dict[str, str | None]:
+        """sha256 of every file this robot was built from: the URDF, the SRDF, a nominal URDF
+        (``[uncertainty] nominal_urdf``); None for a file it has not.
+
+        A run and a campaign record them, so that a robot file edited afterwards is noticed
+        (``sfsmc view`` of the run, ``certify --resume``) instead of silently mixed in.
+        """
+        nominal = self.uncertainty.nominal_urdf
+        return {
+            "urdf": file_digest(self.source.urdf),
+            "srdf": file_digest(self.source.srdf) if self.source.srdf else None,
+            "nominal_urdf": file_digest(nominal) if nominal is not None else None,
+        }
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, joints={list(self.joint_names)})"
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 of a file's bytes (hex), or ``"missing"`` when it cannot be read."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "missing"
 
 
 # -- loading -----------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ from ..control.controllers.controller import Controller
 from ..exceptions import ScenarioError, SfsmcWarning, SimulationError, check_interrupt
 from ..model.plant import Plant
 from ..model.robot import Robot
-from ..settings import DEFAULT_SUBSTEPS, SimulationSettings
+from ..settings import DEFAULT_SUBSTEPS, SimulationSettings, check_flag
 from . import rk4
 from .disturbances import Disturbance
 from .references import Reference
@@ -168,6 +168,7 @@ def prepare_loop(
 
 def effort_box(plant: Robot | Plant, effort_limits: bool) -> np.ndarray:
     """The torque limit the command is clipped to: the URDF's efforts, or none [N m]."""
+    check_flag("effort_limits", effort_limits, "whether the URDF's effort limits clip the command")
     return (
         np.asarray(plant.effort_limit, dtype=float) if effort_limits else np.full(plant.nv, np.inf)
     )

@@ -30,7 +30,16 @@ if TYPE_CHECKING:
     from ..simulation.results import SimulationResult
 
 #: Keys of ``summary.json``'s ``robot_source`` (written by ``track`` and ``compare``).
-ROBOT_SOURCE_KEYS = ("name", "urdf", "srdf", "lock", "keep", "gravity", "package_dirs")
+ROBOT_SOURCE_KEYS = (
+    "name",
+    "urdf",
+    "srdf",
+    "lock",
+    "keep",
+    "gravity",
+    "package_dirs",
+    "files_sha256",
+)
 
 
 @dataclass(frozen=True)
@@ -308,7 +317,37 @@ def _robot_from_source(spec: Any, summary_file: Path) -> Robot:
         srdf=existing("srdf", optional=True),
         package_dirs=tuple(Path(p) for p in names("package_dirs")),
     )
+    _check_unchanged(spec.get("files_sha256"), source, where)
     return load_robot(source, gravity=gravity, lock=names("lock"), keep=names("keep"))
+
+
+def _check_unchanged(recorded: Any, source, where: str) -> None:
+    """Refuse to draw a robot whose URDF or SRDF is no longer the file the run was made with.
+
+    Runs record the files' sha256 (``robot_source.files_sha256``); a run made before they did
+    is drawn from the files as they are.
+
+    Raises:
+        RunFileError: A recorded digest that is not a string, or a file that changed.
+    """
+    from ..model.robot import file_digest
+
+    if recorded is None:
+        return
+    if not isinstance(recorded, dict):
+        raise RunFileError(f"{where}.files_sha256 must be an object, not {_kind(recorded)}")
+    for key, path in (("urdf", source.urdf), ("srdf", source.srdf)):
+        wanted = recorded.get(key)
+        if wanted is None or path is None:
+            continue
+        if not isinstance(wanted, str):
+            raise RunFileError(f"{where}.files_sha256.{key} must be a string")
+        if file_digest(path) != wanted:
+            raise RunFileError(
+                f"{path}: changed since the run was made (its sha256 is not the one "
+                f"{where}.files_sha256.{key} records): this run's robot is not the file's now; "
+                "restore the file, or run again"
+            )
 
 
 def view_run(

@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from ...exceptions import BoundsError, GainError
+from ...exceptions import ArgumentError, BoundsError, GainError, ScenarioError
 from ...model.dynamics import Dynamics
 from ...model.robot import Robot
 from ...settings import DISCRETIZATIONS
@@ -246,9 +246,30 @@ class SFSMC(Controller):
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, reference) -> np.ndarray:
         """tau of eq 40 (explicit) or of the implicit law for states q, v of shape (n,) or
-        (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array."""
+        (B, n) and one reference sample (q_d, v_d, a_d): a tuple, or a (3, n) array.
+
+        Lists of numbers are taken as arrays. A state or reference of the wrong shape, kind
+        or with a non-finite entry raises one line naming it (ScenarioError, ArgumentError),
+        never Pinocchio's message or a NaN torque.
+        """
+        n = self.robot.nv
+        if not (  # the loop's call: checked in a few attribute reads, converted otherwise
+            type(q) is np.ndarray
+            and type(v) is np.ndarray
+            and q.dtype == np.float64
+            and v.dtype == np.float64
+            and q.shape == v.shape
+            and 0 < q.ndim <= 2
+            and q.shape[-1] == n
+        ):
+            q, v = _states(self.robot, q, v)
         if not isinstance(reference, np.ndarray) or reference.dtype != np.float64:
-            reference = np.array(reference, dtype=float)
+            reference = _reference(reference, n)
+        if reference.shape[0] != 3 or reference.shape[-1] != n or reference.ndim > 3:
+            raise ScenarioError(
+                f"reference has shape {reference.shape}; want (q_d, v_d, a_d): (3, {n}), or "
+                f"(3, B, {n}) for a batch"
+            )
         if reference.ndim == 3:  # (3, B, n): one reference per state
             reference = np.ascontiguousarray(reference.reshape(3, -1))
         surface = self.surface(q, v, reference, self._surface_buffer(v.size))
@@ -290,6 +311,13 @@ class SFSMC(Controller):
                 surface, reference[2], nominal, coriolis, v, self._joint, self._params, tau
             )
         self._S = surface[0].reshape(v.shape).copy()
+        flat = tau.reshape(-1)
+        if not math.isfinite(flat.dot(flat)):  # cheap; a non-finite input is found and named
+            try:
+                _check_finite(q, v, reference)
+            except ScenarioError:
+                self.reset()  # the implicit law's memory took the NaN in: start afresh
+                raise
         return tau
 
     def __repr__(self) -> str:
@@ -297,3 +325,46 @@ class SFSMC(Controller):
             f"SFSMC(form={self.form!r}, discretization={self.discretization!r}, "
             f"sigma={self.sigma:.4g}, switching={self.gains.switching!r})"
         )
+
+
+def _states(robot: Robot, q: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """q and v as float arrays of one shape, (n,) or (B, n), or one line naming the problem."""
+    n, arrays = robot.nv, []
+    for name, value, unit in (("q", q, "rad"), ("v", v, "rad/s")):
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ArgumentError(
+                f"{robot.name}: {name} = {value!r} must be numbers [{unit}], shape ({n},) or "
+                f"(B, {n})"
+            ) from None
+        if array.ndim not in (1, 2) or array.shape[-1] != n:
+            raise ScenarioError(
+                f"{robot.name}: {name} has shape {array.shape}; the law wants ({n},) or (B, {n}) "
+                f"(nv = {n}: {', '.join(robot.joint_names)})"
+            )
+        arrays.append(np.ascontiguousarray(array))
+    if arrays[0].shape != arrays[1].shape:
+        raise ScenarioError(
+            f"{robot.name}: q has shape {arrays[0].shape} and v {arrays[1].shape}; they must match"
+        )
+    return arrays[0], arrays[1]
+
+
+def _reference(reference: Any, n: int) -> np.ndarray:
+    try:
+        return np.array(reference, dtype=float)
+    except (TypeError, ValueError):
+        raise ArgumentError(
+            f"reference must be (q_d, v_d, a_d), three arrays of {n} numbers [rad, rad/s, rad/s^2]"
+        ) from None
+
+
+def _check_finite(q: np.ndarray, v: np.ndarray, reference: np.ndarray) -> None:
+    """Raise, naming it, on a non-finite state or reference entry (the torque came out NaN)."""
+    for name, value in (("q", q), ("v", v), ("reference", reference)):
+        if not np.all(np.isfinite(value)):
+            raise ScenarioError(
+                f"{name} = {np.asarray(value).tolist()} must be finite: the law's torque "
+                "would not be"
+            )

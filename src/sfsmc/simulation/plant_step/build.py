@@ -4,8 +4,10 @@ The pip wheels of Pinocchio (``pin``) ship its headers and ``libpinocchio_defaul
 ``cmeel.prefix``, and ``cmeel-eigen`` ships Eigen's headers there too, so a C++ compiler is all
 the step needs. It is built on first use, not at install time, so that ``pip install`` stays a
 pure-Python install: the shared library is keyed by the source, the flags, the Pinocchio
-version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default ``~/.cache/sfsmc``). Building
-takes about 30 s; concurrent processes wait on a lock and build it once.
+version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default ``~/.cache/sfsmc``) with its
+sha256 beside it: a library is loaded only when its bytes match (a truncated one would kill the
+process with SIGBUS), and one that does not is built again, with a warning. Building takes
+about 30 s; concurrent processes wait on a lock and build it once.
 
 ``SFSMC_NATIVE=0`` turns the compiled step off (the loop then runs the Python integrator,
 same results).
@@ -22,7 +24,10 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
+
+from ...exceptions import SfsmcWarning
 
 SOURCE = Path(__file__).with_name("plant_step.cpp")
 
@@ -168,7 +173,36 @@ def build(prefix: Path, cxx: str, output: Path) -> None:
                 errors = [line for line in done.stderr.splitlines() if "error" in line]
                 first = (errors or done.stderr.splitlines() or ["no output"])[0]
                 raise NativeUnavailable(f"compiling {SOURCE.name} failed: {first.strip()}")
+            record = Path(work) / digest_path(output).name
+            record.write_text(_digest(staged) + "\n")
+            os.replace(record, digest_path(output))  # the hash first: never a library without
             os.replace(staged, output)
+
+
+def digest_path(library: Path) -> Path:
+    """The file beside a cached library that holds its sha256, written by :func:`build`."""
+    return library.with_name(library.name + ".sha256")
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def verify(library: Path) -> str | None:
+    """None when the cached library's bytes hash to what its build recorded, else why not.
+
+    Loading a truncated library maps pages past its end: the process dies of SIGBUS (a "Bus
+    error", no message), so a library is loaded only once its hash matches.
+    """
+    try:
+        recorded = digest_path(library).read_text().strip()
+    except OSError:
+        return "no hash recorded beside it (an interrupted build, or an older sfsmc's)"
+    try:
+        actual = _digest(library)
+    except OSError as error:
+        return f"it cannot be read ({error.strerror or error})"
+    return None if actual == recorded else "its bytes do not match their recorded hash (damaged)"
 
 
 @functools.cache
@@ -183,6 +217,15 @@ def load() -> ctypes.CDLL:
     prefix, cxx = pinocchio_prefix(), compiler()
     path = library_path(prefix, cxx)
     for attempt in (1, 2):  # a library that does not load (a damaged cache) is built again
+        problem = verify(path) if path.exists() and attempt == 1 else None
+        if problem is not None:
+            warnings.warn(
+                f"the cached compiled plant step {path}: {problem}; building it again",
+                SfsmcWarning,
+                stacklevel=3,
+            )
+            with contextlib.suppress(OSError):
+                path.unlink()
         if not path.exists():
             try:
                 build(prefix, cxx, path)
