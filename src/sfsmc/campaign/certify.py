@@ -105,7 +105,8 @@ def certify(
         connect_timeout: Seconds to wait for a Dask scheduler.
         retries: Times a chunk is rerun after its worker died (or, off the local pool, failed).
         runner: The chunk function (default :func:`run_chunk`), importable by the workers.
-        progress: Called with (chunks done, chunks in total) as chunks finish.
+        progress: Called with (chunks done, chunks in total) before the first chunk runs and
+            as each finishes.
 
     Raises:
         ScenarioError: A bad count, range, executor or target (one line).
@@ -245,6 +246,8 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
             options["progress"](counter[0], len(chunks))
 
     start = time.perf_counter()
+    if todo and options["progress"] is not None:  # the bar from the start, not the first chunk
+        options["progress"](len(finished), len(chunks))
     if todo:
         runner, retries = options["runner"], options["retries"]
         if kind == "local":

@@ -9,6 +9,7 @@ to the CLI's ``--json`` object.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -319,6 +320,7 @@ def bound(
     robot_options: RobotOptions | None = None,
     certify_budget: float | None = None,
     discretization: str | None = None,
+    status: Callable[[str], None] | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
@@ -332,6 +334,7 @@ def bound(
             converged rounds, seed 0).
         certify_budget: Also enclose the inertia eigenvalues and the model-error bounds over
             the whole joint box (:mod:`sfsmc.model.certified_bounds`) within this many seconds each.
+        status: Called with one line on what is being computed (the CLI's status line).
 
     Example:
         >>> report = bound("paper_2dof")                       # doctest: +SKIP
@@ -383,7 +386,11 @@ def bound(
 
         inertia = designs[0].inertia
         hints = [inertia.q_lambda_min, inertia.q_lambda_max]
+        if status is not None:
+            status(f"sfsmc bound: enclosing eig M(q) over the joint box (<= {certify_budget:g} s)")
         certified = certify_inertia_bounds(plan.robot, budget=certify_budget, hints=hints)
+        if status is not None:
+            status(f"sfsmc bound: enclosing the model error (<= {certify_budget:g} s)")
         model_error = certify_model_error_bounds(plan.robot, budget=certify_budget)
     return BoundReport(
         plan=plan,

@@ -291,11 +291,12 @@ def write_track_run(run, out: Path) -> Path:
     plan = run.plan
     with staged_directory(out) as staging:
         several = len(run.cases) > 1
-        jobs = []
+        jobs, files = [], []
+        summary = run.summary()  # here: it imports matplotlib for its version, before any fork
         for o in run.cases:
             folder = staging / o.case.label if several else staging
             folder.mkdir(exist_ok=True)
-            o.result.save(folder / TRAJECTORY)
+            files.append(partial(o.result.save, folder / TRAJECTORY))
             jobs += run_plot_jobs(
                 o.result,
                 folder,
@@ -308,8 +309,8 @@ def write_track_run(run, out: Path) -> Path:
             zoom = plan.metrics.start
             jobs.append(partial(plot_overlay, results, staging / "errors.png", "e", zoom))
             jobs.append(partial(plot_overlay, results, staging / "torques.png", "tau"))
-        write_json(staging / SUMMARY, run.summary())
-        draw(jobs)
+        files.append(partial(write_json, staging / SUMMARY, summary))
+        draw([*jobs, *files])  # figures heaviest first, then the files: shared out over 2 cores
     return out
 
 

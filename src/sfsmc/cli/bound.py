@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .options import add_robot_options, positive, robot_options
+from .options import add_robot_options, positive, robot_options, sampling_bar, status_line
 
 
 def add_parser(verbs) -> None:
@@ -35,6 +35,7 @@ def add_parser(verbs) -> None:
         help="the law's discretization (default: the scenario's, else implicit)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--certify-bounds",
         type=float,
@@ -49,25 +50,29 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..cases.bound import bound
-    from ..cases.scenario import load_gains
-    from ..cases.serialize import jsonable
-    from ..exceptions import ScenarioError
-
     positive("samples", args.samples)
     positive("certify-bounds", args.certify_bounds)
-    if args.robot is None and args.scenario is None:
-        raise ScenarioError("bound needs a ROBOT or --scenario FILE")
-    report = bound(
-        args.robot,
-        scenario=args.scenario,
-        gains=load_gains(args.gains) if args.gains else None,
-        gains_source=f"file {args.gains}" if args.gains else None,
-        samples=args.samples,
-        seed=args.seed,
-        robot_options=robot_options(args),
-        certify_budget=args.certify_bounds,
-        discretization=args.discretization,
-    )
+    with status_line(not args.no_progress) as status:
+        status(f"sfsmc bound: loading {args.robot or args.scenario}")
+        from ..cases.bound import bound
+        from ..cases.scenario import load_gains
+        from ..cases.serialize import jsonable
+        from ..exceptions import ScenarioError
+
+        if args.robot is None and args.scenario is None:
+            raise ScenarioError("bound needs a ROBOT or --scenario FILE")
+        with sampling_bar(not args.no_progress):
+            report = bound(
+                args.robot,
+                scenario=args.scenario,
+                gains=load_gains(args.gains) if args.gains else None,
+                gains_source=f"file {args.gains}" if args.gains else None,
+                samples=args.samples,
+                seed=args.seed,
+                robot_options=robot_options(args),
+                certify_budget=args.certify_bounds,
+                discretization=args.discretization,
+                status=status,
+            )
     print(json.dumps(jsonable(report.to_dict()), indent=2) if args.json else report)
     return 0

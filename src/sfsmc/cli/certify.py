@@ -13,6 +13,7 @@ from .options import (
     robot_options,
     sampling_bar,
     sensing_overrides,
+    status_line,
 )
 
 
@@ -94,16 +95,18 @@ def run(args: argparse.Namespace) -> int:
             if bar is None:
                 bar = tqdm(
                     total=total,
-                    initial=done - 1,
+                    initial=done,
                     desc="chunks",
+                    unit="chunk",
                     file=sys.stderr,
                     leave=False,
                     disable=None,
                 )
-            bar.update(1)
+            bar.update(done - bar.n)
 
     try:
-        with sampling_bar(not args.no_progress):
+        with status_line(not args.no_progress) as status, sampling_bar(not args.no_progress):
+            status(f"sfsmc certify: loading {args.target} and designing the law")
             report = _certify(args, certify, progress)
     finally:
         if bar is not None:

@@ -117,6 +117,45 @@ def sampling_bar(enabled: bool) -> Iterator[None]:
             bar.close()
 
 
+class StatusLine:
+    """What a command is doing, as one line on a terminal between its progress bars.
+
+    Each call writes over the last (and a progress bar over it); :meth:`clear` erases it. With
+    no terminal on stderr, or ``--no-progress``, it writes nothing: a log or a pipe gets only
+    the results and the warnings.
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, text: str) -> None:
+        if not self.enabled:
+            return
+        import shutil
+
+        width = max(shutil.get_terminal_size().columns - 1, 20)
+        sys.stderr.write("\r\x1b[K" + text[:width])
+        sys.stderr.flush()
+        self.shown = True
+
+    def clear(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r\x1b[K")
+            sys.stderr.flush()
+            self.shown = False
+
+
+@contextlib.contextmanager
+def status_line(enabled: bool) -> Iterator[StatusLine]:
+    """A :class:`StatusLine`, erased when the block ends (however it ends)."""
+    line = StatusLine(enabled)
+    try:
+        yield line
+    finally:
+        line.clear()
+
+
 def progress_bar(label: str, total: int) -> Callable[[int], None]:
     """A tqdm bar on stderr fed the samples done (disabled when stderr is not a terminal)."""
     from tqdm import tqdm

@@ -17,6 +17,7 @@ from .options import (
     robot_options,
     sampling_bar,
     sensing_overrides,
+    status_line,
 )
 
 
@@ -57,12 +58,18 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    positive("samples", args.samples)
+    with status_line(not args.no_progress) as status:
+        return _run(args, status)
+
+
+def _run(args: argparse.Namespace, status) -> int:
+    status(f"sfsmc track: loading {args.target}")  # before the imports: they take a second
     from ..cases.plan import build_plan
     from ..cases.rundir import default_run_directory, reserved
     from ..cases.serialize import jsonable
     from ..cases.track import track
 
-    positive("samples", args.samples)
     plan = build_plan(
         args.target,
         purpose="track",
@@ -88,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
             viewer = LiveViewer(plan.robot)
             print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
         try:
+            status(f"sfsmc track: designing the law for {plan.robot.name}")
             with sampling_bar(not args.no_progress):
                 result = track(
                     plan,
@@ -97,11 +105,14 @@ def run(args: argparse.Namespace) -> int:
         finally:
             if viewer is not None:
                 viewer.close()
+        status(f"sfsmc track: writing {out}/ (trajectory, figures, summary.json)")
         result.write(out)
     if args.html:
         from ..viz import export_html
 
+        status(f"sfsmc track: writing {args.html}")
         export_html(out, Path(args.html))
+    status.clear()
     if args.json:
         print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
     else:
