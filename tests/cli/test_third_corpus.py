@@ -95,7 +95,7 @@ def test_equal_limits_lock_the_joint(capsys, tmp_path):
 
 def test_a_mimic_joint_is_locked_with_its_leader_or_kept_on_request(capsys, tmp_path):
     text = urdf(extra=MIMIC)
-    status, out, err = bound_urdf(capsys, tmp_path, text, "--lock", "j3", "--lock", "j2")
+    status, _, err = bound_urdf(capsys, tmp_path, text, "--lock", "j3", "--lock", "j2")
     assert status == 0, err
     status, _, err = bound_urdf(capsys, tmp_path, text, "--keep", "j3")
     assert status == 0, err
@@ -244,9 +244,9 @@ def test_two_tracks_to_one_out_the_second_is_refused_before_its_work(capsys, tmp
     import time
 
     out = tmp_path / "run"
+    argv = ["track", "paper_2dof", "--out", str(out), "--duration", "4", "--samples", "64"]
     first = subprocess.Popen(
-        [sys.executable, "-m", "sfsmc.cli", "track", "paper_2dof", "--out", str(out)]
-        + ["--duration", "4", "--samples", "64", "--no-progress"],
+        [sys.executable, "-m", "sfsmc.cli", *argv, "--no-progress"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -497,7 +497,8 @@ def test_a_truncated_compiled_library_is_rebuilt_with_a_warning_not_a_bus_error(
         "shutil.copy(build.digest_path(real), build.digest_path(path))\n"
         "path.write_bytes(real.read_bytes()[: real.stat().st_size // 2])  # truncated\n"
         "def copy(prefix, cxx, output):  # the build, spared its 30 s: the real library\n"
-        "    shutil.copy(real, output); shutil.copy(build.digest_path(real), build.digest_path(output))\n"
+        "    shutil.copy(real, output)\n"
+        "    shutil.copy(build.digest_path(real), build.digest_path(output))\n"
         "build.build = copy\n"
         "build.load.cache_clear()\n"
         "with warnings.catch_warnings(record=True) as caught:\n"
@@ -541,6 +542,7 @@ def test_certify_of_a_scenario_runs_its_duration_and_says_so(capsys, tmp_path):
     status, stdout, err = run(
         capsys, "certify", str(scenario), *CERTIFY[4:], "--initial-states", "2", "--out", str(out)
     )
+    assert status == 0, err
     import json
 
     summary = json.loads((out / "summary.json").read_text())

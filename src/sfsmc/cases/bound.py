@@ -68,16 +68,19 @@ class BoundReport:
                 f"s budget (last change {max(inertia.last_change):.2g}): gamma1, gamma2, sigma "
                 "and T_max may be off by about as much"
             )
-        if inertia.amplification > LARGE_AMPLIFICATION:
-            uses = (
-                "the design uses the inertia-shaped form (readings item 14)"
-                if self.design.form == "inertia_shaped"
-                else 'use the inertia-shaped form (controller.form = "inertia_shaped")'
-            )
-            out.append(
+        design = self.design
+        if design.form == "paper" and inertia.amplification > LARGE_AMPLIFICATION:
+            out.append(  # only when the paper's constant-M0 form is the one designed
                 f"sigma = {inertia.sigma:.4f}: the switching gain of eq 44 is amplified "
                 f"{inertia.amplification:.0f}x by 1/(1 - sigma); with the paper's constant M0 "
-                f"this arm needs torques far above its effort limits: {uses}"
+                "this arm needs torques far above its effort limits: use the inertia-shaped "
+                'form (controller.form = "inertia_shaped", readings item 14)'
+            )
+        if design.form == "inertia_shaped" and design.amplification > LARGE_AMPLIFICATION:
+            out.append(  # the designed form's own sigma
+                f"sigma = {design.sigma:.4f} of the inertia-shaped form: eq 44's switching gain "
+                f"is amplified {design.amplification:.0f}x by 1/(1 - sigma); the nominal model "
+                "is far from the plant (a closer [uncertainty] makes it smaller)"
             )
         return out
 
@@ -223,7 +226,7 @@ class BoundReport:
             f"  gamma2 = 1/min eig M    {ib.gamma2:.6g}   (eq 26)",
             f"  M0 = m0 I, m0           {ib.m0:.6g} kg m^2   (eq 25)",
             f"  sigma                   {ib.sigma:.6g}   (eq 28)",
-            f"  1/(1 - sigma)           {ib.amplification:.4g}   (switching-gain factor, eq 44)",
+            f"  1/(1 - sigma)           {ib.amplification:.4g}   {_paper_factor_note(d, ib)}",
             "Inertia-shaped form (readings item 14; sampled, nominal vs true model)",
             f"  sigma = max ||I - M_hat M^-1||   {d.model_error.sigma:.6g}",
             "",
@@ -280,6 +283,18 @@ class BoundReport:
         lines += ["", T_MAX_MEANING]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def _paper_factor_note(design: Design, inertia) -> str:
+    """What the paper form's 1/(1 - sigma) means for the design that was made."""
+    if design.form == "paper":
+        return "(switching-gain factor, eq 44)"
+    if inertia.amplification > LARGE_AMPLIFICATION:
+        return (
+            f"(eq 44's gain would be amplified {inertia.amplification:.0f}x in the paper's form; "
+            "the design is inertia-shaped, its sigma below)"
+        )
+    return "(eq 44's factor in the paper's form; the design is inertia-shaped)"
 
 
 def _interval(pair) -> str:

@@ -77,6 +77,7 @@ class Metrics:
     chattering_floor: tuple[float, ...] = ()
     velocity_error_rms: tuple[float, ...] = ()
     velocity_error_max: tuple[float, ...] = ()
+    s_norm_late: float = math.nan
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -87,22 +88,36 @@ class Metrics:
         def vec(values: tuple[float, ...], fmt: str) -> str:
             return "[" + ", ".join(format(x, fmt) for x in values) + "]"
 
-        def time(value: float) -> str:
-            return "never" if math.isinf(value) else f"{value:.3f} s"
+        first, last = self.window[0], self.window[1]
 
-        first = self.window[0]
+        def time(value: float) -> str:
+            if math.isinf(value):
+                return f"never (final |e_i| up to {max(self.final_abs_error, default=0):.3g})"
+            return "0 s (inside from the start)" if value <= 0 else f"{value:.3f} s"
+
+        def reaching(value: float) -> str:
+            """S is the law's surface (eq 36): a ripple above the band is no tracking error."""
+            late = self.s_norm_late
+            if math.isinf(value) or value > last - 0.05 * (last - first):
+                return (
+                    f"{'never' if math.isinf(value) else f'{value:.3f} s, at the end'}: ||S|| "
+                    f"still reaches {late:.3g} rad/s in the last 5 % (the law's ripple; the "
+                    "errors show what it costs)"
+                )
+            return "0 s (inside from the start)" if value <= 0 else f"{value:.3f} s"
+
         rows = [
             (f"IAE (eq 87, RMS of ||e||, t >= {first:g} s)", f"{self.iae:.4e} rad"),
             (f"ECI (eq 88, RMS of ||tau||, t >= {first:g} s)", f"{self.eci:.4f} N m"),
             ("ECI floor (inverse dynamics along q_d, minus d)", f"{self.eci_floor:.4f} N m"),
             (f"settling time to |e_i| <= delta = {self.delta:g}", time(self.settling_time_delta)),
             (f"settling time to |e_i| <= {self.tolerance:g}", time(self.settling_time_tolerance)),
-            (f"reaching time of ||S|| <= {self.s_tolerance:g}", time(self.reaching_time)),
+            (f"reaching time of ||S|| <= {self.s_tolerance:g}", reaching(self.reaching_time)),
             ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g") + " rad"),
             (f"max |e_i| (t >= {first:g} s)", vec(self.max_abs_error_after_start, ".3g")),
             ("final |e_i|", vec(self.final_abs_error, ".3g") + " rad"),
             ("max |tau_i|", vec(self.max_abs_torque, ".4g") + " N m"),
-            ("peak |commanded tau_i| / URDF effort", vec(self.peak_effort_ratio, ".3g")),
+            ("peak |commanded tau_i| / URDF effort", self._effort_ratios()),
             ("samples over a URDF effort limit", f"{self.over_effort_fraction:.1%}"),
             ("saturated (clipped) samples", f"{self.saturated_fraction:.1%}"),
             ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g") + " N m"),
@@ -116,6 +131,14 @@ class Metrics:
         if self.window_note:
             rows.append(("note", self.window_note))
         return rows
+
+    def _effort_ratios(self) -> str:
+        """The ratios, "no limit" for a joint whose URDF gives none (stored as 0)."""
+        if self.peak_effort_ratio and not any(self.peak_effort_ratio):
+            return "no effort limits in the URDF"
+        return (
+            "[" + ", ".join(f"{x:.3g}" if x else "no limit" for x in self.peak_effort_ratio) + "]"
+        )
 
 
 def settling_time(t: np.ndarray, inside: np.ndarray) -> float:
@@ -204,4 +227,12 @@ def compute_metrics(
         chattering_floor=tuple(np.abs(np.diff(floor_torque, axis=0)).mean(axis=0).tolist()),
         velocity_error_rms=() if miss is None else tuple(np.sqrt((miss**2).mean(axis=0)).tolist()),
         velocity_error_max=() if miss is None else tuple(miss.max(axis=0).tolist()),
+        s_norm_late=_late_max(result.t, np.linalg.norm(result.S, axis=1)),
     )
+
+
+def _late_max(t: np.ndarray, values: np.ndarray, share: float = 0.05) -> float:
+    """The largest finite value over the run's last ``share`` of time (NaN if none)."""
+    late = values[t >= t[-1] - share * (t[-1] - t[0])]
+    late = late[np.isfinite(late)]
+    return float(late.max()) if late.size else math.nan
