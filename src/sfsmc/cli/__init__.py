@@ -38,8 +38,9 @@ VERBS = (bound, track, compare, view, certify, robots)
 
 def build_parser() -> argparse.ArgumentParser:
     from ..version import __version__
+    from .options import OneLineParser
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="sfsmc",
         description="Fixed-time sliding mode control (SFSMC) of robot manipulators.",
     )

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 
-from .options import add_robot_options, positive, robot_options, sampling_bar, status_line
+from .options import (
+    add_robot_options,
+    positive,
+    robot_options,
+    sampling_bar,
+    status_line,
+    whole_number,
+)
 
 
 def add_parser(verbs) -> None:
@@ -25,10 +32,10 @@ def add_parser(verbs) -> None:
     parser.add_argument("--gains", help="gains TOML (Table 1 keys); default the plan's")
     parser.add_argument(
         "--samples",
-        type=int,
+        type=whole_number,
         help="joint-space samples of one pass (default: rounds until the extremes converge)",
     )
-    parser.add_argument("--seed", type=int, help="sampling seed (default 0)")
+    parser.add_argument("--seed", type=whole_number, help="sampling seed (default 0)")
     parser.add_argument(
         "--discretization",
         choices=["implicit", "explicit"],

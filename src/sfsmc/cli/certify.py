@@ -14,6 +14,7 @@ from .options import (
     sampling_bar,
     sensing_overrides,
     status_line,
+    whole_number,
 )
 
 
@@ -28,14 +29,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument("target", help="a ROBOT or a SCENARIO (as for `sfsmc track`)")
     parser.add_argument(
-        "--initial-states", type=int, required=True, metavar="N", help="initial states"
+        "--initial-states", type=whole_number, required=True, metavar="N", help="initial states"
     )
     parser.add_argument(
-        "--uncertainty-draws", type=int, default=1, metavar="K", help="true plants (default 1)"
+        "--uncertainty-draws",
+        type=whole_number,
+        default=1,
+        metavar="K",
+        help="true plants (default 1)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--seed", type=whole_number, default=0, help="sampling seed (default 0)")
     parser.add_argument("--executor", default="local", help="local (default) or dask://HOST:PORT")
-    parser.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    parser.add_argument(
+        "--workers", type=whole_number, help="local worker processes (default: cores)"
+    )
     parser.add_argument("--out", help="campaign directory (default runs/<name>-certify-<time>)")
     parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
     parser.add_argument("--resume", action="store_true", help="complete the campaign in --out")
@@ -63,7 +70,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--chunk-size",
-        type=int,
+        type=whole_number,
         help=f"runs per chunk (default: the runs shared out among the workers, at most "
         f"{DEFAULT_CHUNK_SIZE})",
     )

@@ -9,6 +9,30 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
+def whole_number(text: str) -> int:
+    """An integer option, also written as 1e6 or 1000.0 (a count too large for memory is then
+    refused by the verb in one line naming it, not by argparse as "not an int")."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    return int(value)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with its errors as one line (``sfsmc bound: error: ...``) and exit status 2,
+    like every other bad input; ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} -h)\n")
+
+
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
     """``--srdf``, ``--lock``, ``--keep``: how the robot is loaded."""
     parser.add_argument("--srdf", help="SRDF with <rotor_params> (default: found beside the URDF)")

@@ -18,6 +18,7 @@ from .options import (
     sampling_bar,
     sensing_overrides,
     status_line,
+    whole_number,
 )
 
 
@@ -44,8 +45,8 @@ def add_parser(verbs) -> None:
         help="the law's discretization (default: the scenario's, else implicit)",
     )
     parser.add_argument("--rho-w", type=float, help="slope rho_w of the tanh switching (eq 67)")
-    parser.add_argument("--samples", type=int, help="joint-space samples for the bounds")
-    parser.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
+    parser.add_argument("--samples", type=whole_number, help="joint-space samples for the bounds")
+    parser.add_argument("--seed", type=whole_number, help="seed (default: the scenario's, else 0)")
     parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--view", action="store_true", help="show the motion live in Meshcat")
