@@ -563,3 +563,23 @@ def test_workers_beyond_the_cores_are_capped_with_a_note(capsys, tmp_path):
     import json
 
     assert json.loads(stdout)["throughput"]["workers"] <= cores
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["bound", "paper_2dof", "--samples", "1e12"], "bounds.samples = 1000000000000"),
+        (["certify", "paper_1dof", "--initial-states", "1e12"], "--initial-states 1000000000000"),
+        (["bound", "paper_2dof", "--samples", "2.5"], "'2.5' is not a whole number"),
+        (["track"], "the following arguments are required: target"),
+    ],
+)
+def test_counts_written_1e12_and_argparse_errors_are_one_line(capsys, argv, expected):
+    try:
+        status = main(argv)
+    except SystemExit as stop:  # argparse's own errors exit from inside the parser
+        status = stop.code
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and expected in lines[0], err
+    assert "usage:" not in err and "Traceback" not in err
