@@ -583,3 +583,41 @@ def test_counts_written_1e12_and_argparse_errors_are_one_line(capsys, argv, expe
     lines = err.strip().splitlines()
     assert status == 2 and len(lines) == 1 and expected in lines[0], err
     assert "usage:" not in err and "Traceback" not in err
+
+
+def test_ctrl_c_while_the_figures_are_drawn_stops_every_process_and_leaves_nothing(tmp_path):
+    """The figures are drawn by a helper process (and its child); Ctrl-C then kills them all
+    before the staging folder is removed: exit 130, nothing written, no process left."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out, marks = tmp_path / "run", tmp_path / "marks"
+    marks.mkdir()
+    code = (
+        "import os, sys, time\n"
+        "import sfsmc.cases.figures as figures\n"
+        "from sfsmc.cli import main\n"
+        "def slow(result, path, *args, **kwargs):\n"
+        f"    open(os.path.join({str(marks)!r}, str(os.getpid())), 'w').write(str(os.getpgid(0)))\n"
+        "    time.sleep(60)\n"
+        "figures.plot_positions = figures.plot_torques = slow\n"
+        f"sys.exit(main(['track', 'paper_2dof', '--out', {str(out)!r}, '--samples', '64', "
+        "'--duration', '1', '--no-progress']))\n"
+    )
+    child = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline:  # both drawing
+        time.sleep(0.1)
+    drawers = {int(p.name): int(p.read_text()) for p in marks.iterdir()}
+    assert len(drawers) == 2 and child.pid not in drawers
+    child.send_signal(signal.SIGINT)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    time.sleep(0.2)
+    for pid in drawers:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["marks"]

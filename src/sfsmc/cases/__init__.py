@@ -6,8 +6,10 @@
 * The verbs: :mod:`~sfsmc.cases.bound`, :mod:`~sfsmc.cases.track`, :mod:`~sfsmc.cases.compare`
   (with the paper's analysis figures, :mod:`~sfsmc.cases.analyses`).
 * The outputs: :mod:`~sfsmc.cases.metrics` (eqs 87-88 and the usual indices),
-  :mod:`~sfsmc.cases.figures` (PNG), :mod:`~sfsmc.cases.rundir` (run directories, written whole
-  or not at all), :mod:`~sfsmc.cases.serialize` (plain JSON).
+  :mod:`~sfsmc.cases.figures` (PNG; :mod:`~sfsmc.cases.figure_helper` draws them in a process
+  made ready while the run computes), :mod:`~sfsmc.cases.rundir` (run directories, written
+  whole or not at all), :mod:`~sfsmc.cases.serialize` (plain JSON).
+* :mod:`~sfsmc.cases.design_cache`: designs kept between commands (same robot, inputs, code).
 
 Imports: :mod:`sfsmc.simulation`, :mod:`sfsmc.control`, :mod:`sfsmc.model` and the bottom layer;
 never :mod:`sfsmc.campaign`, :mod:`sfsmc.viz` or :mod:`sfsmc.cli` (``tests/test_layers.py``).

@@ -332,6 +332,7 @@ def draw(jobs: Sequence[Callable[[], object]]) -> None:
         for job in jobs:
             job()
         return
+    _prepare_matplotlib()  # once, here: the child inherits it instead of importing it again
     mine, theirs = jobs[0::2], jobs[1::2]
     pid = os.fork()
     if pid == 0:  # the child: its jobs, then gone without running any of the parent's cleanup
@@ -353,6 +354,16 @@ def draw(jobs: Sequence[Callable[[], object]]) -> None:
     if _wait(pid) != 0:
         for job in theirs:
             job()
+
+
+def _prepare_matplotlib() -> None:
+    """Import what drawing needs and load the default font (0.5 to 1 s the first time)."""
+    from matplotlib import font_manager
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: F401
+    from matplotlib.figure import Figure  # noqa: F401
+    from matplotlib.ticker import MaxNLocator  # noqa: F401
+
+    font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
 
 
 def _can_fork() -> bool:

@@ -286,13 +286,14 @@ def write_track_run(run, out: Path) -> Path:
     """The run directory of a :class:`sfsmc.cases.track.TrackRun`, written atomically."""
     from functools import partial
 
-    from .figures import draw, plot_overlay, run_plot_jobs
+    from .figure_helper import draw_figures
+    from .figures import plot_overlay, run_plot_jobs
 
     plan = run.plan
     with staged_directory(out) as staging:
         several = len(run.cases) > 1
         jobs, files = [], []
-        summary = run.summary()  # here: it imports matplotlib for its version, before any fork
+        summary = run.summary()
         for o in run.cases:
             folder = staging / o.case.label if several else staging
             folder.mkdir(exist_ok=True)
@@ -310,7 +311,7 @@ def write_track_run(run, out: Path) -> Path:
             jobs.append(partial(plot_overlay, results, staging / "errors.png", "e", zoom))
             jobs.append(partial(plot_overlay, results, staging / "torques.png", "tau"))
         files.append(partial(write_json, staging / SUMMARY, summary))
-        draw([*jobs, *files])  # figures heaviest first, then the files: shared out over 2 cores
+        draw_figures(jobs, meanwhile=files)  # figures on the other core(s), files here
     return out
 
 
@@ -318,13 +319,14 @@ def write_compare_run(run, out: Path) -> Path:
     """The run directory of a :class:`sfsmc.cases.compare.CompareRun`, written atomically."""
     from functools import partial
 
-    from .figures import draw, plot_overlay
+    from .figure_helper import draw_figures
+    from .figures import plot_overlay
 
     with staged_directory(out) as staging:
         results = {o.entry.label: o.result for o in run.outcomes if not o.diverged}
         zoom = run.plan.metrics.start
         if results:  # every controller may have diverged
-            draw(
+            draw_figures(
                 [
                     partial(plot_overlay, results, staging / "errors.png", "e", zoom),
                     partial(plot_overlay, results, staging / "positions.png", "q"),

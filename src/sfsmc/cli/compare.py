@@ -31,6 +31,13 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..cases.figure_helper import figure_helper
+
+    with figure_helper():  # started first: it gets matplotlib ready while the runs compute
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from ..cases.analyses import run_analysis
     from ..cases.compare import compare
     from ..cases.plan import build_plan

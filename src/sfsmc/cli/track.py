@@ -59,8 +59,10 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..cases.figure_helper import figure_helper
+
     positive("samples", args.samples)
-    with status_line(not args.no_progress) as status:
+    with figure_helper(), status_line(not args.no_progress) as status:  # before the imports
         return _run(args, status)
 
 
