@@ -5,7 +5,9 @@ does, in the same order, timing each phase:
 
 * ``start-up``: from the parent starting the process to the first line of this script;
 * ``imports``: ``sfsmc.cli`` and the modules the track verb imports before it starts (a module
-  imported later, inside a function, is counted in the phase that needs it);
+  imported later, inside a function, is counted in the phase that needs it); from the commit
+  that has it, the figure helper is started first, as the verb does
+  (:mod:`sfsmc.cases.figure_helper`);
 * ``plan and design``: :func:`sfsmc.cases.plan.build_plan` and the design of each case;
 * ``simulation``: the controller built and the closed loop run (:func:`sfsmc.simulation.loop.
   simulate`);
@@ -25,6 +27,7 @@ Run: ``python benchmarks/main_job.py`` (``--repeats N``; ``--robot NAME``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -54,6 +57,16 @@ def child(robot: str, out: Path) -> dict[str, float]:
         mark = now
 
     import sfsmc.cli  # noqa: F401  - what `sfsmc` imports before it parses
+
+    try:  # what the track verb starts first, from the commit that has it on
+        from sfsmc.cases.figure_helper import figure_helper
+    except ImportError:
+        figure_helper = contextlib.nullcontext
+    with figure_helper():
+        return _main_job(robot, out, times, lap)
+
+
+def _main_job(robot: str, out: Path, times: dict[str, float], lap) -> dict[str, float]:
     from sfsmc.cases.case import design_case
     from sfsmc.cases.metrics import compute_metrics
     from sfsmc.cases.plan import build_plan
