@@ -46,22 +46,28 @@ class _Helper:
         self, jobs: list[Callable[[], object]], meanwhile: Sequence[Callable[[], object]]
     ) -> bool:
         """Have the helper run ``jobs`` while this process runs ``meanwhile``; whether it did
-        (False: draw them here instead)."""
+        (False: draw them here instead). An error of a ``meanwhile`` job, or an interrupt,
+        kills the helper and its children, then propagates."""
         try:
             self.connection.send(jobs)
+        except Exception:  # a job that does not pickle, a helper gone: draw here
+            self.kill()
+            return False
+        try:
             for job in meanwhile:
                 job()
             answer = self.connection.recv()
-        except BaseException as error:
+        except EOFError:  # the helper died: draw here
             self.kill()
-            if isinstance(error, Exception):  # a pickling error, a dead helper: draw here
-                return False
-            raise  # Ctrl-C, SIGTERM: the helper and its children are gone; unwind
+            return False
+        except BaseException:
+            self.kill()
+            raise
         self.usable = answer is None
         return self.usable
 
     def stop(self) -> None:
-        """End the helper: told to when it is idle, killed otherwise; never left running."""
+        """End the helper (idle, or still getting ready): killed with its children."""
         self.kill()
 
     def kill(self) -> None:

@@ -107,6 +107,7 @@ def reserved(out: Path) -> Iterator[Path]:
     if parent.is_dir():
         remove_stale_staging(parent)
     check_writable(out)
+    made = [p for p in [parent, *parent.parents] if not p.exists()]  # removed again if unused
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         os.mkdir(out)
@@ -129,6 +130,8 @@ def reserved(out: Path) -> Iterator[Path]:
             mark.unlink()
         with contextlib.suppress(OSError):
             out.rmdir()  # only while still the empty reservation: a written run is kept
+            for folder in made:  # the folders made for it, when nothing else went in them
+                folder.rmdir()
 
 
 def _reservation(out: Path) -> Path:
