@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 START = time.perf_counter()
+CPU_START = time.process_time()
 
 #: Timed runs of each kind (the median is printed).
 REPEATS = 5
@@ -48,13 +49,13 @@ PHASES = ("start-up", "imports", "plan and design", "simulation", "outputs", "ex
 def child(robot: str, out: Path) -> dict[str, float]:
     """One main job in this process, phase by phase [s]."""
     times: dict[str, float] = {}
-    mark = START  # the first line of this script: what came before is start-up
+    mark, cpu_mark = START, CPU_START  # the first line of this script: before it is start-up
 
     def lap(name: str) -> None:
-        nonlocal mark
-        now = time.perf_counter()
-        times[name] = now - mark
-        mark = now
+        nonlocal mark, cpu_mark
+        now, cpu = time.perf_counter(), time.process_time()
+        times[name], times[f"{name} (cpu)"] = now - mark, cpu - cpu_mark
+        mark, cpu_mark = now, cpu
 
     import sfsmc.cli  # noqa: F401  - what `sfsmc` imports before it parses
 
@@ -191,10 +192,17 @@ def main() -> None:
         for index in range(args.repeats):  # interleaved: the machine's drift hits both alike
             children.append(timed_child(args.robot, folder, index))
             commands.append(timed_command(args.robot, folder, index))
+    print(f"  {'phase':18s} {'wall: median (min - max)':>26s}   cpu of this process (median)")
     for phase in PHASES:
-        print(f"  {phase:18s} {spread([c[phase] for c in children])}")
+        cpu = [c[f"{phase} (cpu)"] for c in children if f"{phase} (cpu)" in c]
+        extra = f"   {statistics.median(cpu):6.2f} s" if cpu else ""
+        print(f"  {phase:18s} {spread([c[phase] for c in children])}{extra}")
     print(f"  {'total (phases)':18s} {spread([c['total'] for c in children])}")
     print(f"  {'sfsmc track':18s} {spread(commands)}   (the command, timed from outside)")
+    print(
+        f"  load average {os.getloadavg()[0]:.2f} at the end (the cpu column is this process's "
+        "own time: what the phase costs on an idle core; outputs wait on the figure processes)"
+    )
 
 
 if __name__ == "__main__":

@@ -307,7 +307,7 @@ def local_workers(requested: int | None) -> int:
     memory = f", {available / 2**30:.1f} GiB available" if available is not None else ""
     warnings.warn(
         f"--workers {wanted}: starting {cap}, as this machine has {cores} usable cores{memory} "
-        f"and a worker takes about {WORKER_MEMORY / 2**30:.1f} GiB",
+        f"and a worker takes about {WORKER_MEMORY / 2**30:.2f} GiB",
         SfsmcWarning,
         stacklevel=3,
     )
