@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -175,7 +177,7 @@ def test_a_single_sample_spike_survives_the_decimation():
     assert yy.min() == -2.0 and tt[np.argmin(yy)] == t[777]
     # every pixel column keeps its own extremes
     edges = np.linspace(0, len(y), 301).astype(int)
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+    for lo, hi in itertools.pairwise(edges):
         inside = (tt >= t[lo]) & (tt <= t[hi - 1])
         assert yy[inside].max() == y[lo:hi].max() and yy[inside].min() == y[lo:hi].min()
     short = figures.envelope(t[:100], y[:100], columns=300)
