@@ -9,7 +9,7 @@ to the CLI's ``--json`` object.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,16 +76,19 @@ class BoundReport:
                 f"s budget (last change {max(inertia.last_change):.2g}): gamma1, gamma2, sigma "
                 "and T_max may be off by about as much"
             )
-        if inertia.amplification > LARGE_AMPLIFICATION:
-            uses = (
-                "the design uses the inertia-shaped form (readings item 14)"
-                if self.design.form == "inertia_shaped"
-                else 'use the inertia-shaped form (controller.form = "inertia_shaped")'
-            )
-            out.append(
+        design = self.design
+        if design.form == "paper" and inertia.amplification > LARGE_AMPLIFICATION:
+            out.append(  # only when the paper's constant-M0 form is the one designed
                 f"sigma = {inertia.sigma:.4f}: the switching gain of eq 44 is amplified "
                 f"{inertia.amplification:.0f}x by 1/(1 - sigma); with the paper's constant M0 "
-                f"this arm needs torques far above its effort limits: {uses}"
+                "this arm needs torques far above its effort limits: use the inertia-shaped "
+                'form (controller.form = "inertia_shaped", readings item 14)'
+            )
+        if design.form == "inertia_shaped" and design.amplification > LARGE_AMPLIFICATION:
+            out.append(  # the designed form's own sigma
+                f"sigma = {design.sigma:.4f} of the inertia-shaped form: eq 44's switching gain "
+                f"is amplified {design.amplification:.0f}x by 1/(1 - sigma); the nominal model "
+                "is far from the plant (a closer [uncertainty] makes it smaller)"
             )
         return out
 
@@ -288,7 +291,7 @@ class BoundReport:
             f"  gamma2 = 1/min eig M    {ib.gamma2:.6g}   (eq 26)",
             f"  M0 = m0 I, m0           {ib.m0:.6g} kg m^2   (eq 25)",
             f"  sigma                   {ib.sigma:.6g}   (eq 28)",
-            f"  1/(1 - sigma)           {ib.amplification:.4g}   (switching-gain factor, eq 44)",
+            f"  1/(1 - sigma)           {ib.amplification:.4g}   {_paper_factor_note(d, ib)}",
             "Inertia-shaped form (readings item 14; sampled, nominal vs true model)",
             f"  sigma = max ||I - M_hat M^-1||   {d.model_error.sigma:.6g}",
             "",
@@ -353,6 +356,18 @@ def _loop_lines(design: Design) -> list[str]:
     ]
 
 
+def _paper_factor_note(design: Design, inertia) -> str:
+    """What the paper form's 1/(1 - sigma) means for the design that was made."""
+    if design.form == "paper":
+        return "(switching-gain factor, eq 44)"
+    if inertia.amplification > LARGE_AMPLIFICATION:
+        return (
+            f"(eq 44's gain would be amplified {inertia.amplification:.0f}x in the paper's form; "
+            "the design is inertia-shaped, its sigma below)"
+        )
+    return "(eq 44's factor in the paper's form; the design is inertia-shaped)"
+
+
 def _interval(pair) -> str:
     return f"[{pair[0]:.6g}, {pair[1]:.6g}]"
 
@@ -392,6 +407,7 @@ def bound(
     certify_budget: float | None = None,
     discretization: str | None = None,
     sensing: Mapping[str, Any] | None = None,
+    status: Callable[[str], None] | None = None,
 ) -> BoundReport:
     """Compute every bound of the SFSMC design for a robot (the ``sfsmc bound`` command).
 
@@ -407,6 +423,7 @@ def bound(
             the whole joint box (:mod:`sfsmc.model.certified_bounds`) within this many seconds each.
         sensing: ``[sensing]`` keys over the scenario's (``--sensing``): the design analyses
             its sampled loop under them (:mod:`sfsmc.control.sampled_loop`).
+        status: Called with one line on what is being computed (the CLI's status line).
 
     Example:
         >>> report = bound("paper_2dof")                       # doctest: +SKIP
@@ -459,7 +476,11 @@ def bound(
 
         inertia = designs[0].inertia
         hints = [inertia.q_lambda_min, inertia.q_lambda_max]
+        if status is not None:
+            status(f"sfsmc bound: enclosing eig M(q) over the joint box (<= {certify_budget:g} s)")
         certified = certify_inertia_bounds(plan.robot, budget=certify_budget, hints=hints)
+        if status is not None:
+            status(f"sfsmc bound: enclosing the model error (<= {certify_budget:g} s)")
         model_error = certify_model_error_bounds(plan.robot, budget=certify_budget)
     return BoundReport(
         plan=plan,

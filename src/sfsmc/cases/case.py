@@ -18,21 +18,22 @@ from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed
 from ..control.fixed_time import ImplicitBounds
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
+from .design_cache import cached_design
 from .metrics import Metrics, compute_metrics
 from .plan import Case, Plan
 from .verdict import Verdict
 
 
 def design_case(plan, case) -> Design:
-    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance)."""
+    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance),
+    read from the design cache when the same robot, inputs and code made it before
+    (:mod:`sfsmc.cases.design_cache`)."""
     controller, sim = plan.controller, plan.simulation
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
-    speed = reference_peak_speed(plan.reference, max(sim.duration, SPEED_HORIZON), sim.dt)
+    speed = reference_peak_speed(plan.reference, speed_horizon(plan.reference, sim), sim.dt)
     effort = plan.robot.effort_limit if sim.effort_limits else None
-    return design(
-        plan.robot,
-        case.gains,
+    options = dict(
         form=plan.controller.form,
         disturbance_bound=plan.disturbance.bound,
         **plan.sampling.design_options(),
@@ -50,6 +51,26 @@ def design_case(plan, case) -> Design:
         step=controller.step,
         reference_speed=speed,
     )
+    return cached_design(
+        plan.robot,
+        {"gains": case.gains, **options},
+        lambda: design(plan.robot, case.gains, **options),
+    )
+
+
+def speed_horizon(reference, sim) -> float:
+    """The span [0, horizon] over which the velocity cap reads the reference's speed [s].
+
+    :data:`sfsmc.control.design.SPEED_HORIZON` (10 s) or the run if longer, so that a law does
+    not change with the length of the run; but never beyond what a sampled reference covers
+    (a CSV file's last sample, :attr:`sfsmc.simulation.references.CsvReference.span`) when the
+    run needs less: a file that covers the run is enough.
+    """
+    horizon = max(sim.duration, SPEED_HORIZON)
+    span = getattr(reference, "span", None)
+    if span is not None:
+        horizon = max(sim.duration, min(horizon, float(span[1])))
+    return horizon
 
 
 @dataclass(frozen=True)
@@ -62,6 +83,7 @@ class CaseResult:
     design: Design
     verdict: Verdict = field(default_factory=Verdict)
     run_bound: ImplicitBounds | None = None  # T_max(e0, v0) of the implicit law
+    diverged: str | None = None  # why the run stopped early; its arrays end there
 
 
 def simulate_case(
@@ -74,8 +96,12 @@ def simulate_case(
     progress: Callable[[int], None] | None = None,
 ) -> tuple[SimulationResult, Metrics]:
     """One closed-loop run with the plan's ``[simulation]`` and ``[sensing]`` settings (an
-    online reference planned from its measured start), and its ``[metrics]``."""
-    sim, met = plan.simulation, plan.metrics
+    online reference planned from its measured start), and its ``[metrics]``.
+
+    Raises:
+        SimulationError: The run diverged; ``error.result`` holds the samples before.
+    """
+    sim = plan.simulation
     result = simulate(
         plan.plant,
         controller,
@@ -90,7 +116,13 @@ def simulate_case(
         progress=progress,
         sensing=plan.sensing,
     )
-    measured = compute_metrics(
+    return result, measure(plan, result, delta)
+
+
+def measure(plan: Plan, result: SimulationResult, delta: float) -> Metrics:
+    """The plan's ``[metrics]`` of one run (a whole one, or the samples before it diverged)."""
+    met = plan.metrics
+    return compute_metrics(
         result,
         plan.plant,
         start=met.start,
@@ -98,4 +130,3 @@ def simulate_case(
         tolerance=met.tolerance,
         s_tolerance=met.s_tolerance,
     )
-    return result, measured

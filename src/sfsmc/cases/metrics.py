@@ -93,6 +93,8 @@ class Metrics:
         scale = np.asarray(self.joint_scale or np.ones(len(self.final_abs_error)), dtype=float)
         return self.delta * scale
 
+    s_norm_late: float = math.nan
+
     def to_dict(self) -> dict:
         out = asdict(self)
         out.pop("units")
@@ -100,8 +102,8 @@ class Metrics:
         return out
 
     def rows(self) -> list[tuple[str, str]]:
-        """(label, value) pairs for a printed table."""
-
+        """(label, value) pairs for a printed table (each joint in its unit: rad or m, N m or
+        N; a prismatic joint's thresholds scaled with its stroke)."""
         units = self.units or JointUnits((False,) * len(self.final_abs_error))
 
         def vec(values: tuple[float, ...], fmt: str, kind: str | None = None) -> str:
@@ -109,8 +111,23 @@ class Metrics:
                 return "[" + ", ".join(format(x, fmt) for x in values) + "]"
             return units.vector(values, kind, fmt)
 
+        first, last = self.window[0], self.window[1]
+
         def time(value: float) -> str:
-            return "never" if math.isinf(value) else f"{value:.3f} s"
+            if math.isinf(value):
+                return f"never (final |e_i| up to {max(self.final_abs_error, default=0):.3g})"
+            return "0 s (inside from the start)" if value <= 0 else f"{value:.3f} s"
+
+        def reaching(value: float) -> str:
+            """S is the law's surface (eq 36): a ripple above the band is no tracking error."""
+            late = self.s_norm_late
+            if math.isinf(value) or value > last - 0.05 * (last - first):
+                return (
+                    f"{'never' if math.isinf(value) else f'{value:.3f} s, at the end'}: ||S|| "
+                    f"still reaches {late:.3g} rad/s in the last 5 % (the law's ripple; the "
+                    "errors show what it costs)"
+                )
+            return "0 s (inside from the start)" if value <= 0 else f"{value:.3f} s"
 
         def ball(value: float) -> str:
             """The threshold of each kind of joint: a prismatic joint's scales with its stroke."""
@@ -121,7 +138,6 @@ class Metrics:
             metres = " / ".join(f"{x:.3g} m" for x in linear)
             return f"{value:g} rad / {metres}" if not all(units.prismatic) else metres
 
-        first = self.window[0]
         rows = [
             (
                 f"IAE (eq 87, RMS of ||e||, t >= {first:g} s)",
@@ -143,12 +159,12 @@ class Metrics:
                 f"settling time to |e_i| <= {ball(self.tolerance)}",
                 time(self.settling_time_tolerance),
             ),
-            (f"reaching time of ||S|| <= {self.s_tolerance:g}", time(self.reaching_time)),
+            (f"reaching time of ||S|| <= {self.s_tolerance:g}", reaching(self.reaching_time)),
             ("max |e_i| (whole run)", vec(self.max_abs_error, ".3g", "position")),
             (f"max |e_i| (t >= {first:g} s)", vec(self.max_abs_error_after_start, ".3g")),
             ("final |e_i|", vec(self.final_abs_error, ".3g", "position")),
             ("max |tau_i|", vec(self.max_abs_torque, ".4g", "effort")),
-            ("peak |commanded tau_i| / URDF effort", vec(self.peak_effort_ratio, ".3g")),
+            ("peak |commanded tau_i| / URDF effort", self._effort_ratios()),
             ("samples over a URDF effort limit", f"{self.over_effort_fraction:.1%}"),
             ("saturated (clipped) samples", f"{self.saturated_fraction:.1%}"),
             ("chattering, mean |tau_k - tau_k-1|", vec(self.chattering, ".3g", "effort")),
@@ -166,6 +182,14 @@ class Metrics:
         if self.window_note:
             rows.append(("note", self.window_note))
         return rows
+
+    def _effort_ratios(self) -> str:
+        """The ratios, "no limit" for a joint whose URDF gives none (stored as 0)."""
+        if self.peak_effort_ratio and not any(self.peak_effort_ratio):
+            return "no effort limits in the URDF"
+        return (
+            "[" + ", ".join(f"{x:.3g}" if x else "no limit" for x in self.peak_effort_ratio) + "]"
+        )
 
 
 def settling_time(t: np.ndarray, inside: np.ndarray) -> float:
@@ -262,4 +286,12 @@ def compute_metrics(
         initial_limit_excursion=tuple(start_excursion.tolist()),
         joint_scale=tuple(scale.tolist()),
         units=getattr(robot, "units", None),
+        s_norm_late=_late_max(result.t, np.linalg.norm(result.S, axis=1)),
     )
+
+
+def _late_max(t: np.ndarray, values: np.ndarray, share: float = 0.05) -> float:
+    """The largest finite value over the run's last ``share`` of time (NaN if none)."""
+    late = values[t >= t[-1] - share * (t[-1] - t[0])]
+    late = late[np.isfinite(late)]
+    return float(late.max()) if late.size else math.nan

@@ -18,6 +18,7 @@ process.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ import numpy as np
 from ..control.design import SPEED_HORIZON, default_velocity_cap, reference_peak_speed
 from ..control.gains import SFSMCGains
 from ..control.switching import f, sig, switching_constants
-from ..exceptions import ScenarioError, SensingError
+from ..exceptions import ArgumentError, ScenarioError, SensingError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
 from ..settings import (
@@ -36,6 +37,7 @@ from ..settings import (
     MetricsSettings,
     SamplingSettings,
     SimulationSettings,
+    check_number,
     check_seed,
     from_table,
 )
@@ -220,6 +222,16 @@ def build_plan(
     """
     if purpose not in PURPOSES:
         raise ValueError(f"purpose = {purpose!r} is not one of {', '.join(PURPOSES)}")
+    for name, value, unit in (("duration", duration, "[s]"), ("rho_w", rho_w, "")):
+        if value is not None:
+            check_number(name, value, unit)
+    for name, value in (("form", form), ("discretization", discretization)):
+        if value is not None and not isinstance(value, str):
+            raise ArgumentError(f"{name} = {value!r} must be a string")
+    if robot_options is not None and not isinstance(robot_options, RobotOptions):
+        raise ArgumentError(f"robot_options = {robot_options!r} must be a RobotOptions")
+    if sensing is not None and not isinstance(sensing, Mapping):
+        raise ArgumentError(f"sensing = {sensing!r} must be a table of [sensing] keys")
     if seed is not None:
         check_seed(seed, "--seed")
     if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)):
@@ -730,7 +742,7 @@ def _cases(
         if "v" not in initial:  # the scenario's [initial_state] v, not zero
             vv0 = v0
         label = str(variant.get("label", "sfsmc" if not scenario.variants else f"case{i + 1}"))
-        cases.append(Case(label, gains, vq0, vv0))
+        cases.append(Case(check_label(label, f"{vwhere}.label"), gains, vq0, vv0))
     labels = [c.label for c in cases]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"{where}: variant labels must be unique, got {labels}")
@@ -757,7 +769,8 @@ def _entries(scenario: Scenario, where: str) -> tuple[ControllerEntry, ...]:
         gains = table.get("gains", {})
         if not isinstance(gains, dict):
             raise ScenarioError(f"{where}: controllers[{i}].gains must be a table")
-        entries.append(ControllerEntry(kind, str(table.get("label", kind)), dict(gains)))
+        label = check_label(str(table.get("label", kind)), f"{where}: controllers[{i}].label")
+        entries.append(ControllerEntry(kind, label, dict(gains)))
     labels = [e.label for e in entries]
     if len(set(labels)) != len(labels):
         raise ScenarioError(f"{where}: controller labels must be unique, got {labels}")
@@ -765,6 +778,21 @@ def _entries(scenario: Scenario, where: str) -> tuple[ControllerEntry, ...]:
 
 
 # -- small helpers ------------------------------------------------------------------------------
+_LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+=,()-]{0,63}")
+
+
+def check_label(label: str, where: str) -> str:
+    """A case or controller label, which names a folder or file of the run directory: letters,
+    digits, spaces and ``_.+=,()-``, starting with a letter or digit, at most 64 characters
+    (so never ``..``, a ``/`` or a hidden name)."""
+    if not _LABEL.fullmatch(label) or ".." in label:
+        raise ScenarioError(
+            f"{where} = {label!r} cannot name a file of the run: use letters, digits, spaces "
+            "and _.+=,()- (starting with a letter or digit, at most 64 characters, no '..')"
+        )
+    return label
+
+
 def _present(values: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
@@ -778,7 +806,8 @@ def _gain_fields(gains: SFSMCGains) -> dict[str, Any]:
 
 
 def _vector(value: Any, n: int, where: str) -> np.ndarray:
-    if isinstance(value, bool) or not isinstance(value, list | tuple | int | float):
+    items = value if isinstance(value, list | tuple) else [value]
+    if any(isinstance(x, bool) or not isinstance(x, int | float) for x in items):
         raise ScenarioError(f"{where} = {value!r} must be a number or a list of {n} numbers")
     array = np.array(value if isinstance(value, list | tuple) else [value] * n, dtype=float)
     if array.shape != (n,):
@@ -809,4 +838,5 @@ def robot_source(robot: Robot) -> dict[str, Any]:
         "keep": [],
         "gravity": robot.gravity.tolist(),
         "package_dirs": [str(Path(p).resolve()) for p in robot.source.package_dirs],
+        "files_sha256": robot.file_digests(),  # `sfsmc view` refuses a file edited since
     }

@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 
 from ..control.controllers.controller import Controller
+from ..exceptions import SimulationError
 from ..model.robot import Robot
 from ..simulation.sensing import describe_sensing
 from ..version import versions
-from .case import CaseResult, design_case, simulate_case
+from .case import CaseResult, design_case, measure, simulate_case
 from .plan import Plan, build_plan, robot_source
 from .serialize import NULL_MEANING
 from .verdict import assess
@@ -60,6 +61,7 @@ class TrackRun:
                 "metrics": o.metrics.to_dict(),
                 "controller": o.result.controller,
                 "problems": o.verdict.to_dict(),
+                "diverged": o.diverged,
             }
         first = self.cases[0]
         robot = plan.robot
@@ -147,6 +149,8 @@ class TrackRun:
                     f"{s.T_max_rigorous:.3f} s (rigorous), {s.T_max_tight:.3f} s (tight); "
                     f"T_s = {s.T_s:.3f} s"
                 )
+            if o.diverged:
+                lines.append(f"  DIVERGED: {o.diverged}; the rows below measure the run until then")
             paper = plan.paper.get(o.case.label, plan.paper) if plan.paper else {}
             for label, value in o.metrics.rows():
                 key = (
@@ -202,9 +206,16 @@ def track(
             controller = wrap(controller)
         callback = progress(case.label, plan.simulation.steps) if progress is not None else None
         delta = plan.metrics.delta if plan.metrics.delta is not None else case.gains.delta
-        result, metrics = simulate_case(
-            plan, controller, case.q0, case.v0, delta=delta, progress=callback
-        )
+        diverged = None
+        try:
+            result, metrics = simulate_case(
+                plan, controller, case.q0, case.v0, delta=delta, progress=callback
+            )
+        except SimulationError as error:  # did not track: measured and written, exit status 1
+            if error.result is None or len(error.result.t) < 2:
+                raise
+            result, diverged = error.result, str(error)
+            metrics = measure(plan, result, delta)
         start = np.array([result.q_d[0], result.v_d[0], result.a_d[0]])
         run_bound = case_design.run_bounds(case.q0, case.v0, start)
         verdict = assess(
@@ -215,8 +226,11 @@ def track(
             t_max=case_design.t_max,
             t_max_run=None if run_bound is None else run_bound.T_max,
             reaching=None if run_bound is None else run_bound.T_r_sampled,
+            diverged=diverged,
         )
-        outcomes.append(CaseResult(case, result, metrics, case_design, verdict, run_bound))
+        outcomes.append(
+            CaseResult(case, result, metrics, case_design, verdict, run_bound, diverged)
+        )
     return TrackRun(plan, tuple(outcomes))
 
 

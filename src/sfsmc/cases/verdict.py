@@ -43,11 +43,13 @@ def assess(
     t_max: float | None = None,
     t_max_run: float | None = None,
     reaching: float | None = None,
+    diverged: str | None = None,
 ) -> Verdict:
     """Did the run do what was asked? A run that did not says so (readings items 6, 35).
 
     Failures (exit status 1, ``"tracked": false``), whether or not the run covers T_max:
 
+    * the run diverged (``diverged``: the reason; its arrays end there);
     * a joint went beyond its position limits by more than ``metrics.tolerance`` farther than
       it started (a start outside the limits is only a warning);
     * a joint's final error is larger than the larger of its initial error and delta: the run
@@ -69,7 +71,9 @@ def assess(
     """
     failures, warnings = [], []
     names = plant.joint_names
-    if t_max is not None:
+    if diverged is not None:  # the run stopped there: the metrics are of the samples before
+        failures.append(diverged)
+    if t_max is not None and diverged is None:
         settle = metrics.settling_time_delta
         if duration + 1e-9 < t_max:
             warnings.append(

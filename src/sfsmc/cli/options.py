@@ -6,6 +6,31 @@ import argparse
 import contextlib
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
+
+
+def whole_number(text: str) -> int:
+    """An integer option, also written as 1e6 or 1000.0 (a count too large for memory is then
+    refused by the verb in one line naming it, not by argparse as "not an int")."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not value.is_integer():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    return int(value)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, with its errors as one line (``sfsmc bound: error: ...``) and exit status 2,
+    like every other bad input; ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} -h)\n")
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
@@ -119,6 +144,45 @@ def sampling_bar(enabled: bool) -> Iterator[None]:
             bar.close()
 
 
+class StatusLine:
+    """What a command is doing, as one line on a terminal between its progress bars.
+
+    Each call writes over the last (and a progress bar over it); :meth:`clear` erases it. With
+    no terminal on stderr, or ``--no-progress``, it writes nothing: a log or a pipe gets only
+    the results and the warnings.
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, text: str) -> None:
+        if not self.enabled:
+            return
+        import shutil
+
+        width = max(shutil.get_terminal_size().columns - 1, 20)
+        sys.stderr.write("\r\x1b[K" + text[:width])
+        sys.stderr.flush()
+        self.shown = True
+
+    def clear(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r\x1b[K")
+            sys.stderr.flush()
+            self.shown = False
+
+
+@contextlib.contextmanager
+def status_line(enabled: bool) -> Iterator[StatusLine]:
+    """A :class:`StatusLine`, erased when the block ends (however it ends)."""
+    line = StatusLine(enabled)
+    try:
+        yield line
+    finally:
+        line.clear()
+
+
 def progress_bar(label: str, total: int) -> Callable[[int], None]:
     """A tqdm bar on stderr fed the samples done (disabled when stderr is not a terminal)."""
     from tqdm import tqdm
@@ -141,6 +205,23 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
             bar.close()
 
     return update
+
+
+def check_html_beside(html: Path, out: Path) -> None:
+    """``--html FILE`` checked before any work: a new file in an existing folder, and neither
+    the run directory ``--out`` itself nor a file inside it (the run is written whole, the
+    HTML beside it)."""
+    from ..exceptions import ScenarioError
+    from ..viz import check_html_path
+
+    target, run_dir = html.absolute(), out.absolute()
+    if target == run_dir:
+        raise ScenarioError(f"--html {html} is the run directory --out {out}; give another file")
+    if run_dir in target.parents:
+        raise ScenarioError(
+            f"--html {html} is inside the run directory --out {out}; write it beside the run"
+        )
+    check_html_path(html)
 
 
 #: Exit status of a run that ran but did not do what was asked (did not track, diverged).

@@ -10,12 +10,15 @@ from pathlib import Path
 from .options import (
     add_robot_options,
     add_sensing_option,
+    check_html_beside,
     positive,
     progress_bar,
     report_problems,
     robot_options,
     sampling_bar,
     sensing_overrides,
+    status_line,
+    whole_number,
 )
 
 
@@ -42,8 +45,8 @@ def add_parser(verbs) -> None:
         help="the law's discretization (default: the scenario's, else implicit)",
     )
     parser.add_argument("--rho-w", type=float, help="slope rho_w of the tanh switching (eq 67)")
-    parser.add_argument("--samples", type=int, help="joint-space samples for the bounds")
-    parser.add_argument("--seed", type=int, help="seed (default: the scenario's, else 0)")
+    parser.add_argument("--samples", type=whole_number, help="joint-space samples for the bounds")
+    parser.add_argument("--seed", type=whole_number, help="seed (default: the scenario's, else 0)")
     parser.add_argument("--json", action="store_true", help="print summary.json on stdout")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--view", action="store_true", help="show the motion live in Meshcat")
@@ -56,12 +59,20 @@ def add_parser(verbs) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..cases.figure_helper import figure_helper
+
+    positive("samples", args.samples)
+    with figure_helper(), status_line(not args.no_progress) as status:  # before the imports
+        return _run(args, status)
+
+
+def _run(args: argparse.Namespace, status) -> int:
+    status(f"sfsmc track: loading {args.target}")  # before the imports: they take a second
     from ..cases.plan import build_plan
-    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.rundir import default_run_directory, reserved
     from ..cases.serialize import jsonable
     from ..cases.track import track
 
-    positive("samples", args.samples)
     plan = build_plan(
         args.target,
         purpose="track",
@@ -75,32 +86,36 @@ def run(args: argparse.Namespace) -> int:
         sensing=sensing_overrides(args.sensing),
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
-    check_writable(out)  # before minutes of simulation, and again when writing
     if args.html:
-        from ..viz import check_html_path
+        check_html_beside(Path(args.html), out)
+    if args.html or args.view:
+        plan.robot.visual_model()  # every mesh found, before the simulation, not after it
+    with reserved(out):  # checked and held before minutes of simulation
+        viewer = None
+        if args.view:
+            from ..viz import LiveViewer
 
-        check_html_path(Path(args.html))
-    viewer = None
-    if args.view:
-        from ..viz import LiveViewer
-
-        viewer = LiveViewer(plan.robot)
-        print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
-    try:
-        with sampling_bar(not args.no_progress):
-            result = track(
-                plan,
-                progress=None if args.no_progress else progress_bar,
-                wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
-            )
-    finally:
-        if viewer is not None:
-            viewer.close()
-    result.write(out)
+            viewer = LiveViewer(plan.robot)
+            print(f"sfsmc: live view at {viewer.url}", file=sys.stderr, flush=True)
+        try:
+            status(f"sfsmc track: designing the law for {plan.robot.name}")
+            with sampling_bar(not args.no_progress):
+                result = track(
+                    plan,
+                    progress=None if args.no_progress else progress_bar,
+                    wrap=(lambda c: viewer.tap(c, every=33)) if viewer is not None else None,
+                )
+        finally:
+            if viewer is not None:
+                viewer.close()
+        status(f"sfsmc track: writing {out}/ (trajectory, figures, summary.json)")
+        result.write(out)
     if args.html:
         from ..viz import export_html
 
+        status(f"sfsmc track: writing {args.html}")
         export_html(out, Path(args.html))
+    status.clear()
     if args.json:
         print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
     else:

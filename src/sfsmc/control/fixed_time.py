@@ -25,7 +25,6 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import integrate, optimize, special
 
 from .gains import SFSMCGains
 
@@ -90,6 +89,8 @@ def worst_case_time(a: float, b: float, p: float, q: float) -> float:
     ``Gamma(m_p) Gamma(m_q) / (q - p) * a^(-m_q) * b^(-m_p)``, m_p = (1-p)/(q-p),
     m_q = (q-1)/(q-p).
     """
+    from scipy import special  # scipy's subpackages cost seconds to import: only where used
+
     m_p, m_q = (1 - p) / (q - p), (q - 1) / (q - p)
     return special.gamma(m_p) * special.gamma(m_q) / (q - p) * a ** (-m_q) * b ** (-m_p)
 
@@ -106,6 +107,8 @@ def sliding_time_lemma1(c1: float, c2: float, alpha: float, beta: float) -> floa
 
 def sliding_time_tight(c1: float, c2: float, alpha: float, beta: float, delta: float) -> float:
     """Exact worst-case time for eq 59 to bring |e| from anywhere down to delta [s]."""
+    from scipy import integrate
+
     value, _ = integrate.quad(lambda e: 1.0 / (c1 * e**alpha + c2 * e**beta), delta, math.inf)
     return float(value)
 
@@ -224,6 +227,8 @@ def capped_sliding_time(
     if not math.isfinite(cap):
         return sliding_time_tight(c1, c2, alpha, beta, delta)
 
+    from scipy import integrate, optimize
+
     def part(e: float) -> float:  # C1 f(e) + C2 sig^beta(e) on the outer branch, e >= delta
         return c1 * e**alpha + c2 * e**beta
 
@@ -247,6 +252,8 @@ def reaching_time_from(k1: float, k2: float, nu1: float, nu2: float, s0: float) 
         return whole
     if s0 <= 0:
         return 0.0
+    from scipy import integrate
+
     # the supremum less the tail beyond s0 (one quadrature over [0, s0] misses the mass near 0
     # for a large s0)
     tail, _ = integrate.quad(lambda s: 1.0 / (k1 * s**nu1 + k2 * s**nu2), s0, math.inf, limit=200)
