@@ -16,7 +16,7 @@ PACKAGE = SRC / "sfsmc"
 
 #: Bottom first. A module may import from its own layer and the layers below.
 LAYERS = (
-    ("exceptions", "settings", "specs", "version"),
+    ("exceptions", "plant_settings", "settings", "specs", "version"),
     ("model",),
     ("control",),
     ("simulation",),

@@ -33,9 +33,11 @@ from ..control.controllers.controller import Controller
 from ..exceptions import ScenarioError, SfsmcWarning, SimulationError
 from ..model.plant import Plant
 from ..model.robot import Robot
+from ..plant_settings import PlantSettings
 from ..settings import DEFAULT_SUBSTEPS, SimulationSettings
 from . import rk4
 from .disturbances import Disturbance
+from .effects import PlantEffects, plant_effects
 from .references import Reference
 from .results import SimulationResult
 from .sensing import SensingSettings, Sensor
@@ -192,10 +194,15 @@ def warn_if_the_law_ignores_the_box(controller, limit: np.ndarray) -> None:
         )
 
 
-def plant_acceleration(plant: Robot | Plant) -> Acceleration:
-    """(q, v, tau) -> q_ddot of the true plant: ABA straight on the model (the hot path)."""
+def plant_acceleration(plant: Robot | Plant, model: pin.Model | None = None) -> Acceleration:
+    """(q, v, tau) -> q_ddot of the true plant: ABA straight on the model (the hot path);
+    ``model`` replaces the robot's true model (a plant with a payload or added armature)."""
     if isinstance(plant, Robot):
-        model, data, configuration = plant.model, plant.data, plant.configuration
+        configuration = plant.configuration
+        if model is None:
+            model, data = plant.model, plant.data
+        else:
+            data = model.createData()
         if not plant.has_continuous_joints:
             return functools.partial(pin.aba, model, data)
         return lambda q, v, tau: pin.aba(model, data, configuration(q), v, tau)
@@ -271,16 +278,72 @@ class NativeIntegrator:
             q[...], v[...] = self.q, self.v
 
 
-def integrator_for(plant: Robot | Plant, grid: LoopGrid) -> Integrator | NativeIntegrator:
+def integrator_for(plant: Robot | Plant, grid: LoopGrid, effects: PlantEffects | None = None):
     """The integrator of one run: compiled where it can be (:mod:`sfsmc.simulation.plant_step`),
-    else Python."""
+    else Python; with ``effects`` (``[plant]``), the plant they declare: MuJoCo's
+    (:mod:`sfsmc.simulation.mujoco_plant`), or Pinocchio's with its payload, armature, friction,
+    damping and lag (:mod:`sfsmc.simulation.effects`), compiled where it can be."""
+    if effects is not None and effects.settings.engine == "mujoco":
+        from .mujoco_plant import MujocoIntegrator
+
+        return MujocoIntegrator(plant, effects, grid, runs=1)
+    model = plant.model if effects is None else effects.model
     if isinstance(plant, Robot) and grid.d.flags.c_contiguous:
         from .plant_step import enabled, native_plant
 
-        compiled = native_plant(plant.model, plant.configuration) if enabled() else None
+        compiled = native_plant(model, plant.configuration) if enabled() else None
         if compiled is not None:
+            if effects is not None and effects.dynamic:
+                compiled.set_effects(effects.coulomb, effects.viscous, effects.lag)
             return NativeIntegrator(compiled, grid)
-    return Integrator(plant_acceleration(plant), grid, (plant.nv,))
+    if effects is not None and effects.dynamic:
+        return effect_integrator(plant, effects, grid, (plant.nv,))
+    return Integrator(
+        plant_acceleration(plant, None if effects is None else model), grid, (plant.nv,)
+    )
+
+
+def effect_integrator(
+    robot: Robot,
+    effects: PlantEffects,
+    grid: LoopGrid,
+    shape,
+    acceleration: Acceleration | None = None,
+    models=None,
+):
+    """The Python step with the plant's effects (:class:`sfsmc.simulation.effects.EffectIntegrator`)
+    for one run or a batch; ``models`` (one a run) replaces the effects' plant model (certify's
+    mass draws)."""
+    from .effects import EffectIntegrator
+
+    model = effects.model
+    data = model.createData()
+    configuration = robot.configuration
+    if acceleration is None:
+        acceleration = plant_acceleration(robot, model)
+    datas: dict[int, Any] = {}
+
+    def minverse(run: int, q: np.ndarray) -> np.ndarray:
+        own = model if models is None else models[run]
+        own_data = data if models is None else datas.setdefault(id(own), own.createData())
+        upper = pin.computeMinverse(own, own_data, configuration(q))
+        return np.triu(upper) + np.triu(upper, 1).T
+
+    return EffectIntegrator(acceleration, minverse, grid, shape, effects)
+
+
+def resolve_plant(
+    robot: Robot | Plant, plant: PlantSettings | PlantEffects | None
+) -> PlantEffects | None:
+    """The plant's effects on ``robot``, or None for the default plant (the robot's true model
+    on Pinocchio, the path every run took before ``[plant]``)."""
+    if plant is None or isinstance(plant, PlantEffects):
+        return plant
+    if plant.is_default:
+        return None
+    if not isinstance(robot, Robot):
+        raise ScenarioError(f"[plant] needs a URDF robot; {robot!r} is a closed-form plant")
+    return plant_effects(robot, plant)
 
 
 @njit(cache=True)
@@ -411,6 +474,7 @@ def simulate(
     effort_limits: bool = False,
     progress: Callable[[int], None] | None = None,
     sensing: SensingSettings | None = None,
+    plant: PlantSettings | PlantEffects | None = None,
 ) -> SimulationResult:
     """Run the closed loop for ``duration`` seconds.
 
@@ -429,6 +493,9 @@ def simulate(
         sensing: What the controller measures (:class:`sfsmc.simulation.sensing.SensingSettings`, a
             differentiator gain resolved, its noise stream ``sensing.stream``); None or the
             identity: the true state, bit for bit.
+        plant: The plant integrated (``[plant]``, :class:`sfsmc.plant_settings.PlantSettings`:
+            MuJoCo, friction, damping, armature, lag, payload); None or the default: the
+            robot's true model on Pinocchio, bit for bit as without it.
 
     Raises:
         SimulationError: The state or the torque became non-finite or a velocity exceeded
@@ -445,7 +512,8 @@ def simulate(
         q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
-    stepper = integrator_for(robot, grid)
+    effects = resolve_plant(robot, plant)
+    stepper = integrator_for(robot, grid, effects)
     stepper.q[...], stepper.v[...] = q, v
     q, v = stepper.q, stepper.v  # advanced in place, not copied in and out each sample
     unstable, error_limit = np.zeros(1, dtype=bool), error_limits(robot)

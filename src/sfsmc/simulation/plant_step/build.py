@@ -214,4 +214,6 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_bind.argtypes = [pointer] * 4 + [ctypes.c_long, integer, ctypes.c_double]
     library.sfsmc_plant_step.restype = integer
     library.sfsmc_plant_step.argtypes = [pointer, ctypes.c_long]
+    library.sfsmc_plant_effects.restype = None
+    library.sfsmc_plant_effects.argtypes = [pointer] * 5
     return library

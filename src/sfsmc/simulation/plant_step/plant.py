@@ -63,6 +63,18 @@ class NativePlant:
         self.nv = model.nv
         self.unbounded = model.nq != model.nv
 
+    def set_effects(self, coulomb: np.ndarray, viscous: np.ndarray, lag: np.ndarray) -> None:
+        """Apply the plant's effects in every later sample (:mod:`sfsmc.simulation.effects`):
+        Coulomb friction F_c [N m] with the stick/slip decision per RK4 step, the viscous
+        coefficient F_v + b [N m s/rad], first-order actuator time constants [s] (0: none).
+        All zero: the rigid-body step, bit for bit."""
+        arrays = [np.ascontiguousarray(x, dtype=float) for x in (coulomb, viscous, lag)]
+        for name, array in zip(("coulomb", "viscous", "lag"), arrays, strict=True):
+            _check_buffer(name, array, (self.nv,))
+        self.actuator = np.zeros(self.nv)  # the actuators' torque state [N m]
+        self._effects = (*arrays, self.actuator)
+        self._library.sfsmc_plant_effects(self._handle, *(a.ctypes.data for a in self._effects))
+
     def aba(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q_ddot = ABA(q, v, tau) at joint positions q (length nv) [rad/s^2 or m/s^2]."""
         q, v, tau = (np.ascontiguousarray(x, dtype=float) for x in (q, v, tau))

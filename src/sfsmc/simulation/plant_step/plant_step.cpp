@@ -52,6 +52,15 @@ struct Plant {
   long disturbance_rows = 0;
   int substeps = 0;
   double h = 0.0;
+  // Plant effects the nominal model leaves out (sfsmc_plant_effects); none by default, and
+  // then the step is exactly the rigid-body RK4 above.
+  bool effects = false;
+  Vector coulomb, viscous, lag;     // F_c, F_v + b, actuator time constants (0: no lag) (nv)
+  double* actuator = nullptr;       // the actuators' torque state (nv, owned by the caller)
+  Vector u1, u2, u3, u4, du1, du2, du3, du4;  // RK4 stages of the actuator state
+  std::vector<int> stuck;           // joints held at rest in this RK4 step
+  Vector slip;                      // +-1: the direction a sliding joint's friction opposes
+  Vector torque_s;                  // a stage's joint torque
 };
 
 pinocchio::JointModel joint_of(int kind, const Eigen::Vector3d& axis) {
@@ -87,6 +96,128 @@ void acceleration(Plant& p, const Vector& q, const Vector& v, const double* tau,
   out = pinocchio::aba<double, 0, JointCollectionDefaultTpl, ConstRef, ConstRef, ConstRef>(
       p.model, p.data, ConstRef(p.config), ConstRef(v), ConstRef(p.tau),
       pinocchio::Convention::LOCAL);
+}
+
+// One RK4 stage with the plant's effects: the joint torque u + d - (F_v + b) v - F_c slip on
+// the sliding joints, ABA, then the joints held at rest get the friction torque that keeps
+// their acceleration at zero: lambda = (M^-1)_SS^-1 a0_S, a = a0 - (M^-1)_:S lambda, a_S = 0.
+// Returns lambda (one entry a held joint) in `hold`.
+void effect_acceleration(Plant& p, const Vector& q, const Vector& v, const double* u,
+                         const double* d, Vector& out, Vector& hold) {
+  const int nv = p.model.nv;
+  for (int j = 0; j < nv; ++j) p.torque_s[j] = u[j] - p.viscous[j] * v[j] - p.coulomb[j] * p.slip[j];
+  acceleration(p, q, v, p.torque_s.data(), d, out);
+  const int m = static_cast<int>(p.stuck.size());
+  hold.resize(m);
+  if (m == 0) return;
+  pinocchio::computeMinverse<double, 0, JointCollectionDefaultTpl, ConstRef>(
+      p.model, p.data, ConstRef(p.config));
+  // data.Minv holds the upper triangle
+  auto minv = [&p](int a, int b) { return a <= b ? p.data.Minv(a, b) : p.data.Minv(b, a); };
+  Eigen::MatrixXd block(m, m);
+  Vector rhs(m);
+  for (int a = 0; a < m; ++a) {
+    rhs[a] = out[p.stuck[a]];
+    for (int b = 0; b < m; ++b) block(a, b) = minv(p.stuck[a], p.stuck[b]);
+  }
+  hold = block.ldlt().solve(rhs);
+  for (int j = 0; j < nv; ++j) {
+    double correction = 0.0;
+    for (int a = 0; a < m; ++a) correction += minv(j, p.stuck[a]) * hold[a];
+    out[j] -= correction;
+  }
+  for (int a = 0; a < m; ++a) out[p.stuck[a]] = 0.0;
+}
+
+// The stick/slip decision at the start of an RK4 step (the state q1, v1): a joint with
+// friction at rest (v = 0 exactly) is held if the torque that keeps it at rest is within its
+// friction level, |lambda_i| <= F_c,i; the held joint whose need exceeds it most is released
+// (it slides towards sign(lambda_i), friction against it) and the rest solved again. A moving
+// joint's friction opposes its velocity for the whole step. Leaves stage 1's acceleration in
+// p.a1.
+void decide_stick_slip(Plant& p, const double* u, const double* d) {
+  const int nv = p.model.nv;
+  p.stuck.clear();
+  for (int j = 0; j < nv; ++j) {
+    p.slip[j] = 0.0;
+    if (p.coulomb[j] > 0.0) {
+      if (p.v1[j] == 0.0) p.stuck.push_back(j);
+      else p.slip[j] = p.v1[j] > 0.0 ? 1.0 : -1.0;
+    }
+  }
+  Vector hold;
+  while (true) {
+    effect_acceleration(p, p.q1, p.v1, u, d, p.a1, hold);
+    int worst = -1;
+    double ratio = 1.0;
+    for (size_t a = 0; a < p.stuck.size(); ++a) {
+      const double r = std::abs(hold[a]) / p.coulomb[p.stuck[a]];
+      if (r > ratio) { ratio = r; worst = static_cast<int>(a); }
+    }
+    if (worst < 0) return;
+    p.slip[p.stuck[worst]] = hold[worst] > 0.0 ? 1.0 : -1.0;
+    p.stuck.erase(p.stuck.begin() + worst);
+  }
+}
+
+// One sample with effects (see sfsmc.simulation.effects for the same steps in Python).
+int advance_effects(Plant& p, double* state, const double* tau, const double* d, int substeps,
+                    double h, bool first) {
+  const int nv = p.model.nv;
+  p.q1 = Eigen::Map<const Vector>(state, nv);
+  p.v1 = Eigen::Map<const Vector>(state + nv, nv);
+  bool lagged = false;
+  for (int j = 0; j < nv; ++j) lagged = lagged || p.lag[j] > 0.0;
+  Vector command(nv), unused;
+  for (int j = 0; j < nv; ++j) {
+    if (p.lag[j] > 0.0 && first) p.actuator[j] = tau[j];  // the actuator starts at the command
+    p.u1[j] = p.lag[j] > 0.0 ? p.actuator[j] : tau[j];
+  }
+  const double half = 0.5 * h, sixth = h / 6.0;
+  auto rate = [&p, tau, nv](const Vector& u, Vector& out) {
+    for (int j = 0; j < nv; ++j) out[j] = p.lag[j] > 0.0 ? (tau[j] - u[j]) / p.lag[j] : 0.0;
+  };
+  for (int s = 0; s < substeps; ++s) {
+    const double* d0 = d + 2 * s * nv;
+    decide_stick_slip(p, p.u1.data(), d0);
+    rate(p.u1, p.du1);
+    for (int j = 0; j < nv; ++j) {
+      p.q2[j] = p.q1[j] + half * p.v1[j];
+      p.v2[j] = p.v1[j] + half * p.a1[j];
+      p.u2[j] = p.u1[j] + half * p.du1[j];
+    }
+    effect_acceleration(p, p.q2, p.v2, p.u2.data(), d0 + nv, p.a2, unused);
+    rate(p.u2, p.du2);
+    for (int j = 0; j < nv; ++j) {
+      p.q3[j] = p.q1[j] + half * p.v2[j];
+      p.v3[j] = p.v1[j] + half * p.a2[j];
+      p.u3[j] = p.u1[j] + half * p.du2[j];
+    }
+    effect_acceleration(p, p.q3, p.v3, p.u3.data(), d0 + nv, p.a3, unused);
+    rate(p.u3, p.du3);
+    for (int j = 0; j < nv; ++j) {
+      p.q4[j] = p.q1[j] + h * p.v3[j];
+      p.v4[j] = p.v1[j] + h * p.a3[j];
+      p.u4[j] = p.u1[j] + h * p.du3[j];
+    }
+    effect_acceleration(p, p.q4, p.v4, p.u4.data(), d0 + 2 * nv, p.a4, unused);
+    rate(p.u4, p.du4);
+    for (int j = 0; j < nv; ++j) {
+      const double v = p.v1[j];
+      p.q1[j] += sixth * (v + 2.0 * p.v2[j] + 2.0 * p.v3[j] + p.v4[j]);
+      p.v1[j] = v + sixth * (p.a1[j] + 2.0 * p.a2[j] + 2.0 * p.a3[j] + p.a4[j]);
+      p.u1[j] += sixth * (p.du1[j] + 2.0 * p.du2[j] + 2.0 * p.du3[j] + p.du4[j]);
+      // a sliding joint whose velocity turned within the step stopped in it: at rest now,
+      // and the next step's decision holds it or lets it slide the other way
+      if (p.slip[j] != 0.0 && p.slip[j] * p.v1[j] < 0.0) p.v1[j] = 0.0;
+    }
+  }
+  Eigen::Map<Vector>(state, nv) = p.q1;
+  Eigen::Map<Vector>(state + nv, nv) = p.v1;
+  if (lagged)
+    for (int j = 0; j < nv; ++j)
+      if (p.lag[j] > 0.0) p.actuator[j] = p.u1[j];
+  return 0;
 }
 
 thread_local std::string last_error;
@@ -138,7 +269,9 @@ void* sfsmc_plant_new(int njoints, const int* kinds, const int* parents, const d
     p->config = Vector::Zero(m.nq);
     p->tau = Vector::Zero(m.nv);
     for (Vector* x : {&p->v, &p->q1, &p->v1, &p->q2, &p->v2, &p->q3, &p->v3, &p->q4, &p->v4,
-                      &p->a1, &p->a2, &p->a3, &p->a4})
+                      &p->a1, &p->a2, &p->a3, &p->a4, &p->coulomb, &p->viscous, &p->lag,
+                      &p->u1, &p->u2, &p->u3, &p->u4, &p->du1, &p->du2, &p->du3, &p->du4,
+                      &p->slip, &p->torque_s})
       *x = Vector::Zero(m.nv);
     last_error.clear();
     return p;
@@ -171,6 +304,7 @@ int sfsmc_plant_advance(void* plant, double* state, const double* tau, const dou
   Plant& p = *static_cast<Plant*>(plant);
   const int nv = p.model.nv;
   try {
+    if (p.effects) return advance_effects(p, state, tau, d, substeps, h, false);
     p.q1 = Eigen::Map<const Vector>(state, nv);
     p.v1 = Eigen::Map<const Vector>(state + nv, nv);
     const double half = 0.5 * h, sixth = h / 6.0;
@@ -230,7 +364,30 @@ int sfsmc_plant_step(void* plant, long k) {
     return 1;
   }
   const double* d = p.disturbance + 2L * p.substeps * k * p.model.nv;
+  if (p.effects) {
+    try {
+      return advance_effects(p, p.state, p.torque, d, p.substeps, p.h, k == 0);
+    } catch (const std::exception& error) {
+      last_error = error.what();
+      return 1;
+    }
+  }
   return sfsmc_plant_advance(plant, p.state, p.torque, d, p.substeps, p.h);
+}
+
+// The plant's effects (nv each): Coulomb friction F_c [N m], the viscous coefficient F_v + b
+// [N m s/rad], actuator time constants [s] (0: none) and the actuators' torque state (nv,
+// owned by the caller; set to the command at sample 0). All zero: the rigid-body step.
+void sfsmc_plant_effects(void* plant, const double* coulomb, const double* viscous,
+                         const double* lag, double* actuator) {
+  Plant& p = *static_cast<Plant*>(plant);
+  const int nv = p.model.nv;
+  p.coulomb = Eigen::Map<const Vector>(coulomb, nv);
+  p.viscous = Eigen::Map<const Vector>(viscous, nv);
+  p.lag = Eigen::Map<const Vector>(lag, nv);
+  p.actuator = actuator;
+  p.effects = (p.coulomb.array() != 0).any() || (p.viscous.array() != 0).any() ||
+              (p.lag.array() != 0).any();
 }
 
 }  // extern "C"
