@@ -8,12 +8,14 @@ it (:func:`sfsmc.cases.metrics.compute_metrics`); :class:`CaseResult` holds what
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..control.controllers.controller import Controller
+from ..control.actuator_lag import check_actuator_lag, lag_tde_filter
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult
@@ -23,8 +25,19 @@ from .verdict import Verdict
 
 
 def design_case(plan, case) -> Design:
-    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance)."""
+    """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance).
+
+    A plant with an actuator lag (``[plant] actuator_lag``) gets the implicit law's time-delay
+    estimate low-passed for it (:func:`sfsmc.control.actuator_lag.lag_tde_filter`), or is
+    refused before any work above the measured limit
+    (:func:`sfsmc.control.actuator_lag.check_actuator_lag`).
+    """
     controller, sim = plan.controller, plan.simulation
+    lag = float(np.max(plan.plant_settings.per_joint("actuator_lag", plan.robot.joint_names)))
+    check_actuator_lag(lag, sim.dt, controller.discretization)
+    tde_filter = tde_filter_for(controller.tde_filter, plan.sensing)
+    if controller.tde_filter is None:
+        tde_filter = max(tde_filter, lag_tde_filter(lag, sim.dt))
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
     speed = reference_peak_speed(plan.reference, max(sim.duration, SPEED_HORIZON), sim.dt)
@@ -44,10 +57,21 @@ def design_case(plan, case) -> Design:
         sigma=controller.sigma,
         m0=controller.m0,
         delay=plan.sensing.delay,
-        tde_filter=tde_filter_for(controller.tde_filter, plan.sensing),
+        tde_filter=tde_filter,
         exact_velocity=plan.sensing.velocity == "exact",
         reference_speed=speed,
     )
+
+
+def with_plant_warnings(verdict: Verdict, plan: Plan, case_design: Design) -> Verdict:
+    """The verdict with a warning for each declared plant effect the design's w or sigma does
+    not cover (:func:`sfsmc.cases.plant_check.plant_warnings`)."""
+    if plan.plant_settings.is_nominal:
+        return verdict
+    from .plant_check import plant_warnings
+
+    extra = plant_warnings(plan.robot, case_design, plan.plant_settings)
+    return dataclasses.replace(verdict, warnings=(*verdict.warnings, *extra))
 
 
 @dataclass(frozen=True)
@@ -86,6 +110,7 @@ def simulate_case(
         effort_limits=sim.effort_limits,
         progress=progress,
         sensing=plan.sensing,
+        plant=plan.plant_settings,
     )
     measured = compute_metrics(
         result,

@@ -10,6 +10,7 @@ Tables 2, 4 and 5 with our value beside the paper's. The plant is the scenario's
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,9 +19,10 @@ from ..control.controllers import DesignContext
 from ..control.registry import build_controller
 from ..exceptions import SimulationError
 from ..model.robot import Robot
+from ..plant_settings import PlantSettings
 from ..simulation.results import SimulationResult
 from ..version import versions
-from .case import simulate_case
+from .case import design_case, simulate_case
 from .metrics import Metrics
 from .plan import ControllerEntry, Plan, build_plan, robot_source
 from .serialize import NULL_MEANING
@@ -38,6 +40,7 @@ class CompareOutcome:
     metrics: Metrics | None
     controller: str
     verdict: Verdict = field(default_factory=Verdict)
+    plant: PlantSettings | None = None
 
     @property
     def diverged(self) -> bool:
@@ -108,6 +111,93 @@ def compare(
             plan.plant, metrics, duration=sim.duration, effort_limits=sim.effort_limits
         )
         outcomes.append(CompareOutcome(entry, result, metrics, repr(controller), verdict))
+    return CompareRun(plan, tuple(outcomes))
+
+
+def plant_comparison_target(target: str | Path) -> bool:
+    """Whether ``compare TARGET --plant ...`` puts one law on several plants: TARGET is a robot
+    or a track scenario (no ``[[controllers]]``), not a comparison scenario."""
+    from .plan import classify_target
+    from .scenario import load_scenario
+
+    kind, where = classify_target(target)
+    if kind == "robot":
+        return True
+    scenario = load_scenario(where)
+    return not (scenario.controllers or scenario.plant or scenario.analysis)
+
+
+def plant_label(settings: PlantSettings) -> str:
+    """A short, file-name-safe row label: the engine and the effects declared."""
+    short = {
+        "coulomb_friction": "coulomb",
+        "viscous_friction": "viscous",
+        "damping": "damping",
+        "armature": "armature",
+        "actuator_lag": "lag",
+        "payload": "payload",
+    }
+    return "+".join([settings.engine, *(short[k] for k in settings.declared())])
+
+
+def compare_plants(
+    plan: Plan,
+    plants: list[str | Mapping[str, Any] | PlantSettings],
+    *,
+    progress: Progress | None = None,
+) -> CompareRun:
+    """One law, designed once on the plan's robot, on several plants side by side.
+
+    ``plants`` are ``--plant`` texts (over the plan's own ``[plant]``), tables or settings; with
+    one, the plan's own plant (by default Pinocchio, no effect) runs first, so that one
+    ``--plant engine=mujoco`` compares the engines and one ``--plant coulomb_friction=2``
+    compares with and without the effect.
+    """
+    from .plan import _plant_settings
+
+    where = plan.name
+    chosen = [
+        p if isinstance(p, PlantSettings) else _plant_settings(
+            plan.plant_settings, p, plan.plant, plan.simulation, where
+        )
+        for p in plants
+    ]
+    if len(chosen) == 1:
+        chosen.insert(0, plan.plant_settings)
+    case = plan.cases[0]
+    law_design = design_case(plan, case)
+    sim, met = plan.simulation, plan.metrics
+    delta = met.delta if met.delta is not None else case.gains.delta
+    outcomes, labels = [], []
+    for settings in chosen:
+        label = plant_label(settings)
+        if label in labels:
+            label = f"{label}-{len(labels) + 1}"
+        labels.append(label)
+        entry = ControllerEntry("sfsmc", label, {})
+        controller = law_design.controller()
+        callback = progress(label, sim.steps) if progress is not None else None
+        row_plan = plan.replace(plant_settings=settings)
+        try:
+            result, metrics = simulate_case(
+                row_plan, controller, case.q0, case.v0, delta=delta, progress=callback
+            )
+        except SimulationError as error:
+            verdict = Verdict(failures=(str(error),))
+            outcomes.append(
+                CompareOutcome(entry, None, None, repr(controller), verdict, plant=settings)
+            )
+            continue
+        verdict = assess(
+            plan.plant,
+            metrics,
+            duration=sim.duration,
+            effort_limits=sim.effort_limits,
+            t_max=law_design.t_max,
+        )
+        outcomes.append(
+            CompareOutcome(entry, result, metrics, repr(controller), verdict, plant=settings)
+        )
     return CompareRun(plan, tuple(outcomes))
 
 
@@ -187,6 +277,7 @@ def compare_summary(plan: Plan, outcomes: list[CompareOutcome]) -> dict[str, Any
                 "metrics": o.metrics.to_dict() if o.metrics is not None else None,
                 "problems": o.verdict.to_dict(),
                 "paper": plan.paper.get(o.entry.label),
+                "plant": (o.plant or plan.plant_settings).to_dict(),
             }
             for o in outcomes
         },

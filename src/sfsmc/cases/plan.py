@@ -29,6 +29,7 @@ from ..control.gains import SFSMCGains
 from ..exceptions import ScenarioError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
+from ..plant_settings import PlantSettings
 from ..settings import (
     ControllerSettings,
     MetricsSettings,
@@ -122,6 +123,8 @@ class Plan:
             gain resolved); the default is the true state.
         online: The ``[reference]`` table of ``kind = "online"`` (a reference planned from
             each run's measured initial state, :meth:`reference_from`), else None.
+        plant_settings: The plant integrated (``[plant]`` with ``--plant`` over it): its engine
+            and the effects the nominal model leaves out (:mod:`sfsmc.plant_settings`).
     """
 
     name: str
@@ -142,6 +145,7 @@ class Plan:
     resolved: Mapping[str, Any] = field(default_factory=dict)
     sensing: SensingSettings = field(default_factory=SensingSettings)
     online: Mapping[str, Any] | None = None
+    plant_settings: PlantSettings = field(default_factory=PlantSettings)
 
     def reference_from(self, q0: np.ndarray, v0: np.ndarray, stream: int = 0) -> Reference:
         """The reference of a run that starts at (q0, v0) and draws noise stream ``stream``:
@@ -196,6 +200,7 @@ def build_plan(
     rho_w: float | None = None,
     discretization: str | None = None,
     sensing: Mapping[str, Any] | None = None,
+    plant: Mapping[str, Any] | str | PlantSettings | None = None,
 ) -> Plan:
     """Resolve ``target`` into a :class:`Plan` for ``purpose`` (``track``, ``bound``, ``compare``).
 
@@ -210,6 +215,8 @@ def build_plan(
             ``[simulation].duration``, ``[controller].form``, the seed, ``[bounds].samples``,
             every case's rho_w and ``[controller].discretization``.
         sensing: Keys of ``[sensing]`` set over the scenario's (``--sensing``).
+        plant: Keys of ``[plant]`` set over the scenario's (a table, or ``--plant``'s
+            ``KEY=VALUE,...`` text), or a :class:`PlantSettings` that replaces it.
 
     Raises:
         ScenarioError, MissingFileError, RobotNotFoundError, ModelFileError: Bad input, one line.
@@ -228,6 +235,7 @@ def build_plan(
         "rho_w": rho_w,
         "discretization": discretization,
         "sensing": dict(sensing) if sensing else None,
+        "plant": _plant_override(plant),
     }
     rebuild: dict[str, Any] = {
         "purpose": purpose,
@@ -384,6 +392,9 @@ def _plan_for_robot(
     base.check_joints(robot.nv)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
     sensing = _sensing({}, overrides["sensing"], robot, simulation, reference, robot.name)
+    plant_settings = _plant_settings(
+        PlantSettings(), overrides["plant"], robot, simulation, robot.name
+    )
     resolved = {
         "scenario": None,
         "target": target,
@@ -414,8 +425,13 @@ def _plan_for_robot(
         seed=seed,
         description=robot.source.description,
         rebuild=rebuild,
-        resolved={**resolved, "sensing": dataclasses.asdict(sensing)},
+        resolved={
+            **resolved,
+            "sensing": dataclasses.asdict(sensing),
+            "plant": plant_settings.to_dict(),
+        },
         sensing=sensing,
+        plant_settings=plant_settings,
     )
 
 
@@ -487,6 +503,9 @@ def _plan_from_scenario(
         )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
+    plant_settings = _plant_settings(
+        scenario.plant_settings, overrides["plant"], plant, simulation, where
+    )
     plan_rebuild = {**rebuild}
     if scenario.path is None:
         plan_rebuild.pop("target", None)
@@ -516,9 +535,11 @@ def _plan_from_scenario(
             "variants": scenario.variants,
             "gains": base.to_dict(),
             "sensing": dataclasses.asdict(sensing),
+            "plant": plant_settings.to_dict(),
         },
         sensing=sensing,
         online=online,
+        plant_settings=plant_settings,
     )
 
 
@@ -543,6 +564,51 @@ def _load_plant(scenario: Scenario, options: RobotOptions | None) -> Robot | Pla
         keep=[*options.keep, *scenario.keep],
         uncertainty=scenario.uncertainty,
     )
+
+
+def _plant_override(plant: Mapping[str, Any] | str | PlantSettings | None) -> Any:
+    """``plant=`` as plain values (a table, the option's text, or a PlantSettings' table)."""
+    if plant is None:
+        return None
+    if isinstance(plant, PlantSettings):
+        return {"replace": plant.to_table()}
+    if isinstance(plant, str):
+        return plant
+    if not isinstance(plant, Mapping):
+        raise ScenarioError(f"plant = {plant!r} must be a [plant] table or KEY=VALUE,... text")
+    return dict(plant)
+
+
+def _plant_settings(
+    base: PlantSettings,
+    override: Any,
+    plant: Robot | Plant,
+    simulation: SimulationSettings,
+    where: str,
+) -> PlantSettings:
+    """``[plant]`` with the ``plant=`` override over it, checked on the robot before any work:
+    per-joint lengths, the payload's link, and for MuJoCo its model built once (installed, the
+    file compiled, the same joints in the same order)."""
+    if isinstance(override, str):
+        settings = PlantSettings.from_option(override, base)
+    elif isinstance(override, Mapping) and set(override) == {"replace"}:
+        settings = PlantSettings.from_mapping(override["replace"], f"{where}: plant")
+    elif isinstance(override, Mapping):
+        settings = PlantSettings.from_mapping({**base.to_table(), **override}, f"{where}: plant")
+    else:
+        settings = base
+    if settings.is_default:
+        return settings
+    if not isinstance(plant, Robot):
+        raise ScenarioError(f"{where}: [plant] needs a URDF robot, not the closed-form {plant!r}")
+    from ..simulation.effects import plant_effects
+
+    effects = plant_effects(plant, settings)
+    if settings.engine == "mujoco":
+        from ..simulation.mujoco_plant import build_mujoco_model
+
+        build_mujoco_model(plant, effects, simulation.dt / simulation.substeps)
+    return settings
 
 
 def _sensing(

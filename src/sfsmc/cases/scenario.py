@@ -29,6 +29,9 @@ Layout (every key optional but ``robot``)::
     tolerance = 1e-3 [bounds]        samples = 4096 [paper]         published numbers to print
     beside ours (iae, eci, ...) [[variants]]    label = "case 2", initial_state = {q = [...]}, gains
     = {beta = 1.5} plant = "sip"   a closed-form plant instead of a robot (sfsmc compare)
+    [plant]         engine = "pinocchio" | "mujoco", coulomb_friction, viscous_friction,
+                    damping, armature, actuator_lag, payload, payload_offset, payload_link
+                    (sfsmc.plant_settings; the plant only, never the law's model)
     [[controllers]] kind = "ftsmc", label = "FTSMC", gains = {...}   (sfsmc compare) analysis =
     "sliding_phase" | "switching_functions"   Figures 2 and 1 (sfsmc compare)
 """
@@ -43,6 +46,7 @@ from typing import Any
 from ..control.gains import SFSMCGains
 from ..exceptions import MissingFileError, ScenarioError
 from ..model.uncertainty import Uncertainty
+from ..plant_settings import PlantSettings
 from ..settings import SamplingSettings
 
 _TOP_LEVEL = {
@@ -66,7 +70,7 @@ _TOP_LEVEL = {
     "bounds": dict,
     "paper": dict,
     "variants": list,
-    "plant": str,
+    "plant": (str, dict),
     "controllers": list,
     "analysis": str,
 }
@@ -100,6 +104,7 @@ class Scenario:
     paper: dict[str, Any] = field(default_factory=dict)
     variants: list[dict[str, Any]] = field(default_factory=list)
     plant: str = ""
+    plant_settings: PlantSettings = field(default_factory=PlantSettings)
     controllers: list[dict[str, Any]] = field(default_factory=list)
     analysis: str = ""
 
@@ -184,10 +189,21 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         expected = _TOP_LEVEL[key]
         if expected is int and (isinstance(value, bool) or not isinstance(value, int)):
             raise ScenarioError(f"{where}: {key} = {value!r} must be an integer")
-        if expected is not int and not isinstance(value, expected):
+        if key == "plant" and not isinstance(value, str | dict):
+            raise ScenarioError(
+                f"{where}: plant must be a closed-form plant's name (plant = \"sip\") or a "
+                "[plant] table (engine, friction, damping, armature, actuator_lag, payload)"
+            )
+        if expected is not int and key != "plant" and not isinstance(value, expected):
             kind = {str: "a string", list: "a list", dict: "a table"}[expected]
             raise ScenarioError(f"{where}: {key} must be {kind}")
-    if not {"robot", "plant", "analysis"} & set(spec):
+    closed_form = spec.get("plant") if isinstance(spec.get("plant"), str) else ""
+    plant_settings = (
+        PlantSettings.from_mapping(spec["plant"], f"{where}: plant")
+        if isinstance(spec.get("plant"), dict)
+        else PlantSettings()
+    )
+    if not ({"robot", "analysis"} & set(spec) or closed_form):
         raise ScenarioError(f"{where}: the scenario has no 'robot' key")
     base = path.parent if path is not None else Path.cwd()
     robot = spec.get("robot", "")
@@ -228,7 +244,8 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
         bounds=bounds,
         paper=spec.get("paper", {}),
         variants=_tables(spec.get("variants", []), where, "variants"),
-        plant=spec.get("plant", ""),
+        plant=closed_form,
+        plant_settings=plant_settings,
         controllers=_tables(spec.get("controllers", []), where, "controllers"),
         analysis=spec.get("analysis", ""),
     )

@@ -26,7 +26,7 @@ from ..control.fixed_time import T_MAX_MEANING
 from ..model.robot import Robot
 from ..simulation.sensing import describe_sensing
 from ..version import versions
-from .case import CaseResult, design_case, simulate_case
+from .case import CaseResult, design_case, simulate_case, with_plant_warnings
 from .plan import Plan, build_plan, robot_source
 from .serialize import NULL_MEANING
 from .verdict import assess
@@ -78,6 +78,7 @@ class TrackRun:
             "sampling": _fields(plan.sampling),
             "controller": _fields(plan.controller),
             "sensing": dataclasses.asdict(plan.sensing),
+            "plant": plan.plant_settings.to_dict(),
             "form": first.design.form,
             "form_reason": first.design.reason,
             "T_max": first.design.t_max,
@@ -117,6 +118,11 @@ class TrackRun:
             f"dt = {sim.dt * 1e3:g} ms, {sim.substeps} RK4 substeps",
             f"form: {first.form} ({first.reason})",
         ]
+        if not plan.plant_settings.is_default:
+            lines.append(
+                f"plant: {plan.plant_settings.describe()} (the plant only: the law's model and "
+                "the design's bounds do not have it)"
+            )
         if not plan.sensing.is_identity:
             lines.append(
                 f"sensing: {describe_sensing(dataclasses.asdict(plan.sensing))} (the controller "
@@ -203,6 +209,7 @@ def track(
             effort_limits=plan.simulation.effort_limits,
             t_max=case_design.t_max,
         )
+        verdict = with_plant_warnings(verdict, plan, case_design)
         outcomes.append(CaseResult(case, result, metrics, case_design, verdict))
     return TrackRun(plan, tuple(outcomes))
 

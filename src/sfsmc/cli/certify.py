@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..plant_settings import DEFAULT_PLANT_RANGE
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE
 from .options import (
+    add_plant_option,
     add_robot_options,
     add_sensing_option,
     report_problems,
@@ -61,6 +63,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="factor on the true link masses of draws 2..K (default 0.9 1.1)",
     )
     parser.add_argument(
+        "--plant-draws",
+        type=int,
+        default=1,
+        metavar="K",
+        help="plants with the declared effects drawn (default 1: the plant as declared); "
+        "draws 2..K scale each effect of --plant / [plant] by a factor in --plant-range",
+    )
+    parser.add_argument(
+        "--plant-range",
+        type=float,
+        nargs=2,
+        default=DEFAULT_PLANT_RANGE,
+        metavar=("LOW", "HIGH"),
+        help="factor on each declared plant effect of draws 2..K (default "
+        f"{DEFAULT_PLANT_RANGE[0]:g} {DEFAULT_PLANT_RANGE[1]:g}: from none to as declared)",
+    )
+    parser.add_argument(
         "--chunk-size",
         type=int,
         help=f"runs per chunk (default: the runs shared out among the workers, at most "
@@ -73,6 +92,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_sensing_option(parser)
+    add_plant_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
     return parser
@@ -137,5 +157,8 @@ def _certify(args: argparse.Namespace, certify, progress):
         robot_options=robot_options(args),
         discretization=args.discretization,
         sensing=sensing_overrides(args.sensing),
+        plant=args.plant,
+        plant_draws=args.plant_draws,
+        plant_range=args.plant_range,
         progress=progress,
     )

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import progress_bar, report_problems, sampling_bar
+from .options import add_plant_option, progress_bar, report_problems, sampling_bar
 
 
 def add_parser(verbs) -> None:
@@ -18,7 +18,9 @@ def add_parser(verbs) -> None:
         "numbers beside ours and write summary.json and overlay figures.",
     )
     parser.add_argument(
-        "scenario", help="a comparison scenario (TOML path or bundled name like sip_table4)"
+        "scenario",
+        help="a comparison scenario (TOML path or bundled name like sip_table4); with --plant, "
+        "also a ROBOT or a track scenario, whose law then runs on each plant",
     )
     parser.add_argument("--out", help="directory to create (default runs/<name>-<time>)")
     parser.add_argument("--duration", type=float, help="simulated time [s]")
@@ -27,17 +29,20 @@ def add_parser(verbs) -> None:
     parser.add_argument(
         "--html", metavar="FILE", help="also write the first controller's run as offline HTML"
     )
+    add_plant_option(parser, repeat=True)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..cases.analyses import run_analysis
-    from ..cases.compare import compare
+    from ..cases.compare import compare, plant_comparison_target
     from ..cases.rundir import check_writable, default_run_directory
     from ..cases.scenario import load_scenario
     from ..cases.serialize import jsonable
     from ..exceptions import ScenarioError
 
+    if args.plant and plant_comparison_target(args.scenario):
+        return _run_plants(args)
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
     check_writable(out)
@@ -56,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
                 scenario,
                 progress=None if args.no_progress else progress_bar,
                 duration=args.duration,
+                plant=args.plant[-1] if args.plant else None,
             )
         result.write(out)
         table, payload = str(result), result.summary()
@@ -70,3 +76,34 @@ def run(args: argparse.Namespace) -> int:
         print(table)
         print(f"wrote {out}/")
     return status
+
+
+def _run_plants(args: argparse.Namespace) -> int:
+    """``sfsmc compare TARGET --plant A [--plant B ...]``: the target's law on each plant."""
+    from ..cases.compare import compare_plants
+    from ..cases.plan import build_plan
+    from ..cases.rundir import check_writable, default_run_directory
+    from ..cases.serialize import jsonable
+
+    plan = build_plan(args.scenario, purpose="track", duration=args.duration)
+    out = Path(args.out) if args.out else default_run_directory(f"{plan.name}-plants")
+    check_writable(out)
+    if args.html:
+        from ..viz import check_html_path
+
+        check_html_path(Path(args.html))
+    with sampling_bar(not args.no_progress):
+        result = compare_plants(
+            plan, args.plant, progress=None if args.no_progress else progress_bar
+        )
+    result.write(out)
+    if args.html:
+        from ..viz import export_html
+
+        export_html(out, Path(args.html))
+    if args.json:
+        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
+    else:
+        print(result)
+        print(f"wrote {out}/")
+    return report_problems(result.problems(), failed=not result.tracked)

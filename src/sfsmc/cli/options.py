@@ -52,6 +52,21 @@ def add_sensing_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_plant_option(parser: argparse.ArgumentParser, repeat: bool = False) -> None:
+    """``--plant KEY=VALUE,...``: keys of ``[plant]`` set over the scenario's (the plant only)."""
+    parser.add_argument(
+        "--plant",
+        metavar="KEY=VALUE,...",
+        action="append" if repeat else "store",
+        help="the simulated plant, over the scenario's [plant]: e.g. engine=mujoco or "
+        "coulomb_friction=2,viscous_friction=0.5,actuator_lag=0.002,payload=1,"
+        "payload_offset=[0,0,0.1] (keys: engine, coulomb_friction, viscous_friction, damping, "
+        "armature, actuator_lag, payload, payload_offset, payload_link; a list per joint in "
+        "brackets; the law's model never sees them)"
+        + ("; repeat it to put the law on several plants side by side" if repeat else ""),
+    )
+
+
 def sensing_overrides(text: str | None) -> dict[str, object] | None:
     """The ``--sensing`` pairs as a table (values read as TOML, else as plain strings)."""
     import tomllib

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .options import (
+    add_plant_option,
     add_robot_options,
     add_sensing_option,
     positive,
@@ -51,6 +52,7 @@ def add_parser(verbs) -> None:
         "--html", metavar="FILE", help="also write the run as one offline HTML file"
     )
     add_sensing_option(parser)
+    add_plant_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
 
@@ -73,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         rho_w=args.rho_w,
         discretization=args.discretization,
         sensing=sensing_overrides(args.sensing),
+        plant=args.plant,
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     check_writable(out)  # before minutes of simulation, and again when writing

@@ -71,13 +71,16 @@ class PlantEffects:
         return bool(np.any(self.coulomb) or np.any(self.viscous) or np.any(self.lag))
 
 
-def plant_effects(robot: Robot, settings: PlantSettings) -> PlantEffects:
-    """The plant ``settings`` declare, on ``robot``; a bad length or link is one line."""
+def plant_effects(
+    robot: Robot, settings: PlantSettings, base: pin.Model | None = None
+) -> PlantEffects:
+    """The plant ``settings`` declare, on ``robot`` (or on ``base``, a model of the robot with
+    its masses scaled, certify's draws); a bad length or link is one line."""
     names = robot.joint_names
     settings.check_joints(names)
     return PlantEffects(
         settings=settings,
-        model=plant_model(robot, settings),
+        model=plant_model(robot, settings, base),
         coulomb=settings.per_joint("coulomb_friction", names),
         viscous=settings.per_joint("viscous_friction", names)
         + settings.per_joint("damping", names),
@@ -108,12 +111,16 @@ def payload_frame(robot: Robot, link: str | None) -> tuple[str, int, pin.SE3]:
     return frame.name, int(frame.parentJoint), frame.placement
 
 
-def plant_model(robot: Robot, settings: PlantSettings) -> pin.Model:
-    """The robot's true model with the declared armature added and the payload attached."""
+def plant_model(
+    robot: Robot, settings: PlantSettings, base: pin.Model | None = None
+) -> pin.Model:
+    """The robot's true model (or ``base``) with the declared armature added and the payload
+    attached."""
+    base = robot.model if base is None else base
     extra = settings.per_joint("armature", robot.joint_names)
     if settings.payload == 0 and not np.any(extra):
-        return robot.model
-    model = robot.model.copy()
+        return base
+    model = base.copy()
     model.armature = np.asarray(model.armature, dtype=float) + extra
     if settings.payload > 0:
         _, joint, placement = payload_frame(robot, settings.payload_link)

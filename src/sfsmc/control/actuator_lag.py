@@ -1,0 +1,59 @@
+"""What the implicit law does about a first-order actuator lag it does not model (``[plant]
+actuator_lag``): a low-pass on its time-delay estimate, or a refusal before the work.
+
+The implicit law's step is deadbeat: it commands the torque that takes S to S+ within one
+sample, and its time-delay estimate (readings item 27) reads last sample's mismatch as
+uncertainty. Behind an actuator T tau_a' = tau - tau_a, part of each command arrives in the
+next samples; the estimate reads that part as uncertainty and feeds it back, and above a lag
+of about half a sample the loop alternates between the effort limits (measured on UR5, Panda
+and Z1's default cases, 6 s, docs/plants.md: T = 0.5 dt tracks as without a lag, final |e| at
+most 5e-5 rad; T = 0.6 dt saturates 66-97 % of the samples). Low-passing the estimate over
+twice the lag restores tracking (:func:`lag_tde_filter`; measured up to
+:data:`MAX_LAG`). These are small pure functions, meant to be replaced by the sampled-loop
+analysis of the design when it covers the actuator.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..exceptions import GainError
+
+#: A lag up to this share of the sampling period needs nothing (measured, module docstring).
+FREE_LAG_SHARE = 0.5
+
+#: The estimate's low-pass time constant as a multiple of the lag above that share.
+LAG_FILTER_FACTOR = 2.0
+
+#: The largest lag [s] the low-passed estimate was measured to track under (default cases of
+#: UR5, Panda and Z1 at 1 kHz, docs/plants.md); a larger one is refused before the work.
+MAX_LAG = 0.01
+
+
+def lag_tde_filter(lag: float, dt: float) -> float:
+    """The time constant [s] of the time-delay estimate's low-pass an actuator lag needs: 0 up
+    to :data:`FREE_LAG_SHARE` of dt, else :data:`LAG_FILTER_FACTOR` x the lag."""
+    return 0.0 if lag <= FREE_LAG_SHARE * dt else LAG_FILTER_FACTOR * lag
+
+
+def check_actuator_lag(lag: float, dt: float, discretization: str = "implicit") -> None:
+    """Refuse, before any work, a lag the law was not measured to track under.
+
+    Raises:
+        GainError: ``lag`` above :data:`MAX_LAG` for the implicit law; for the explicit law
+            (the paper's, which saturates under a lag of one sample already: docs/plants.md)
+            above :data:`FREE_LAG_SHARE` dt.
+    """
+    if not (math.isfinite(lag) and lag >= 0):
+        raise GainError(f"plant.actuator_lag = {lag} must be a time constant >= 0 [s]")
+    if discretization == "explicit" and lag > FREE_LAG_SHARE * dt:
+        raise GainError(
+            f"plant.actuator_lag = {lag:g} s is above {FREE_LAG_SHARE:g} x dt = "
+            f"{FREE_LAG_SHARE * dt:g} s: the explicit law (the paper's) saturates behind it "
+            "(docs/plants.md); use the implicit law, which low-passes its estimate for a lag"
+        )
+    if lag > MAX_LAG:
+        raise GainError(
+            f"plant.actuator_lag = {lag:g} s is above {MAX_LAG:g} s, the largest lag the "
+            "implicit law was measured to track under (docs/plants.md)"
+        )
