@@ -125,6 +125,8 @@ class PlantSettings:
             )
         values: dict[str, Any] = {}
         for key, value in table.items():
+            if value is None and key == "payload_link":  # as to_dict() writes the default
+                continue
             if key in ("engine", "payload_link"):
                 if not isinstance(value, str):
                     raise ScenarioError(f"{where}.{key} = {value!r} must be a string")

@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from ..control.actuator_lag import check_actuator_lag
 from ..exceptions import ScenarioError
+from ..plant_settings import DEFAULT_PLANT_RANGE
 from ..settings import DEFAULT_CHUNK_SIZE, DEFAULT_MASS_RANGE, DEFAULT_VELOCITY_RANGE, check_seed
 from .chunks import CampaignContext, Chunk, make_chunks, run_chunk
 from .executors import (
@@ -29,9 +31,11 @@ from .executors import (
 from .report import CertifyReport, _summary, plot_histogram
 from .sampling import (
     _mass_range,
+    _plant_range,
     _velocity_range,
     sample_initial_states,
     sample_mass_factors,
+    sample_plant_draws,
 )
 from .storage import _assemble, _chunk_path, _prepare, _read_chunk, _write_chunk
 from .worst_case import write_worst_scenario
@@ -66,6 +70,9 @@ def certify(
     robot_options=None,
     discretization: str | None = None,
     sensing: Mapping[str, Any] | None = None,
+    plant: Mapping[str, Any] | str | None = None,
+    plant_draws: int = 1,
+    plant_range: Sequence[float] = DEFAULT_PLANT_RANGE,
     connect_timeout: float = CONNECT_TIMEOUT,
     retries: int = MAX_RETRIES,
     runner: Callable[[CampaignContext, Chunk], dict] = run_chunk,
@@ -92,6 +99,12 @@ def certify(
         discretization: ``implicit`` or ``explicit`` over the target's.
         sensing: Keys of ``[sensing]`` over the target's (what the controllers measure; run r
             draws noise stream r, whatever the chunks).
+        plant: Keys of ``[plant]`` over the target's (``--plant``): the engine and the effects
+            the law's model leaves out.
+        plant_draws: K_p plants (:func:`sample_plant_draws`): draw 0 the declared one, the
+            others each declared effect scaled by a factor in ``plant_range``; runs =
+            N x uncertainty_draws x plant_draws.
+        plant_range: (low, high) of those factors, 0 <= low <= high (default 0 1).
         position_range: None (default): initial positions anywhere within the joint limits;
             a number r: within q_d(0) +- r [rad], clipped into the limits.
         mass_range: (low, high) factor on the true link masses for draws 1..K-1; must hold 1.
@@ -111,6 +124,7 @@ def certify(
     for name, value in (
         ("initial-states", initial_states),
         ("uncertainty-draws", uncertainty_draws),
+        ("plant-draws", plant_draws),
     ):
         _check_count(name, value)
     if workers is not None:
@@ -120,6 +134,7 @@ def certify(
     _check_count("retries", retries, minimum=0)
     check_seed(seed, "--seed")
     _mass_range(mass_range)
+    _plant_range(plant_range)
     kind, handle = parse_executor(executor)
     if resume and out is None:
         raise ScenarioError("--resume needs --out DIR: the campaign to complete")
@@ -143,6 +158,9 @@ def certify(
             robot_options=robot_options,
             discretization=discretization,
             sensing=sensing,
+            plant=plant,
+            plant_draws=plant_draws,
+            plant_range=tuple(float(x) for x in plant_range),
             retries=retries,
             runner=runner,
             progress=progress,
@@ -165,6 +183,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         robot_options=options["robot_options"],
         discretization=options["discretization"],
         sensing=options["sensing"],
+        plant=options["plant"],
     )
     if "target" not in plan.rebuild:
         raise ScenarioError(f"{plan.name}: certify needs a scenario file or a robot to rebuild")
@@ -201,7 +220,16 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         options["position_range"],
         center=np.asarray(plan.reference.evaluate(0.0)[0], dtype=float),
     )
-    factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
+    mass_factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
+    plant_draws = sample_plant_draws(
+        plan.plant_settings, options["plant_draws"], options["seed"], options["plant_range"]
+    )
+    for drawn in plant_draws:  # every drawn plant checked before any run
+        lag = drawn.per_joint("actuator_lag", plan.robot.joint_names)
+        check_actuator_lag(float(np.max(lag)), sim.dt, sfsmc_design.discretization)
+    factors = np.repeat(mass_factors, len(plant_draws))
+    plant_tables = [json.dumps(p.to_table(), sort_keys=True) for p in plant_draws]
+    plants = plant_tables * len(mass_factors) if len(plant_draws) > 1 else None
     out = Path(options["out"]) if options["out"] else default_run_directory(f"{plan.name}-certify")
     if not out.exists():
         check_writable(out)  # before any run, not after the first chunk
@@ -209,8 +237,10 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     chunk_size = options["chunk_size"] or _default_chunk_size(
         out, options["resume"], count, workers if kind == "local" else 1
     )
-    chunks = make_chunks(q0, v0, factors, chunk_size)
-    digest = hashlib.sha256(b"".join(a.tobytes() for a in (q0, v0, factors))).hexdigest()
+    chunks = make_chunks(q0, v0, factors, chunk_size, plants)
+    digest = hashlib.sha256(
+        b"".join(a.tobytes() for a in (q0, v0, factors)) + "".join(plant_tables).encode()
+    ).hexdigest()
     definition = {
         "target": plan.rebuild["target"],
         "initial_states": count,
@@ -219,6 +249,10 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         "velocity_range": _velocity_range(options["velocity_range"], plan.robot.nv).tolist(),
         "position_range": options["position_range"],
         "mass_range": list(options["mass_range"]),
+        "plant": plan.plant_settings.to_dict(),
+        "plant_draws": len(plant_draws),
+        "plant_range": list(options["plant_range"]),
+        "plants": [p.to_dict() for p in plant_draws],
         "chunk_size": chunk_size,
         "chunks": len(chunks),
         "context": asdict(context),
@@ -250,6 +284,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
             _run_dask(handle, runner, context, todo, done, retries)
     wall = time.perf_counter() - start
     runs = _assemble(out, chunks, q0, v0, factors)
+    runs["plant_draw"] = runs["draw"] % len(plant_draws)
     np.savez_compressed(out / "runs.npz", **runs)
     throughput = {
         "executor": executor_label,
@@ -265,8 +300,10 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary = _summary(
         plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput
     )
+    worst_plant = plant_draws[int(runs["plant_draw"][summary["worst_run"]])]
+    summary["worst_initial_state"]["plant"] = worst_plant.to_dict()
     summary["worst_scenario"], summary["worst_replay_exact"] = write_worst_scenario(
-        out, plan, context, runs, summary["worst_run"]
+        out, plan, context, runs, summary["worst_run"], worst_plant
     )
     summary["histogram"] = str(plot_histogram(runs, sfsmc_design, context, out / "histogram.png"))
     from ..cases.serialize import jsonable

@@ -66,12 +66,18 @@ class Chunk:
     runs: np.ndarray
     q0: np.ndarray
     v0: np.ndarray
+    plant: str = ""  # JSON of the draw's [plant] table; "": the plan's own
 
 
 def make_chunks(
-    q0: np.ndarray, v0: np.ndarray, factors: np.ndarray, chunk_size: int
+    q0: np.ndarray,
+    v0: np.ndarray,
+    factors: np.ndarray,
+    chunk_size: int,
+    plants: list[str] | None = None,
 ) -> list[Chunk]:
-    """Run r = draw * N + i is initial state i on plant draw ``draw``; chunks never mix draws."""
+    """Run r = draw * N + i is initial state i on plant draw ``draw`` (its mass factor, and
+    with ``plants`` its [plant] table as JSON); chunks never mix draws."""
     count, chunks = len(q0), []
     for draw, factor in enumerate(factors):
         for start in range(0, count, chunk_size):
@@ -84,6 +90,7 @@ def make_chunks(
                     runs=np.arange(start, stop) + draw * count,
                     q0=q0[start:stop],
                     v0=v0[start:stop],
+                    plant="" if plants is None else plants[draw],
                 )
             )
     return chunks
@@ -143,6 +150,11 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
             else scale_model_masses(robot.model, chunk.mass_factor)
         )
     references, unplanned = _references(plan, chunk)
+    plant = plan.plant_settings
+    if chunk.plant:
+        from ..plant_settings import PlantSettings
+
+        plant = PlantSettings.from_mapping(json.loads(chunk.plant), "plant draw")
     result = simulate_batch(
         robot,
         controller,
@@ -161,6 +173,8 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
         backend=context.backend,
         sensing=plan.sensing,
         first_run=int(chunk.runs[0]),
+        plant=plant,
+        mass_factor=chunk.mass_factor,
     )
     out = {"runs": chunk.runs}
     for name in RUN_FIELDS:

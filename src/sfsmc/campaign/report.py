@@ -136,7 +136,11 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
         "gains": sfsmc_design.gains.to_dict(),
         "runs": len(settle),
         "initial_states": int(len(settle) // len(factors)),
-        "uncertainty_draws": len(factors),
+        "uncertainty_draws": int(definition.get("uncertainty_draws", len(factors))),
+        "plant": definition.get("plant"),
+        "plant_draws": int(definition.get("plant_draws", 1)),
+        "plant_range": definition.get("plant_range"),
+        "plants": definition.get("plants"),
         "seed": definition["seed"],
         "sampling": {
             "positions": "scrambled Sobol within the joint limits (a range wider than one "
@@ -233,6 +237,13 @@ def _summary(plan, sfsmc_design, context, definition, runs, factors, out, rule, 
     }
 
 
+def _effects(plant: dict[str, Any]) -> bool:
+    """A [plant] table (as summary.json holds it) declares an effect."""
+    from ..plant_settings import SCALED
+
+    return any(np.any(np.asarray(plant.get(k, 0)) > 0) for k in SCALED)
+
+
 def _effort_ratio(peak: np.ndarray, robot) -> list[float | None]:
     """max |tau_i| / effort_i per joint (None where the URDF gives no limit)."""
     effort = np.asarray(robot.effort_limit, dtype=float)
@@ -249,9 +260,22 @@ def format_report(summary: dict[str, Any]) -> str:
     tp = s["throughput"]
     lines = [
         f"certify {s['name']}: {s['runs']} runs ({s['initial_states']} initial states x "
-        f"{s['uncertainty_draws']} plant draws), {s['duration']:g} s each at dt = "
-        f"{s['dt'] * 1e3:g} ms, form {s['form']}",
+        f"{s['uncertainty_draws']} plant draws"
+        + (f" x {s['plant_draws']} plant-effect draws" if s.get("plant_draws", 1) > 1 else "")
+        + f"), {s['duration']:g} s each at dt = {s['dt'] * 1e3:g} ms, form {s['form']}",
     ]
+    plant = s.get("plant")
+    if plant and (plant["engine"] != "pinocchio" or s.get("plant_draws", 1) > 1 or _effects(plant)):
+        from ..plant_settings import PlantSettings
+
+        described = PlantSettings.from_mapping(plant).describe()
+        drawn = (
+            f"; draws 2..{s['plant_draws']} scale each effect by a factor in "
+            f"[{s['plant_range'][0]:g}, {s['plant_range'][1]:g}]"
+            if s.get("plant_draws", 1) > 1
+            else ""
+        )
+        lines.append(f"  plant: {described}{drawn}")
     for key, label in (
         ("settling_time_delta", f"to |e_i| <= delta = {s['delta']:g}"),
         ("settling_time_tolerance", f"to |e_i| <= {s['tolerance']:g}"),

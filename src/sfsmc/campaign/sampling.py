@@ -72,3 +72,35 @@ def _mass_range(value: Sequence[float]) -> tuple[float, float]:
             f"--mass-range = {low:g} {high:g} must satisfy 0 < LOW <= 1 <= HIGH (around the URDF)"
         )
     return low, high
+
+
+def sample_plant_draws(base, count: int, seed: int, plant_range: Sequence[float]) -> list:
+    """``count`` plants: draw 0 the one declared (``[plant]`` / ``--plant``), draws 1..K-1 each
+    declared effect scaled by its own factor uniform in ``plant_range`` (friction, damping,
+    armature and lag one factor for all joints; the payload's mass, not its offset).
+
+    Raises:
+        ScenarioError: More than one draw of a plant with no effect declared, or a bad range.
+    """
+    low, high = _plant_range(plant_range)
+    if count > 1 and base.is_nominal:
+        raise ScenarioError(
+            f"--plant-draws = {count} samples the declared plant effects, and none is declared: "
+            "give them with --plant or [plant] (coulomb_friction, viscous_friction, damping, "
+            "armature, actuator_lag, payload)"
+        )
+    rng = np.random.default_rng([seed, 2])
+    draws = [base]
+    for _ in range(count - 1):
+        draws.append(base.scaled({key: float(rng.uniform(low, high)) for key in base.declared()}))
+    return draws
+
+
+def _plant_range(value: Sequence[float]) -> tuple[float, float]:
+    try:
+        low, high = (float(x) for x in value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"--plant-range = {value!r} must be two numbers LOW HIGH") from None
+    if not (math.isfinite(low) and math.isfinite(high) and 0 <= low <= high):
+        raise ScenarioError(f"--plant-range = {low:g} {high:g} must satisfy 0 <= LOW <= HIGH")
+    return low, high

@@ -13,7 +13,7 @@ from .chunks import CampaignContext
 
 
 def write_worst_scenario(
-    out: Path, plan, context: CampaignContext, runs, worst: int
+    out: Path, plan, context: CampaignContext, runs, worst: int, plant=None
 ) -> tuple[str, bool]:
     """``out/worst_case.toml``: the worst run as a scenario for ``sfsmc track``.
 
@@ -94,6 +94,10 @@ def write_worst_scenario(
         sensing=_sensing_spec(plan.sensing, int(runs["runs"][worst])),
         bounds={k: v for k, v in asdict(plan.sampling).items() if v is not None},
     )
+    plant = plan.plant_settings if plant is None else plant
+    spec.pop("plant", None)
+    if not plant.is_default:  # the drawn plant's engine and effects (certify --plant-draws)
+        spec["plant"] = plant.to_table()
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))
     return str(path), exact

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.controllers.controller import Controller
 from ..control.actuator_lag import check_actuator_lag, lag_tde_filter
+from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
 from ..simulation.loop import check_memory, simulate
 from ..simulation.results import SimulationResult

@@ -157,9 +157,9 @@ def compare_plants(
 
     where = plan.name
     chosen = [
-        p if isinstance(p, PlantSettings) else _plant_settings(
-            plan.plant_settings, p, plan.plant, plan.simulation, where
-        )
+        p
+        if isinstance(p, PlantSettings)
+        else _plant_settings(plan.plant_settings, p, plan.plant, plan.simulation, where)
         for p in plants
     ]
     if len(chosen) == 1:

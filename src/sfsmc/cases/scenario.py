@@ -191,7 +191,7 @@ def scenario_from_mapping(spec: dict[str, Any], path: Path | None = None) -> Sce
             raise ScenarioError(f"{where}: {key} = {value!r} must be an integer")
         if key == "plant" and not isinstance(value, str | dict):
             raise ScenarioError(
-                f"{where}: plant must be a closed-form plant's name (plant = \"sip\") or a "
+                f'{where}: plant must be a closed-form plant\'s name (plant = "sip") or a '
                 "[plant] table (engine, friction, damping, armature, actuator_lag, payload)"
             )
         if expected is not int and key != "plant" and not isinstance(value, expected):

@@ -27,7 +27,7 @@ LAG_FILTER_FACTOR = 2.0
 
 #: The largest lag [s] the low-passed estimate was measured to track under (default cases of
 #: UR5, Panda and Z1 at 1 kHz, docs/plants.md); a larger one is refused before the work.
-MAX_LAG = 0.01
+MAX_LAG = 0.005
 
 
 def lag_tde_filter(lag: float, dt: float) -> float:

@@ -32,17 +32,21 @@ from ..control.controllers.controller import Controller
 from ..exceptions import ScenarioError
 from ..model.dynamics import Dynamics
 from ..model.robot import Robot
+from ..plant_settings import PlantSettings
 from ..settings import DEFAULT_SUBSTEPS
 from .disturbances import Disturbance
+from .effects import plant_effects, plant_model
 from .loop import (
     Integrator,
     diverged,
     divergence_reason,
+    effect_integrator,
     effort_box,
     error_limits,
     prepare_loop,
     warn_if_the_law_ignores_the_box,
 )
+from .mujoco_plant import MujocoIntegrator
 from .references import Reference
 from .results import SimulationResult
 from .sensing import SensingSettings, Sensor
@@ -177,6 +181,8 @@ def simulate_batch(
     threads: int = 1,
     sensing: SensingSettings | None = None,
     first_run: int = 0,
+    plant: PlantSettings | None = None,
+    mass_factor: float = 1.0,
 ) -> BatchResult:
     """Run B closed loops of ``controller`` for ``duration`` seconds, all at once.
 
@@ -199,6 +205,11 @@ def simulate_batch(
         first_run: Run b draws the noise stream ``sensing.stream + first_run + b`` (a
             campaign's chunks pass their first run's index, so a run sees the same noise in
             any chunk, and a single run with ``stream`` = its index replays it).
+        plant: The plant's engine and effects (``[plant]``), for every run: on Pinocchio
+            applied to ``plants`` (payload, armature) and by the Python step of
+            :mod:`sfsmc.simulation.effects` (friction, damping, lag); on MuJoCo one ``MjData``
+            a run (:mod:`sfsmc.simulation.mujoco_plant`), its link masses times
+            ``mass_factor`` (the factor ``plants`` was scaled by).
     """
     if not hasattr(controller, "batched"):
         raise ScenarioError(
@@ -232,6 +243,9 @@ def simulate_batch(
     effort = np.asarray(robot.effort_limit, dtype=float)
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
+    settings = None if plant is None or plant.is_default else plant
+    if settings is not None and settings.engine == "pinocchio":
+        plants = _with_effects(robot, settings, plants, count)
     groups = _plant_groups(robot, plants, count, backend, threads)
     law = controller.batched(backend, threads)
 
@@ -244,7 +258,20 @@ def simulate_batch(
             out[rows] = dynamics.aba(config[rows], velocity[rows], torque[rows])
         return out
 
-    integrator = Integrator(acceleration, grid, q.shape)
+    if settings is None:
+        integrator = Integrator(acceleration, grid, q.shape)
+    elif settings.engine == "mujoco":
+        effects = plant_effects(robot, settings)
+        integrator = MujocoIntegrator(robot, effects, grid, runs=count, mass_factor=mass_factor)
+    else:
+        per_run = [None] * count
+        for dynamics, rows in groups:
+            for b in rows:
+                per_run[b] = dynamics.model
+        effects = plant_effects(robot, settings, per_run[0])
+        integrator = effect_integrator(
+            robot, effects, grid, q.shape, acceleration=acceleration, models=per_run
+        )
     unstable, error_limit = np.zeros(count, dtype=bool), error_limits(robot)
 
     last_out_delta = np.full(count, -1)
@@ -382,6 +409,15 @@ def _states(name: str, value, n: int) -> np.ndarray:
     if not np.all(np.isfinite(states)):
         raise ScenarioError(f"{name} must be finite")
     return states
+
+
+def _with_effects(robot: Robot, settings: PlantSettings, plants, count: int):
+    """``plants`` (one model, one a run, or None: the robot's) with the payload and armature
+    ``settings`` declare, each distinct model built once."""
+    if plants is None or isinstance(plants, pin.Model):
+        return plant_model(robot, settings, plants)
+    built: dict[int, pin.Model] = {}
+    return [built.setdefault(id(m), plant_model(robot, settings, m)) for m in plants]
 
 
 def _plant_groups(

@@ -111,9 +111,7 @@ def payload_frame(robot: Robot, link: str | None) -> tuple[str, int, pin.SE3]:
     return frame.name, int(frame.parentJoint), frame.placement
 
 
-def plant_model(
-    robot: Robot, settings: PlantSettings, base: pin.Model | None = None
-) -> pin.Model:
+def plant_model(robot: Robot, settings: PlantSettings, base: pin.Model | None = None) -> pin.Model:
     """The robot's true model (or ``base``) with the declared armature added and the payload
     attached."""
     base = robot.model if base is None else base
