@@ -26,9 +26,11 @@ round-off (M, bias and ABA to 1e-14, tests/simulation/test_mujoco.py; an open-lo
   ``dyntype = "filter"`` (the first-order lag, its state integrated by the same RK4), and the
   payload as a point mass on a jointless child body of its link;
 - the command is applied as joint torques (``qfrc_applied``, or the lag actuators' ``ctrl``),
-  held over the sample; the disturbance d(t) is held over each plant step at its midpoint value
-  (MuJoCo's RK4 holds applied forces over a step; the Pinocchio plant evaluates d at each RK4
-  stage, which is where the two part under eq 72's 100 Hz term).
+  held over the sample; the disturbance d(t) is added at every RK4 stage at the stage's time,
+  through MuJoCo's control callback (``mjcb_control``, which its RK4 calls at each stage), as
+  the Pinocchio plant adds it. Held over a whole plant step instead (its Simpson mean), eq 72's
+  100 Hz term moved the default cases' IAE by 1.4 % (UR5, Panda): at 1e-5 rad the IAE *is* that
+  term's within-sample residue.
 
 Joints are matched by name *and* order: a MuJoCo model whose moving joints differ from the
 robot's, or come in another order, is an error, never silently reordered.
@@ -400,27 +402,37 @@ class MujocoIntegrator:
         self.q, self.v = np.zeros(shape), np.zeros(shape)
         free = np.ones(robot.nv, dtype=bool)
         free[self.built.lagged] = False
-        self._free = free
+        self._free, self._held, self._half = free, np.zeros(robot.nv), grid.h / 2
+
+    def _stage(self, model, data) -> None:
+        """MuJoCo's control callback, called at every RK4 stage: the held command plus d at
+        the stage's time (the grid holds d at every half plant step)."""
+        row = int(round(data.time / self._half))
+        data.qfrc_applied[self.built.dof_index] = self._held + self.grid.d[row]
 
     def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
         """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
+        import mujoco
+
         built, model, step = self.built, self.model, self._step
         qpos, dofs, lagged = built.qpos_index, built.dof_index, built.lagged
-        rows = 2 * self.grid.substeps
-        middle = self.grid.d[rows * k + 1 : rows * (k + 1) : 2]  # d at each step's midpoint
         q2, v2 = q.reshape(len(self.datas), -1), v.reshape(len(self.datas), -1)
         command = np.broadcast_to(tau, q2.shape) if tau.ndim == 1 else tau.reshape(q2.shape)
-        free = self._free
-        for b, data in enumerate(self.datas):
-            data.qpos[qpos] = q2[b]
-            data.qvel[dofs] = v2[b]
-            if len(lagged):
-                data.ctrl[built.actuator_index] = command[b, lagged]
-                if k == 0:  # the actuator starts at the first command
-                    data.act[built.act_index] = command[b, lagged]
-            held = np.where(free, command[b], 0.0)
-            for force in middle:
-                data.qfrc_applied[dofs] = held + force
-                step(model, data)
-            q2[b] = data.qpos[qpos]
-            v2[b] = data.qvel[dofs]
+        start = k * self.grid.dt
+        mujoco.set_mjcb_control(self._stage)  # process-wide: set for this sample only
+        try:
+            for b, data in enumerate(self.datas):
+                data.qpos[qpos] = q2[b]
+                data.qvel[dofs] = v2[b]
+                data.time = start
+                if len(lagged):
+                    data.ctrl[built.actuator_index] = command[b, lagged]
+                    if k == 0:  # the actuator starts at the first command
+                        data.act[built.act_index] = command[b, lagged]
+                self._held = np.where(self._free, command[b], 0.0)
+                for _ in range(self.grid.substeps):
+                    step(model, data)
+                q2[b] = data.qpos[qpos]
+                v2[b] = data.qvel[dofs]
+        finally:
+            mujoco.set_mjcb_control(None)
