@@ -4,6 +4,8 @@ lag in the compiled step against the Python one, a payload and armature against 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -179,7 +181,9 @@ def test_a_payload_and_armature_on_pinocchio_match_mujoco(ur5):
 def test_bad_plant_settings_are_one_line_errors(ur5):
     with pytest.raises(ScenarioError, match="unknown key 'friction'"):
         PlantSettings.from_option("friction=2")
-    with pytest.raises(ScenarioError, match="plant.coulomb_friction = -1 must be finite and >= 0"):
+    with pytest.raises(
+        ScenarioError, match=re.escape("plant.coulomb_friction = -1 must be finite and >= 0")
+    ):
         PlantSettings(coulomb_friction=-1.0)
     with pytest.raises(ScenarioError, match="has 2 values; the robot has 6 joints"):
         plant_effects(ur5, PlantSettings(viscous_friction=(1.0, 2.0)))

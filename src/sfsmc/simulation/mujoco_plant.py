@@ -407,7 +407,7 @@ class MujocoIntegrator:
     def _stage(self, model, data) -> None:
         """MuJoCo's control callback, called at every RK4 stage: the held command plus d at
         the stage's time (the grid holds d at every half plant step)."""
-        row = int(round(data.time / self._half))
+        row = round(data.time / self._half)
         data.qfrc_applied[self.built.dof_index] = self._held + self.grid.d[row]
 
     def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
