@@ -16,7 +16,7 @@ import os
 import re
 import tempfile
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +27,7 @@ from lxml import etree
 from ..exceptions import ModelFileError, ScenarioError, SfsmcWarning
 from .sources import RobotSource, resolve_robot
 from .uncertainty import Uncertainty, scale_link_inertias
-from .urdf_checks import CheckedUrdf, check_srdf, read_urdf
+from .urdf_checks import CheckedUrdf, check_srdf, read_mjcf, read_urdf
 
 #: Gravity when neither the scenario nor the robot folder sets one [m/s^2].
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
@@ -217,12 +217,19 @@ class Robot:
         Mesh ``package://`` paths resolve against :attr:`RobotSource.package_dirs`. The
         returned model has the same joints, in the same order, as :attr:`model`.
         """
-        full = pin.buildModelFromXML(self.urdf_xml)
-        dirs = [str(p) for p in self.source.package_dirs]
-        with _captured_stderr():
-            geometry = pin.buildGeomFromUrdfString(
-                full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
-            )
+        if self.source.mjcf:
+            full = pin.buildModelFromMJCF(str(self.source.urdf))
+            with _captured_stderr():
+                geometry = pin.buildGeomFromMJCF(
+                    full, str(self.source.urdf), pin.GeometryType.VISUAL
+                )
+        else:
+            full = pin.buildModelFromXML(self.urdf_xml)
+            dirs = [str(p) for p in self.source.package_dirs]
+            with _captured_stderr():
+                geometry = pin.buildGeomFromUrdfString(
+                    full, self.urdf_xml, pin.GeometryType.VISUAL, package_dirs=dirs
+                )
         if not self._locked_internal:
             return full, geometry
         reference = _lock_reference(full)
@@ -263,6 +270,8 @@ def load_robot(
             one-line message naming the file, joint or parameter.
     """
     source = robot if isinstance(robot, RobotSource) else resolve_robot(robot, srdf)
+    if source.mjcf:
+        return _load_mjcf_robot(source, gravity, lock, keep, uncertainty)
     checked = read_urdf(source.urdf)
     srdf_text = check_srdf(source.srdf) if source.srdf is not None else None
     gravity_vector = _gravity(gravity, source)
@@ -288,6 +297,78 @@ def load_robot(
     nominal_model = _nominal_model(checked, source, srdf_text, uncertainty, locked, model)
     nominal_model.gravity.linear = gravity_vector
     return Robot(source, model, nominal_model, joints, locked, uncertainty, checked.xml)
+
+
+def _load_mjcf_robot(
+    source: RobotSource,
+    gravity: Sequence[float] | None,
+    lock: Iterable[str] | None,
+    keep: Iterable[str],
+    uncertainty: Uncertainty | None,
+) -> Robot:
+    """:func:`load_robot` for a MuJoCo XML file: checked as a URDF is
+    (:func:`sfsmc.model.urdf_checks.read_mjcf`), built by Pinocchio's MJCF parser (rotor
+    inertias: the joints' ``armature``; effort limits: ``actuatorfrcrange``), locked joints
+    welded at 0 clipped into their range, the nominal model the true one's link masses and
+    inertias scaled by one factor (a per-link table needs a URDF), or a second MJCF file."""
+    checked = read_mjcf(source.urdf)
+    gravity_vector = _gravity(gravity, source)
+    if uncertainty is None:
+        spec = source.defaults.get("uncertainty")
+        uncertainty = (
+            Uncertainty.from_mapping(spec, source.urdf.parent, source=f"{source.name} defaults")
+            if spec is not None
+            else Uncertainty()
+        )
+    if isinstance(uncertainty.mass_scale, Mapping) and uncertainty.nominal_urdf is None:
+        raise ScenarioError(
+            f"{source.urdf}: uncertainty.mass_scale per link needs a URDF; an MJCF robot takes "
+            "one factor for every link, or nominal_urdf = another MJCF file"
+        )
+    full = _build_mjcf_model(source.urdf)
+    movable = [full.names[j] for j in range(1, full.njoints)]
+    locked = _joints_to_lock(movable, lock, keep, source.urdf)
+    if len(locked) == len(movable):
+        raise ModelFileError(f"{source.urdf}: every joint is locked; nothing left to control")
+    model, joints = _reduce(full, locked, checked, source.urdf)
+    model.gravity.linear = gravity_vector
+    if uncertainty.nominal_urdf is not None:
+        read_mjcf(uncertainty.nominal_urdf)
+        nominal_full = _build_mjcf_model(Path(uncertainty.nominal_urdf))
+        if list(nominal_full.names) != list(full.names):
+            raise ModelFileError(
+                f"{uncertainty.nominal_urdf}: the nominal model's joints "
+                f"{list(nominal_full.names)[1:]} differ from the true model's {movable}"
+            )
+        nominal_model = _locked_model(nominal_full, locked)
+    else:
+        nominal_model = _locked_model(full, locked)
+        factor = float(uncertainty.mass_scale)
+        for i in range(1, nominal_model.njoints):
+            body = nominal_model.inertias[i]
+            nominal_model.inertias[i] = pin.Inertia(
+                body.mass * factor, body.lever.copy(), body.inertia * factor
+            )
+    nominal_model.lowerPositionLimit = model.lowerPositionLimit.copy()
+    nominal_model.upperPositionLimit = model.upperPositionLimit.copy()
+    nominal_model.gravity.linear = gravity_vector
+    return Robot(source, model, nominal_model, joints, locked, uncertainty, checked.xml)
+
+
+def _build_mjcf_model(path: Path) -> pin.Model:
+    """Pinocchio's model of an MJCF file; its refusal as one line naming the file."""
+    with _captured_stderr() as stderr:
+        try:
+            model = pin.buildModelFromMJCF(str(path))
+        except (RuntimeError, ValueError) as error:
+            model, failure = None, str(error)
+    if model is None:
+        lines = [line.strip() for line in failure.splitlines() if line.strip()]
+        reason = lines[-1].removeprefix("message:").strip() if lines else "refused"
+        if not reason and stderr and stderr[0].strip():
+            reason = stderr[0].strip().splitlines()[-1]
+        raise ModelFileError(f"{path}: Pinocchio could not build a model from the MJCF: {reason}")
+    return model
 
 
 def _gravity(gravity: Sequence[float] | None, source: RobotSource) -> np.ndarray:

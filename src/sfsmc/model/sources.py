@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import MissingFileError, RobotNotFoundError, ScenarioError
+from .urdf_checks import is_mjcf
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,9 @@ class RobotSource:
         package_dirs: Folders that ``package://`` URIs are resolved against (meshes).
         defaults: The robot folder's ``robot.toml`` settings (``gravity``, ``uncertainty``, ...).
         description: One line on what the robot is.
+        mjcf: ``urdf`` is a MuJoCo XML (MJCF) file, not a URDF: Pinocchio's MJCF parser builds
+            the law's model and MuJoCo's reads it for the MuJoCo plant (rotor inertias are the
+            file's joint ``armature``; no SRDF).
     """
 
     name: str
@@ -38,6 +42,7 @@ class RobotSource:
     package_dirs: tuple[Path, ...] = ()
     defaults: dict[str, Any] = field(default_factory=dict)
     description: str = ""
+    mjcf: bool = False
 
 
 @dataclass(frozen=True)
@@ -151,8 +156,9 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
     """Find the robot the user named.
 
     Args:
-        robot: A URDF file, a robot folder (holding ``robot.toml`` or a single ``*.urdf``), the
-            name of a folder under ``robots/``, or an example-robot-data name (``ur5``, ...).
+        robot: A URDF or MJCF (MuJoCo XML) file, a robot folder (holding ``robot.toml``, a
+            single ``*.urdf``, or else a single MJCF ``*.xml``), the name of a folder under
+            ``robots/``, or an example-robot-data name (``ur5``, ...).
         srdf: An SRDF with ``<rotor_params>`` to use instead of the one found beside the URDF.
 
     Raises:
@@ -175,7 +181,7 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
                 break
         if source is None:
             if text.endswith((".urdf", ".xml")) or "/" in text:
-                raise MissingFileError(f"{text}: no such URDF file or robot folder")
+                raise MissingFileError(f"{text}: no such URDF or MJCF file or robot folder")
             raise RobotNotFoundError(
                 f"unknown robot '{text}': give a URDF path, a robot folder, or one of "
                 + ", ".join(known_robot_names())
@@ -184,6 +190,11 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
         srdf_path = Path(srdf).expanduser()
         if not srdf_path.is_file():
             raise MissingFileError(f"{srdf_path}: no such SRDF file")
+        if source.mjcf:
+            raise ScenarioError(
+                f"{srdf_path}: an MJCF robot takes its rotor inertias from its joints' "
+                "armature, not from an SRDF"
+            )
         source = RobotSource(
             source.name,
             source.urdf,
@@ -196,6 +207,8 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
 
 
 def _from_urdf_file(path: Path) -> RobotSource:
+    if is_mjcf(path):
+        return RobotSource(name=path.stem, urdf=path.resolve(), mjcf=True)
     beside = path.with_suffix(".srdf")
     return RobotSource(
         name=path.stem,
@@ -209,6 +222,9 @@ def _folder_urdf(folder: Path, strict: bool = True) -> Path | None:
     urdfs = sorted(folder.glob("*.urdf"))
     if len(urdfs) == 1:
         return urdfs[0]
+    mjcfs = [p for p in sorted(folder.glob("*.xml")) if is_mjcf(p)]
+    if not urdfs and len(mjcfs) == 1:
+        return mjcfs[0]
     if strict:
         found = ", ".join(p.name for p in urdfs) or "none"
         raise RobotNotFoundError(
@@ -244,13 +260,15 @@ def _from_folder(folder: Path) -> RobotSource:
     else:
         srdf = urdf.with_suffix(".srdf") if urdf.with_suffix(".srdf").is_file() else None
     description = str(defaults.pop("description", ""))
+    mjcf = is_mjcf(urdf)
     return RobotSource(
         name=folder.resolve().name,
         urdf=urdf.resolve(),
-        srdf=srdf.resolve() if srdf else None,
+        srdf=srdf.resolve() if srdf and not mjcf else None,
         package_dirs=_package_dirs_for(urdf),
         defaults=defaults,
         description=description,
+        mjcf=mjcf,
     )
 
 

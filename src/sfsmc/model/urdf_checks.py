@@ -269,3 +269,99 @@ def _check_inertial(path: Path, link) -> None:
 def _one_line(error: BaseException) -> str:
     text = str(error).strip().splitlines()
     return text[0] if text else type(error).__name__
+
+
+#: MJCF joint types sfsmc controls, as the URDF's names (a hinge is revolute, a slide prismatic).
+MJCF_JOINT_TYPES = {"hinge": "revolute", "slide": "prismatic"}
+
+
+def read_mjcf(path: str | Path) -> CheckedUrdf:
+    """Read and check a MuJoCo XML (MJCF) file with the rules a URDF passes.
+
+    The XML is parsed with entities, DTDs and the network off, as a URDF is; then: the root is
+    ``<mujoco>`` with a ``<worldbody>``; no ``<include>`` (give the included file: sfsmc checks
+    one file); no free or ball joint (fixed-base arms only); joint and body names unique; every
+    ``<inertial>`` mass finite and >= 0, its ``diaginertia`` finite and >= 0; a ``slide`` joint
+    needs a ``range``, a ``hinge`` without one is treated as a full turn (as a URDF's ``[0, 0]``).
+
+    Returns the checked text (``joint_types``: each hinge and slide as ``revolute`` or
+    ``prismatic``), as :func:`read_urdf` does.
+
+    Raises:
+        MissingFileError, ModelFileError: One line naming the file and the element at fault.
+    """
+    path = Path(path)
+    text = _read_text(path, "MJCF")
+    root = _parse_safely(path, text)
+    if root.tag != "mujoco":
+        raise ModelFileError(f"{path}: root element is <{root.tag}>, an MJCF file needs <mujoco>")
+    if root.find("worldbody") is None:
+        raise ModelFileError(f"{path}: an MJCF file needs a <worldbody>")
+    if next(root.iter("include"), None) is not None:
+        raise ModelFileError(
+            f"{path}: <include> is not followed; give sfsmc the MJCF file that holds the robot"
+        )
+    if next(root.iter("freejoint"), None) is not None:
+        raise ModelFileError(f"{path}: a <freejoint>; sfsmc controls fixed-base arms only")
+    joint_types: dict[str, str] = {}
+    empty_range: list[str] = []
+    bodies: set[str] = set()
+    for body in root.iter("body"):
+        name = body.get("name")
+        if name is not None:
+            if name in bodies:
+                raise ModelFileError(f"{path}: body '{name}' is defined twice")
+            bodies.add(name)
+        inertial = body.find("inertial")
+        if inertial is not None:
+            _check_mjcf_inertial(path, name or "(unnamed)", inertial)
+    for joint in root.find("worldbody").iter("joint"):
+        name, kind = joint.get("name"), joint.get("type", "hinge")
+        if name is None:
+            raise ModelFileError(f"{path}: a <joint> has no name; sfsmc names joints")
+        if name in joint_types:
+            raise ModelFileError(f"{path}: joint '{name}' is defined twice")
+        if kind not in MJCF_JOINT_TYPES:
+            raise ModelFileError(
+                f"{path}: joint '{name}' is {kind}; sfsmc controls fixed-base arms with hinge "
+                "and slide joints only"
+            )
+        joint_types[name] = MJCF_JOINT_TYPES[kind]
+        span = joint.get("range")
+        if span is None or joint.get("limited") == "false":
+            if kind == "slide":
+                raise ModelFileError(f"{path}: slide joint '{name}' has no range; give range=")
+            empty_range.append(name)
+    if not joint_types:
+        raise ModelFileError(f"{path}: the MJCF file has no hinge or slide joint")
+    return CheckedUrdf(path, text, joint_types, tuple(empty_range))
+
+
+def _check_mjcf_inertial(path: Path, body: str, inertial) -> None:
+    numbers = {}
+    for key in ("mass", "diaginertia", "fullinertia"):
+        raw = inertial.get(key)
+        if raw is None:
+            continue
+        try:
+            numbers[key] = [float(x) for x in raw.split()]
+        except ValueError:
+            raise ModelFileError(f"{path}: body '{body}' has {key}={raw!r}: not numbers") from None
+        if not all(math.isfinite(x) for x in numbers[key]):
+            raise ModelFileError(f"{path}: body '{body}' has a non-finite {key}")
+    if numbers.get("mass", [0.0])[0] < 0:
+        raise ModelFileError(
+            f"{path}: body '{body}' has mass {numbers['mass'][0]}; a mass must be finite and >= 0"
+        )
+    if any(x < 0 for x in numbers.get("diaginertia", [])):
+        raise ModelFileError(f"{path}: body '{body}' has a negative diaginertia entry")
+
+
+def is_mjcf(path: Path) -> bool:
+    """A file whose root element is ``<mujoco>`` (read from its first bytes; the full safe
+    parse is :func:`read_mjcf`)."""
+    try:
+        head = path.read_bytes()[:4096].decode("utf-8", "replace")
+    except OSError:
+        return False
+    return re.search(r"<mujoco[\s>]", head) is not None

@@ -215,10 +215,10 @@ class MujocoModel:
 def mujoco_spec(robot: Robot):
     """MuJoCo's spec of the robot's file, with the compiler settings of the module docstring."""
     mujoco = require_mujoco()
-    mjcf = getattr(robot.source, "mjcf", None)
-    if mjcf is not None:
-        spec = mujoco.MjSpec.from_file(str(mjcf))
-        source = str(mjcf)
+    if robot.source.mjcf:
+        spec = mujoco.MjSpec.from_file(str(robot.source.urdf))
+        source = str(robot.source.urdf)
+        _weld_mjcf_joints(spec, robot)
     else:
         source = mujoco_urdf(robot)
         spec = mujoco.MjSpec.from_string(source)
@@ -231,6 +231,22 @@ def mujoco_spec(robot: Robot):
     compiler.balanceinertia = False
     compiler.boundmass = 0.0
     return spec, source
+
+
+def _weld_mjcf_joints(spec, robot: Robot) -> None:
+    """Remove the robot's locked joints from an MJCF spec: the body then sits at the joint's
+    reference position, which is where the robot locks it when 0 lies in the joint's range."""
+    for joint in list(spec.joints):
+        if joint.name not in robot.locked_joints:
+            continue
+        low, high = (float(x) for x in joint.range)
+        if joint.limited and not low <= 0.0 <= high:
+            raise ModelFileError(
+                f"{robot.source.urdf}: locked joint '{joint.name}' has range [{low:g}, {high:g}] "
+                "without 0; the MuJoCo plant welds MJCF joints at 0 only (keep it, or lock "
+                "another)"
+            )
+        spec.delete(joint)
 
 
 def build_mujoco_model(
@@ -260,7 +276,7 @@ def build_mujoco_model(
     extra = zero if effects is None else effects.settings.per_joint("armature", names)
     rotors = rotor_armature(robot.source.srdf.read_text()) if robot.source.srdf is not None else {}
     index = {name: i for i, name in enumerate(names)}
-    mjcf = getattr(robot.source, "mjcf", None) is not None
+    mjcf = robot.source.mjcf
     for joint in spec.joints:
         i = index.get(joint.name)
         joint.damping = np.zeros_like(joint.damping)  # polynomial coefficients in MuJoCo 4
@@ -321,7 +337,7 @@ def build_mujoco_model(
     try:
         model = spec.compile()
     except ValueError as error:
-        where = getattr(robot.source, "mjcf", None) or robot.source.urdf
+        where = robot.source.urdf
         first = str(error).strip().splitlines()[0] if str(error).strip() else "refused"
         raise ModelFileError(f"{where}: MuJoCo could not compile the plant: {first}") from None
     if mass_factor != 1.0:
@@ -349,7 +365,7 @@ def _joint_maps(mujoco, model, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     label = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
     moving = [name for name, kind in zip(label, kinds, strict=True) if kind in one_dof]
     others = [name for name, kind in zip(label, kinds, strict=True) if kind not in one_dof]
-    where = getattr(robot.source, "mjcf", None) or robot.source.urdf
+    where = robot.source.urdf
     expected = list(robot.joint_names)
     if others:
         raise ModelFileError(
