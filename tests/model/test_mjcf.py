@@ -51,9 +51,9 @@ def test_an_mjcf_robot_matches_mujoco_on_the_same_file(ur5_mjcf):
 @pytest.mark.parametrize("engine", ["pinocchio", "mujoco"])
 def test_track_runs_an_mjcf_file_on_both_engines(ur5_mjcf, tmp_path, engine, capsys):
     out = tmp_path / "run"
+    plant = ["--plant", f"engine={engine}"]
     status = main(
-        ["track", str(ur5_mjcf), "--duration", "0.3", "--out", str(out), "--no-progress"]
-        + ["--plant", f"engine={engine}"]
+        ["track", str(ur5_mjcf), "--duration", "0.3", "--out", str(out), "--no-progress", *plant]
     )
     assert status == 0
     assert (out / "summary.json").is_file()
