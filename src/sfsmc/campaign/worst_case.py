@@ -8,6 +8,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..exceptions import ScenarioError
 from .chunks import CampaignContext
 
@@ -95,6 +97,9 @@ def write_worst_scenario(
         bounds={k: v for k, v in asdict(plan.sampling).items() if v is not None},
     )
     plant = plan.plant_settings if plant is None else plant
+    # Coulomb friction's held joints are solved by numpy in a batch, by Eigen in track's
+    # compiled step: the same plant to round-off, not to the bit
+    exact = exact and not np.any(np.asarray(plant.coulomb_friction) > 0)
     spec.pop("plant", None)
     if not plant.is_default:  # the drawn plant's engine and effects (certify --plant-draws)
         spec["plant"] = plant.to_table()
