@@ -15,8 +15,17 @@ from sfsmc.plant_settings import PlantSettings
 def test_track_on_a_plant_with_friction_says_so(tmp_path, capsys):
     out = tmp_path / "run"
     status = main(
-        ["track", "paper_2dof", "--duration", "0.3", "--out", str(out), "--no-progress"]
-        + ["--plant", "coulomb_friction=[5,2],viscous_friction=0.5"]
+        [
+            "track",
+            "paper_2dof",
+            "--duration",
+            "0.3",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--plant",
+            "coulomb_friction=[5,2],viscous_friction=0.5",
+        ]
     )
     captured = capsys.readouterr()
     assert status == 0
@@ -69,8 +78,17 @@ def test_compare_puts_one_law_on_both_engines(tmp_path, capsys):
     pytest.importorskip("mujoco")
     out = tmp_path / "cmp"
     status = main(
-        ["compare", "paper_2dof", "--duration", "0.5", "--out", str(out), "--no-progress"]
-        + ["--plant", "engine=mujoco"]
+        [
+            "compare",
+            "paper_2dof",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--plant",
+            "engine=mujoco",
+        ]
     )
     lines = capsys.readouterr().out.splitlines()
     assert status == 0
@@ -85,8 +103,17 @@ def test_compare_puts_one_law_on_both_engines(tmp_path, capsys):
 def test_compare_with_and_without_an_effect(tmp_path, capsys):
     out = tmp_path / "cmp"
     status = main(
-        ["compare", "paper_2dof", "--duration", "0.5", "--out", str(out), "--no-progress"]
-        + ["--plant", "payload=2"]
+        [
+            "compare",
+            "paper_2dof",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--plant",
+            "payload=2",
+        ]
     )
     lines = capsys.readouterr().out.splitlines()
     assert status == 0
@@ -97,9 +124,24 @@ def test_compare_with_and_without_an_effect(tmp_path, capsys):
 def test_certify_draws_plants_and_the_worst_case_replays_its_plant(tmp_path, capsys):
     out = tmp_path / "cert"
     status = main(
-        ["certify", "paper_2dof", "--initial-states", "2", "--duration", "0.5", "--workers", "1"]
-        + ["--plant", "viscous_friction=4,payload=1", "--plant-draws", "3", "--no-progress"]
-        + ["--out", str(out), "--json"]
+        [
+            "certify",
+            "paper_2dof",
+            "--initial-states",
+            "2",
+            "--duration",
+            "0.5",
+            "--workers",
+            "1",
+            "--plant",
+            "viscous_friction=4,payload=1",
+            "--plant-draws",
+            "3",
+            "--no-progress",
+            "--out",
+            str(out),
+            "--json",
+        ]
     )
     summary = json.loads(capsys.readouterr().out)
     assert status in (0, 1)
@@ -114,8 +156,16 @@ def test_certify_draws_plants_and_the_worst_case_replays_its_plant(tmp_path, cap
 
 def test_certify_plant_draws_need_a_declared_effect(tmp_path, capsys):
     status = main(
-        ["certify", "paper_2dof", "--initial-states", "2", "--plant-draws", "2"]
-        + ["--out", str(tmp_path / "c")]
+        [
+            "certify",
+            "paper_2dof",
+            "--initial-states",
+            "2",
+            "--plant-draws",
+            "2",
+            "--out",
+            str(tmp_path / "c"),
+        ]
     )
     err = capsys.readouterr().err
     assert status == 2 and "--plant-draws = 2 samples the declared plant effects" in err

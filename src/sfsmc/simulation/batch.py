@@ -43,6 +43,7 @@ from .loop import (
     effect_integrator,
     effort_box,
     error_limits,
+    native_batch_integrator,
     prepare_loop,
     warn_if_the_law_ignores_the_box,
 )
@@ -269,9 +270,13 @@ def simulate_batch(
             for b in rows:
                 per_run[b] = dynamics.model
         effects = plant_effects(robot, settings, per_run[0])
-        integrator = effect_integrator(
-            robot, effects, grid, q.shape, acceleration=acceleration, models=per_run
-        )
+        integrator = None
+        if effects.dynamic:
+            integrator = native_batch_integrator(robot, effects, per_run, grid, q.shape)
+        if integrator is None:
+            integrator = effect_integrator(
+                robot, effects, grid, q.shape, acceleration=acceleration, models=per_run
+            )
     unstable, error_limit = np.zeros(count, dtype=bool), error_limits(robot)
 
     last_out_delta = np.full(count, -1)

@@ -278,6 +278,50 @@ class NativeIntegrator:
             q[...], v[...] = self.q, self.v
 
 
+class NativeBatchIntegrator:
+    """B runs with the plant's effects, each on its own compiled plant
+    (:mod:`sfsmc.simulation.plant_step`, its own actuator state): one C call a run and sample,
+    where the Python step would solve each run's held joints in numpy at every RK4 stage."""
+
+    def __init__(self, plants, grid: LoopGrid, shape: tuple[int, ...], lagged: bool):
+        n = shape[-1]
+        self.plants, self.grid, self.lagged = plants, grid, lagged
+        self.q, self.v = np.zeros(shape), np.zeros(shape)
+        self._states = [np.zeros((2, n)) for _ in plants]
+        self._torques = [np.zeros(n) for _ in plants]
+
+    def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> None:
+        """Integrate from sample k to k + 1, overwriting ``q`` and ``v`` (B, n)."""
+        grid = self.grid
+        rows = 2 * grid.substeps
+        d = np.ascontiguousarray(grid.d[rows * k : rows * (k + 1) + 1])
+        for b, plant in enumerate(self.plants):
+            state, torque = self._states[b], self._torques[b]
+            state[0], state[1] = q[b], v[b]
+            torque[...] = tau[b]
+            if k == 0 and self.lagged:  # the actuator starts at the first command
+                plant.actuator[...] = torque
+            plant.advance(state, torque, d, grid.substeps, grid.h)
+            q[b], v[b] = state[0], state[1]
+
+
+def native_batch_integrator(robot: Robot, effects: PlantEffects, models, grid, shape):
+    """:class:`NativeBatchIntegrator` on ``models`` (one a run), or None where the compiled step
+    is unavailable (the Python step then runs)."""
+    from .plant_step import enabled, native_plant
+
+    if not enabled():
+        return None
+    plants = []
+    for model in models:
+        plant = native_plant(model, robot.configuration)
+        if plant is None:
+            return None
+        plant.set_effects(effects.coulomb, effects.viscous, effects.lag)
+        plants.append(plant)
+    return NativeBatchIntegrator(plants, grid, shape, bool(np.any(effects.lag)))
+
+
 def integrator_for(plant: Robot | Plant, grid: LoopGrid, effects: PlantEffects | None = None):
     """The integrator of one run: compiled where it can be (:mod:`sfsmc.simulation.plant_step`),
     else Python; with ``effects`` (``[plant]``), the plant they declare: MuJoCo's
