@@ -44,6 +44,11 @@ def run(args: argparse.Namespace) -> int:
     if args.plant and plant_comparison_target(args.scenario):
         return _run_plants(args)
     scenario = load_scenario(args.scenario)
+    if args.plant and len(args.plant) > 1:
+        raise ScenarioError(
+            f"--plant given {len(args.plant)} times: a comparison scenario runs every "
+            "controller on one plant (several plants take a robot or a track scenario)"
+        )
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
     check_writable(out)
     if args.html:
