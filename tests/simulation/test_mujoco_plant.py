@@ -71,6 +71,38 @@ def test_the_default_case_closed_loop_iae_agrees_within_1_percent(name):
     assert max(on_mujoco.final_abs_error) < 1e-3
 
 
+def test_every_smooth_effect_agrees_between_the_engines():
+    """Lag (MuJoCo's filter actuator), damping and viscous friction (its joint damping),
+    armature, and a payload 0.1 m beyond UR5's flange (a point mass on a child body of
+    ``tool0``): an open-loop replay of 1 s agrees to round-off."""
+    plan = build_plan("ur5", duration=1.0)
+    robot = plan.robot
+    q0 = np.array([0.3, -1.0, 1.2, -0.5, 0.4, 0.2])
+    scale = np.array([1, 1, 1, 0.2, 0.2, 0.2])
+    torques = (
+        robot.gravity_torque(q0) + np.random.default_rng(3).uniform(-15, 15, (1001, 6)) * scale
+    )
+    spec = (
+        "actuator_lag=[0.002,0.002,0.002,0,0.001,0.001],viscous_friction=0.5,damping=0.2,"
+        "armature=0.01,payload=1,payload_link=tool0,payload_offset=[0,0,0.1]"
+    )
+    runs = {}
+    for engine in ("pinocchio", "mujoco"):
+        runs[engine] = simulate(
+            robot,
+            Replay(torques, 1e-3),
+            plan.reference,
+            NoDisturbance(6),
+            q0,
+            dt=1e-3,
+            substeps=2,
+            duration=1.0,
+            plant=PlantSettings.from_option(f"engine={engine},{spec}"),
+        )
+    assert np.abs(runs["pinocchio"].q - q0).max() > 0.5
+    assert np.abs(runs["mujoco"].q - runs["pinocchio"].q).max() <= 1e-9
+
+
 def test_friction_on_mujoco_is_its_frictionloss_and_breaks_away_with_pinocchio():
     plan = build_plan("ur5", duration=0.5)
     robot = plan.robot

@@ -38,6 +38,7 @@ robot's, or come in another order, is an error, never silently reordered.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,6 +66,9 @@ BOUND_INERTIA = 1e-14
 PAYLOAD_BODY = "sfsmc_payload"
 
 _PARSER = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True)
+
+#: Held while MuJoCo's process-wide control callback is set for one sample.
+_CALLBACK = threading.Lock()
 
 
 def require_mujoco():
@@ -323,7 +327,9 @@ def build_mujoco_model(
             raise ScenarioError(f"plant.payload_link = '{link}': MuJoCo's model has no such body")
         payload = body.add_body()
         payload.name = PAYLOAD_BODY
-        payload.pos = np.asarray(effects.settings.payload_offset, dtype=float)
+        payload.pos = np.zeros(3)  # the link's frame; the mass at the offset in it
+        payload.ipos = np.asarray(effects.settings.payload_offset, dtype=float)
+        payload.iquat = np.array([1.0, 0.0, 0.0, 0.0])
         payload.mass = float(effects.settings.payload)
         payload.inertia = np.zeros(3)
         payload.explicitinertial = True
@@ -430,12 +436,17 @@ class MujocoIntegrator:
         """Integrate from sample k to k + 1, overwriting ``q`` and ``v``."""
         import mujoco
 
-        built, model, step = self.built, self.model, self._step
-        qpos, dofs, lagged = built.qpos_index, built.dof_index, built.lagged
         q2, v2 = q.reshape(len(self.datas), -1), v.reshape(len(self.datas), -1)
         command = np.broadcast_to(tau, q2.shape) if tau.ndim == 1 else tau.reshape(q2.shape)
         start = k * self.grid.dt
-        mujoco.set_mjcb_control(self._stage)  # process-wide: set for this sample only
+        # the callback is process-wide: one sample at a time holds it (threads take turns)
+        with _CALLBACK:
+            self._advance(mujoco, k, start, q2, v2, command)
+
+    def _advance(self, mujoco, k, start, q2, v2, command) -> None:
+        built, model, step = self.built, self.model, self._step
+        qpos, dofs, lagged = built.qpos_index, built.dof_index, built.lagged
+        mujoco.set_mjcb_control(self._stage)
         try:
             for b, data in enumerate(self.datas):
                 data.qpos[qpos] = q2[b]
