@@ -31,11 +31,12 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from .exceptions import ScenarioError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Engines a plant can run on.
 ENGINES = ("pinocchio", "mujoco")
@@ -167,7 +168,7 @@ class PlantSettings:
     @property
     def is_nominal(self) -> bool:
         """No effect beyond the URDF's rigid bodies (the engine may still be MuJoCo)."""
-        return not any(np.any(np.asarray(getattr(self, key)) > 0) for key in SCALED)
+        return not self.declared()
 
     @property
     def is_default(self) -> bool:
@@ -176,10 +177,12 @@ class PlantSettings:
 
     def declared(self) -> tuple[str, ...]:
         """The effects set above zero, in key order."""
-        return tuple(k for k in SCALED if np.any(np.asarray(getattr(self, k)) > 0))
+        return tuple(k for k in SCALED if any(x > 0 for x in _values(getattr(self, k))))
 
     def per_joint(self, key: str, joint_names: Sequence[str]) -> np.ndarray:
         """``key`` as one value a joint [its unit], the length checked against the robot."""
+        import numpy as np  # here, not at import: the CLI's help and robots load no numpy
+
         value = getattr(self, key)
         n = len(joint_names)
         if isinstance(value, tuple):
@@ -236,6 +239,10 @@ class PlantSettings:
             where = self.payload_link or "the last link"
             parts[-1] += f" at {_text(self.payload_offset)} m in {where}"
         return ", ".join(parts) if len(parts) > 1 else f"{self.engine}, no effect beyond the URDF"
+
+
+def _values(value: float | tuple[float, ...]) -> tuple[float, ...]:
+    return value if isinstance(value, tuple) else (value,)
 
 
 def _pairs(text: str) -> list[str]:
