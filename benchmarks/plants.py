@@ -14,9 +14,10 @@ Per cell: ``sfsmc certify ROBOT --initial-states 50 --duration 6 --plant ...`` (
 in the joint limits, +-1 rad/s; diverged runs, the worst settling time to delta against the
 T_max the design prints, the peak |tau| / effort), then the default case (10 s,
 ``sfsmc track ROBOT --plant ...``: its final |e|, its chattering against the floor), and the
-plant's cost per sample (the plant step alone, replaying the default case's torques; the
-nominal Pinocchio cell is the rigid-body floor). ``design`` says what the design did about the
-plant (a time-delay-estimate filter for the lag, :mod:`sfsmc.control.actuator_lag`).
+plant's cost per sample (the plant step alone replaying the default case's torques, timed
+after every campaign, best of 3; the nominal Pinocchio cell is the rigid-body floor).
+``design`` says what the design did about the plant (a time-delay-estimate filter for the lag,
+:mod:`sfsmc.control.actuator_lag`).
 
 Run: ``python benchmarks/plants.py`` (about 30 minutes on 2 cores; ``--quick``: UR5, 4 starts,
 2 s, to check that it runs).
@@ -78,7 +79,7 @@ def plant_cost(plan, result) -> float:
     q, v = stepper.q, stepper.v
     steps = min(grid.steps, 3000)
     best = np.inf
-    for _ in range(2):
+    for _ in range(3):
         q[...], v[...] = result.q[0], result.v[0]
         start = time.perf_counter()
         for k in range(steps):
@@ -105,7 +106,6 @@ def cell(name: str, label: str, spec: str, engine: str, starts: int, duration: f
         result, metrics = simulate_case(
             plan, law.controller(), case.q0, case.v0, delta=case.gains.delta
         )
-        cost = plant_cost(plan, result)
     s = report.summary
     settle = s["worst_settling_time"]
     ratio = max([r for r in s["peak_effort_ratio"] if r is not None] + [0.0])
@@ -120,7 +120,7 @@ def cell(name: str, label: str, spec: str, engine: str, starts: int, duration: f
         f"{max(metrics.final_abs_error):.2g}",
         f"{metrics.chattering[chatter]:.3g} ({metrics.chattering_floor[chatter]:.2g})",
         f"{ratio:.2f}",
-        f"{cost:.0f}",
+        (plan, result),  # the plant's cost is timed once every campaign is over
         f"tde filter {law.tde_filter * 1e3:g} ms" if law.tde_filter > 0 else "-",
     ]
 
@@ -136,7 +136,10 @@ def main(quick: bool = False) -> None:
             for label, spec in plants(name, effort).items():
                 for engine in ("pinocchio", "mujoco"):
                     rows.append(cell(name, label, spec, engine, starts, duration, folder))
-                    print("  ".join(rows[-1]), file=sys.stderr, flush=True)
+                    print("  ".join(map(str, rows[-1][:8])), file=sys.stderr, flush=True)
+    for row in rows:  # on a machine no campaign shares any more: best of 3
+        row[8] = f"{plant_cost(*row[8]):.0f}"
+        print("  ".join(row), file=sys.stderr, flush=True)
     print(
         f"The law on plants it does not model: {starts} starts anywhere in the limits "
         f"(+-1 rad/s, {duration:g} s), then the default case (10 s at 1 kHz, 2 RK4 substeps)"
