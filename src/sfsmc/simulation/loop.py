@@ -331,8 +331,10 @@ def integrator_for(plant: Robot | Plant, grid: LoopGrid, effects: PlantEffects |
         from .mujoco_plant import MujocoIntegrator
 
         return MujocoIntegrator(plant, effects, grid, runs=1)
+    if not isinstance(plant, Robot):  # a closed-form plant (the paper's pendulum)
+        return Integrator(plant_acceleration(plant), grid, (plant.nv,))
     model = plant.model if effects is None else effects.model
-    if isinstance(plant, Robot) and grid.d.flags.c_contiguous:
+    if grid.d.flags.c_contiguous:
         from .plant_step import enabled, native_plant
 
         compiled = native_plant(model, plant.configuration) if enabled() else None
