@@ -115,10 +115,11 @@ def test_compare_with_and_without_an_effect(tmp_path, capsys):
             "payload=2",
         ]
     )
-    lines = capsys.readouterr().out.splitlines()
+    captured = capsys.readouterr()
     assert status == 0
-    labels = [line.split()[0] for line in lines if line.startswith("pinocchio")]
+    labels = [line.split()[0] for line in captured.out.splitlines() if line.startswith("pino")]
     assert labels == ["pinocchio", "pinocchio+payload"]
+    assert "[pinocchio+payload] plant: the payload's gravity" in captured.err
 
 
 def test_certify_draws_plants_and_the_worst_case_replays_its_plant(tmp_path, capsys):
@@ -143,9 +144,11 @@ def test_certify_draws_plants_and_the_worst_case_replays_its_plant(tmp_path, cap
             "--json",
         ]
     )
-    summary = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
     assert status in (0, 1)
     assert summary["runs"] == 6 and summary["plant_draws"] == 3
+    assert "the payload's gravity up to" in captured.err  # the bounds did not see it
     drawn = [p["viscous_friction"] for p in summary["plants"]]
     assert drawn[0] == 4.0 and all(0 <= x <= 4.0 for x in drawn) and len(set(drawn)) == 3
     worst = (out / "worst_case.toml").read_text()

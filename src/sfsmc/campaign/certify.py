@@ -301,6 +301,9 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         plan, sfsmc_design, context, definition, runs, factors, out, rule, throughput
     )
     worst_plant = plant_draws[int(runs["plant_draw"][summary["worst_run"]])]
+    from ..cases.plant_check import plant_warnings
+
+    summary["plant_warnings"] = list(plant_warnings(plan.robot, sfsmc_design, plan.plant_settings))
     summary["worst_initial_state"]["plant"] = worst_plant.to_dict()
     summary["worst_scenario"], summary["worst_replay_exact"] = write_worst_scenario(
         out, plan, context, runs, summary["worst_run"], worst_plant

@@ -77,6 +77,7 @@ class CertifyReport:
                 f"{s['unplanned']} of {s['runs']} starts could not be planned by the online "
                 "reference (held at their start instead)"
             )
+        out += s.get("plant_warnings", [])  # effects the design's bounds did not see
         return out
 
     def to_dict(self) -> dict[str, Any]:

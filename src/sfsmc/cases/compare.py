@@ -22,7 +22,7 @@ from ..model.robot import Robot
 from ..plant_settings import PlantSettings
 from ..simulation.results import SimulationResult
 from ..version import versions
-from .case import design_case, simulate_case
+from .case import design_case, simulate_case, with_plant_warnings
 from .metrics import Metrics
 from .plan import ControllerEntry, Plan, build_plan, robot_source
 from .serialize import NULL_MEANING
@@ -195,6 +195,7 @@ def compare_plants(
             effort_limits=sim.effort_limits,
             t_max=law_design.t_max,
         )
+        verdict = with_plant_warnings(verdict, row_plan, law_design)
         outcomes.append(
             CompareOutcome(entry, result, metrics, repr(controller), verdict, plant=settings)
         )
