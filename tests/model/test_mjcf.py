@@ -100,3 +100,15 @@ def test_a_bad_mjcf_file_is_one_line_and_status_2(case, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2
     assert err[-1].startswith(f"sfsmc: error: {path}") and expected in err[-1], err
+
+
+def test_an_mjcf_file_scaled_by_a_mass_draw_is_that_plant(ur5_mjcf, tmp_path):
+    """What certify's worst_case.toml writes for a drawn MJCF plant (worst_plant.xml)."""
+    from sfsmc.model.uncertainty import scale_mjcf_inertias
+
+    path = tmp_path / "worst_plant.xml"
+    path.write_text(scale_mjcf_inertias(ur5_mjcf.read_text(), 1.07))
+    robot, drawn = load_robot(ur5_mjcf), load_robot(path)
+    q = robot.lower + 0.3 * (robot.upper - robot.lower)
+    assert drawn.source.mjcf
+    assert np.allclose(drawn.mass_matrix(q), 1.07 * robot.mass_matrix(q), rtol=1e-12)

@@ -26,7 +26,7 @@ def write_worst_scenario(
     Returns (path, exact): exact is False for such a rebuilt plant.
     """
     from ..cases.scenario import read_toml
-    from ..model.uncertainty import scale_link_inertias
+    from ..model.uncertainty import scale_link_inertias, scale_mjcf_inertias
 
     robot = plan.robot
     scenario_path = plan.scenario
@@ -60,15 +60,19 @@ def write_worst_scenario(
     factor = float(runs["mass_factor"][worst])
     exact = factor == 1.0
     if not exact:
-        (out / "worst_plant.urdf").write_text(scale_link_inertias(robot.urdf_xml, factor))
+        # an MJCF robot's drawn plant and nominal model are MJCF files too
+        mjcf = robot.source.mjcf
+        scale = scale_mjcf_inertias if mjcf else scale_link_inertias
+        suffix = ".xml" if mjcf else ".urdf"
+        (out / f"worst_plant{suffix}").write_text(scale(robot.urdf_xml, factor))
         if robot.uncertainty.nominal_urdf is not None:
             nominal_urdf = str(Path(robot.uncertainty.nominal_urdf).resolve())
         else:
-            nominal_urdf = "worst_nominal.urdf"
-            text = scale_link_inertias(robot.urdf_xml, robot.uncertainty.mass_scale)
+            nominal_urdf = f"worst_nominal{suffix}"
+            text = scale(robot.urdf_xml, robot.uncertainty.mass_scale)
             (out / nominal_urdf).write_text(text)
         spec.update(
-            robot="worst_plant.urdf",
+            robot=f"worst_plant{suffix}",
             gravity=robot.gravity.tolist(),
             lock=list(robot.locked_joints),
             uncertainty={"nominal_urdf": nominal_urdf},

@@ -141,3 +141,16 @@ def scale_link_inertias(urdf_xml: str, mass_scale: float | Mapping[str, float]) 
                 if inertia.get(key) is not None:
                     inertia.set(key, repr(float(inertia.get(key)) * factors[name]))
     return etree.tostring(root, encoding="unicode")
+
+
+def scale_mjcf_inertias(mjcf_xml: str, factor: float) -> str:
+    """Return the MJCF text with every body's ``<inertial>`` mass and inertia times ``factor``
+    (one factor for all bodies, as :func:`scale_link_inertias` on a URDF)."""
+    parser = etree.XMLParser(resolve_entities=False, load_dtd=False, no_network=True)
+    root = etree.fromstring(mjcf_xml.encode("utf-8"), parser)
+    for inertial in root.iter("inertial"):
+        for key in ("mass", "diaginertia", "fullinertia"):
+            raw = inertial.get(key)
+            if raw is not None:
+                inertial.set(key, " ".join(repr(float(x) * factor) for x in raw.split()))
+    return etree.tostring(root, encoding="unicode")
