@@ -70,6 +70,7 @@ class Chunk:
     v0: np.ndarray
     reference_start: np.ndarray | None = None  # each run's quintic (B, n), or None: the plan's
     reference_goal: np.ndarray | None = None
+    plant: str = ""  # JSON of the draw's [plant] table; "": the plan's own
 
 
 def make_chunks(
@@ -78,8 +79,10 @@ def make_chunks(
     factors: np.ndarray,
     chunk_size: int,
     references: tuple[np.ndarray, np.ndarray] | None = None,
+    plants: list[str] | None = None,
 ) -> list[Chunk]:
-    """Run r = draw * N + i is initial state i on plant draw ``draw``; chunks never mix draws."""
+    """Run r = draw * N + i is initial state i on plant draw ``draw`` (its mass factor, and
+    with ``plants`` its [plant] table as JSON); chunks never mix draws."""
     count, chunks = len(q0), []
     for draw, factor in enumerate(factors):
         for start in range(0, count, chunk_size):
@@ -94,6 +97,7 @@ def make_chunks(
                     v0=v0[start:stop],
                     reference_start=None if references is None else references[0][start:stop],
                     reference_goal=None if references is None else references[1][start:stop],
+                    plant="" if plants is None else plants[draw],
                 )
             )
     return chunks
@@ -159,6 +163,11 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
             else scale_model_masses(robot.model, chunk.mass_factor)
         )
     references, unplanned = _references(plan, chunk)
+    plant = plan.plant_settings
+    if chunk.plant:
+        from ..plant_settings import PlantSettings
+
+        plant = PlantSettings.from_mapping(json.loads(chunk.plant), "plant draw")
     result = simulate_batch(
         robot,
         controller,
@@ -177,6 +186,8 @@ def run_chunk(context: CampaignContext, chunk: Chunk) -> dict[str, np.ndarray]:
         backend=context.backend,
         sensing=plan.sensing,
         first_run=int(chunk.runs[0]),
+        plant=plant,
+        mass_factor=chunk.mass_factor,
     )
     out = {"runs": chunk.runs}
     for name in RUN_FIELDS:

@@ -8,12 +8,14 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..exceptions import ScenarioError
 from .chunks import CampaignContext
 
 
 def write_worst_scenario(
-    out: Path, plan, context: CampaignContext, runs, worst: int
+    out: Path, plan, context: CampaignContext, runs, worst: int, plant=None
 ) -> tuple[str, bool]:
     """``out/worst_case.toml``: the worst run as a scenario for ``sfsmc track``.
 
@@ -24,7 +26,7 @@ def write_worst_scenario(
     Returns (path, exact): exact is False for such a rebuilt plant.
     """
     from ..cases.scenario import read_toml
-    from ..model.uncertainty import scale_link_inertias
+    from ..model.uncertainty import scale_link_inertias, scale_mjcf_inertias
 
     robot = plan.robot
     scenario_path = plan.scenario
@@ -66,15 +68,19 @@ def write_worst_scenario(
     factor = float(runs["mass_factor"][worst])
     exact = factor == 1.0
     if not exact:
-        (out / "worst_plant.urdf").write_text(scale_link_inertias(robot.urdf_xml, factor))
+        # an MJCF robot's drawn plant and nominal model are MJCF files too
+        mjcf = robot.source.mjcf
+        scale = scale_mjcf_inertias if mjcf else scale_link_inertias
+        suffix = ".xml" if mjcf else ".urdf"
+        (out / f"worst_plant{suffix}").write_text(scale(robot.urdf_xml, factor))
         if robot.uncertainty.nominal_urdf is not None:
             nominal_urdf = str(Path(robot.uncertainty.nominal_urdf).resolve())
         else:
-            nominal_urdf = "worst_nominal.urdf"
-            text = scale_link_inertias(robot.urdf_xml, robot.uncertainty.mass_scale)
+            nominal_urdf = f"worst_nominal{suffix}"
+            text = scale(robot.urdf_xml, robot.uncertainty.mass_scale)
             (out / nominal_urdf).write_text(text)
         spec.update(
-            robot="worst_plant.urdf",
+            robot=f"worst_plant{suffix}",
             gravity=robot.gravity.tolist(),
             lock=list(robot.locked_joints),
             uncertainty={"nominal_urdf": nominal_urdf},
@@ -102,6 +108,13 @@ def write_worst_scenario(
         sensing=_sensing_spec(plan.sensing, int(runs["runs"][worst])),
         bounds={k: v for k, v in asdict(plan.sampling).items() if v is not None},
     )
+    plant = plan.plant_settings if plant is None else plant
+    # Coulomb friction's held joints are solved by numpy in a batch, by Eigen in track's
+    # compiled step: the same plant to round-off, not to the bit
+    exact = exact and not np.any(np.asarray(plant.coulomb_friction) > 0)
+    spec.pop("plant", None)
+    if not plant.is_default:  # the drawn plant's engine and effects (certify --plant-draws)
+        spec["plant"] = plant.to_table()
     path = out / "worst_case.toml"
     path.write_text(toml_text(spec))
     return str(path), exact

@@ -8,11 +8,13 @@ it (:func:`sfsmc.cases.metrics.compute_metrics`); :class:`CaseResult` holds what
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..control.actuator_lag import check_actuator_lag
 from ..control.controllers.controller import Controller
 from ..control.design import SPEED_HORIZON, Design, design, reference_peak_speed, tde_filter_for
 from ..control.fixed_time import ImplicitBounds
@@ -27,8 +29,16 @@ from .verdict import Verdict
 def design_case(plan, case) -> Design:
     """The design of one case of a :class:`sfsmc.cases.plan.Plan` (its settings and disturbance),
     read from the design cache when the same robot, inputs and code made it before
-    (:mod:`sfsmc.cases.design_cache`)."""
+    (:mod:`sfsmc.cases.design_cache`).
+
+    A plant with an actuator lag (``[plant] actuator_lag``) is part of the implicit law's
+    sampled-loop analysis (:mod:`sfsmc.control.sampled_loop`), which chooses the estimate's
+    filter and the reaching step for it; a lag beyond the measured limit is refused before any
+    work (:func:`sfsmc.control.actuator_lag.check_actuator_lag`).
+    """
     controller, sim = plan.controller, plan.simulation
+    lag = float(np.max(plan.plant_settings.per_joint("actuator_lag", plan.robot.joint_names)))
+    check_actuator_lag(lag, sim.dt, controller.discretization)
     # a run that cannot fit is refused before the design's sampling and the reference's grid
     check_memory(plan.robot.nv, dt=sim.dt, substeps=sim.substeps, duration=sim.duration)
     speed = reference_peak_speed(plan.reference, speed_horizon(plan.reference, sim), sim.dt)
@@ -49,6 +59,7 @@ def design_case(plan, case) -> Design:
         tde_filter=controller.tde_filter,
         preferred_tde_filter=tde_filter_for(None, plan.sensing),
         step=controller.step,
+        actuator_lag=lag,
         reference_speed=speed,
     )
     return cached_design(
@@ -71,6 +82,17 @@ def speed_horizon(reference, sim) -> float:
     if span is not None:
         horizon = max(sim.duration, min(horizon, float(span[1])))
     return horizon
+
+
+def with_plant_warnings(verdict: Verdict, plan: Plan, case_design: Design) -> Verdict:
+    """The verdict with a warning for each declared plant effect the design's w or sigma does
+    not cover (:func:`sfsmc.cases.plant_check.plant_warnings`)."""
+    if plan.plant_settings.is_nominal:
+        return verdict
+    from .plant_check import plant_warnings
+
+    extra = plant_warnings(plan.robot, case_design, plan.plant_settings)
+    return dataclasses.replace(verdict, warnings=(*verdict.warnings, *extra))
 
 
 @dataclass(frozen=True)
@@ -115,6 +137,7 @@ def simulate_case(
         effort_limits=sim.effort_limits,
         progress=progress,
         sensing=plan.sensing,
+        plant=plan.plant_settings,
     )
     return result, measure(plan, result, delta)
 

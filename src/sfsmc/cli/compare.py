@@ -6,7 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from .options import check_html_beside, progress_bar, report_problems, sampling_bar
+from .options import (
+    add_plant_option,
+    check_html_beside,
+    progress_bar,
+    report_problems,
+    sampling_bar,
+)
 
 
 def add_parser(verbs) -> None:
@@ -18,7 +24,9 @@ def add_parser(verbs) -> None:
         "numbers beside ours and write summary.json and overlay figures.",
     )
     parser.add_argument(
-        "scenario", help="a comparison scenario (TOML path or bundled name like sip_table4)"
+        "scenario",
+        help="a comparison scenario (TOML path or bundled name like sip_table4); with --plant, "
+        "also a ROBOT or a track scenario, whose law then runs on each plant",
     )
     parser.add_argument("--out", help="directory to create (default runs/<name>-<time>)")
     parser.add_argument("--duration", type=float, help="simulated time [s]")
@@ -27,6 +35,7 @@ def add_parser(verbs) -> None:
     parser.add_argument(
         "--html", metavar="FILE", help="also write the first controller's run as offline HTML"
     )
+    add_plant_option(parser, repeat=True)
     parser.set_defaults(run=run)
 
 
@@ -39,14 +48,21 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from ..cases.analyses import run_analysis
-    from ..cases.compare import compare
+    from ..cases.compare import compare, plant_comparison_target
     from ..cases.plan import build_plan
     from ..cases.rundir import default_run_directory, reserved
     from ..cases.scenario import load_scenario
     from ..cases.serialize import jsonable
     from ..exceptions import ScenarioError
 
+    if args.plant and plant_comparison_target(args.scenario):
+        return _run_plants(args)
     scenario = load_scenario(args.scenario)
+    if args.plant and len(args.plant) > 1:
+        raise ScenarioError(
+            f"--plant given {len(args.plant)} times: a comparison scenario runs every "
+            "controller on one plant (several plants take a robot or a track scenario)"
+        )
     out = Path(args.out) if args.out else default_run_directory(scenario.name)
     if args.html:
         if scenario.analysis or scenario.plant:
@@ -57,7 +73,12 @@ def _run(args: argparse.Namespace) -> int:
         if scenario.analysis:
             table, payload = run_analysis(scenario, out)
         else:
-            plan = build_plan(scenario, purpose="compare", duration=args.duration)
+            plan = build_plan(
+                scenario,
+                purpose="compare",
+                duration=args.duration,
+                plant=args.plant[-1] if args.plant else None,
+            )
             if args.html:
                 plan.robot.visual_model()  # every mesh found, before the runs
             with sampling_bar(not args.no_progress):
@@ -75,3 +96,34 @@ def _run(args: argparse.Namespace) -> int:
         print(table)
         print(f"wrote {out}/")
     return status
+
+
+def _run_plants(args: argparse.Namespace) -> int:
+    """``sfsmc compare TARGET --plant A [--plant B ...]``: the target's law on each plant."""
+    from ..cases.compare import compare_plants
+    from ..cases.plan import build_plan
+    from ..cases.rundir import default_run_directory, reserved
+    from ..cases.serialize import jsonable
+
+    plan = build_plan(args.scenario, purpose="track", duration=args.duration)
+    out = Path(args.out) if args.out else default_run_directory(f"{plan.name}-plants")
+    if args.html:
+        check_html_beside(Path(args.html), out)
+    with reserved(out):
+        if args.html:
+            plan.robot.visual_model()  # every mesh found, before the runs
+        with sampling_bar(not args.no_progress):
+            result = compare_plants(
+                plan, args.plant, progress=None if args.no_progress else progress_bar
+            )
+        result.write(out)
+    if args.html:
+        from ..viz import export_html
+
+        export_html(out, Path(args.html))
+    if args.json:
+        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
+    else:
+        print(result)
+        print(f"wrote {out}/")
+    return report_problems(result.problems(), failed=not result.tracked)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from .options import (
+    add_plant_option,
     add_robot_options,
     add_sensing_option,
     check_html_beside,
@@ -54,6 +55,7 @@ def add_parser(verbs) -> None:
         "--html", metavar="FILE", help="also write the run as one offline HTML file"
     )
     add_sensing_option(parser)
+    add_plant_option(parser)
     add_robot_options(parser)
     parser.set_defaults(run=run)
 
@@ -84,6 +86,7 @@ def _run(args: argparse.Namespace, status) -> int:
         rho_w=args.rho_w,
         discretization=args.discretization,
         sensing=sensing_overrides(args.sensing),
+        plant=args.plant,
     )
     out = Path(args.out) if args.out else default_run_directory(plan.name)
     if args.html:

@@ -307,6 +307,7 @@ def design(
     tde_filter: float | None = None,
     preferred_tde_filter: float = 0.0,
     step: float | None = None,
+    actuator_lag: float = 0.0,
 ) -> Design:
     """Estimate the bounds SFSMC needs, pick its form, resolve the gains (module docstring).
 
@@ -338,6 +339,8 @@ def design(
             is accepted, from ``preferred_tde_filter`` and the full step
             (:func:`sfsmc.control.sampled_loop.choose_loop`).
         preferred_tde_filter: Where the filter search starts [s] (:func:`tde_filter_for`).
+        actuator_lag: The time constant of a first-order actuator the plant has and the model
+            does not (``[plant] actuator_lag``) [s]: part of the sampled-loop analysis.
 
     Raises:
         BoundsError: The implicit law's estimate would not contract (the eigenvalues of
@@ -450,6 +453,7 @@ def design(
             preferred_filter=preferred_tde_filter,
             tde_filter=tde_filter,
             step=step,
+            lag=actuator_lag,
         )
         bounds = implicit_bounds(
             gains,
@@ -509,6 +513,7 @@ def _choose_loop(
     preferred_filter: float,
     tde_filter: float | None,
     step: float | None,
+    lag: float = 0.0,
 ) -> LoopChoice:
     """The sampled loop's settings (:func:`choose_loop`), or a one-line refusal naming the
     nearest measurement setup whose loop would be accepted."""
@@ -539,6 +544,7 @@ def _choose_loop(
             preferred_filter=preferred_filter,
             tde_filter=tde_filter,
             step=step,
+            lag=lag,
         )
 
     chosen = choice(setup)
@@ -568,6 +574,7 @@ def _choose_loop(
         spectrum,
         rho_range,
         dt,
+        lag,
     )
     tried = (
         "with the controller's pinned step and tde_filter"

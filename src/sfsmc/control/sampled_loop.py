@@ -109,6 +109,7 @@ def _matrix_at(
     lam: float,
     rho: float,
     dt: float,
+    lag: float = 0.0,
 ) -> np.ndarray:
     """The linearised loop's transition matrix for one joint (module docstring), built by
     stepping the loop once from each unit state.
@@ -139,6 +140,7 @@ def _matrix_at(
             ("filter", 1 if estimator.kind == "filtered" else 0),  # its output
             ("observer", 3 if estimator.kind == "observer" else 0),  # q_hat, v_hat, d_hat
             ("applied", 1),  # x of the last sample (the observer's known input)
+            ("actuator", 1 if lag > 0 else 0),  # the correction the lagged actuator applies now
             ("line", chain.delay),  # the delay line of measured velocities, newest first
             ("law", 2),  # E (expected measurement), D (the estimate's state)
             ("corrections", kept),
@@ -207,8 +209,18 @@ def _matrix_at(
         s["corrections"] = corrections
         s["expected"] = _push(s["expected"], y_expected) if na > 1 else np.array([y_expected])
         s["predicted"] = _push(s["predicted"], y_predicted) if na > 1 else np.array([y_predicted])
-        # the plant under the held correction
-        s["plant"] = np.array([q + h * v + 0.5 * h * lam * correction, v + lam * correction])
+        # the plant under the held correction, through a first-order actuator of time constant
+        # T if there is one: applied(t) = x + (z - x) exp(-t / T) from z, the last applied
+        if lag > 0:
+            z = s["actuator"][0]
+            decay = math.exp(-h / lag)
+            c = lag / h * (1.0 - decay)  # the applied correction's mean: x + (z - x) c
+            mean = correction + (z - correction) * c
+            shift = correction * h / 2 + (z - correction) * lag * (1.0 - c)
+            s["plant"] = np.array([q + h * v + lam * shift, v + lam * mean])
+            s["actuator"] = np.array([correction + (z - correction) * decay])
+        else:
+            s["plant"] = np.array([q + h * v + 0.5 * h * lam * correction, v + lam * correction])
         s["applied"] = np.array([correction])
         return layout.join(s)
 
@@ -244,13 +256,14 @@ class LoopMatrices:
 
 
 def loop_matrices(
-    chain: MeasurementChain, estimator: EstimatorModel, law: LawModel, dt: float
+    chain: MeasurementChain, estimator: EstimatorModel, law: LawModel, dt: float, lag: float = 0.0
 ) -> LoopMatrices:
-    """:class:`LoopMatrices` of one joint's linearised loop (module docstring)."""
-    a00 = _matrix_at(chain, estimator, law, 0.0, 0.0, dt)
-    a01 = _matrix_at(chain, estimator, law, 0.0, 1.0, dt)
-    a10 = _matrix_at(chain, estimator, law, 1.0, 0.0, dt)
-    a11 = _matrix_at(chain, estimator, law, 1.0, 1.0, dt)
+    """:class:`LoopMatrices` of one joint's linearised loop (module docstring); ``lag``: the
+    time constant of a first-order actuator between the command and the plant [s]."""
+    a00 = _matrix_at(chain, estimator, law, 0.0, 0.0, dt, lag)
+    a01 = _matrix_at(chain, estimator, law, 0.0, 1.0, dt, lag)
+    a10 = _matrix_at(chain, estimator, law, 1.0, 0.0, dt, lag)
+    a11 = _matrix_at(chain, estimator, law, 1.0, 1.0, dt, lag)
     return LoopMatrices(a00, a01 - a00, a10 - a00, a11 - a10 - a01 + a00)
 
 
@@ -261,10 +274,11 @@ def loop_matrix(
     lam: float,
     rho: float,
     dt: float,
+    lag: float = 0.0,
 ) -> np.ndarray:
     """The linearised loop's transition matrix for one joint at (lambda, rho) (module
     docstring): the state's next value is ``matrix @ state``."""
-    return _matrix_at(chain, estimator, law, lam, rho, dt)
+    return _matrix_at(chain, estimator, law, lam, rho, dt, lag)
 
 
 def spectral_radius(matrix: np.ndarray) -> float:
@@ -383,14 +397,16 @@ def analyse(
     lambda_range: tuple[float, float],
     rho_range: tuple[float, float],
     dt: float,
+    lag: float = 0.0,
 ) -> LoopAnalysis:
-    """The loop's worst spectral radius over the ranges, and its margin in lambda."""
+    """The loop's worst spectral radius over the ranges, and its margin in lambda; ``lag``:
+    a first-order actuator's time constant [s] (``[plant] actuator_lag``)."""
     lo, hi = float(lambda_range[0]), float(lambda_range[1])
     if not (0 < lo <= hi and math.isfinite(hi)):
         raise GainError(f"lambda range [{lo}, {hi}] must be finite and > 0")
     rhos = np.linspace(rho_range[0], rho_range[1], RHO_POINTS)
     lambdas = np.linspace(lo, hi, LAMBDA_POINTS) if hi > lo else np.array([lo])
-    matrices = loop_matrices(chain, estimator, law, dt)
+    matrices = loop_matrices(chain, estimator, law, dt, lag)
     radius, worst = _worst(matrices, lambdas, rhos)
 
     def stable_at(lam: float) -> bool:
@@ -474,6 +490,7 @@ def choose_loop(
     preferred_filter: float = 0.0,
     tde_filter: float | None = None,
     step: float | None = None,
+    lag: float = 0.0,
 ) -> LoopChoice | None:
     """The first settings, in order of preference, whose loop is :attr:`LoopAnalysis.accepted`:
     the preferred (or pinned) estimate filter with the full reaching step, then smaller steps,
@@ -487,6 +504,7 @@ def choose_loop(
         tde: The estimate's order.
         preferred_filter: Where the filter search starts [s] (20 ms under noise).
         tde_filter, step: Pinned by the user ([controller]): not searched.
+        lag: A first-order actuator's time constant [s] the plant puts behind the command.
     """
     chain, estimator = setup.chain(dt), setup.estimator(dt)
     filters = (
@@ -500,7 +518,8 @@ def choose_loop(
     for f in filters:
         for s in steps:
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
-            analysis = analyse(chain, estimator, law_model(tde, f, s, dt), lambda_range, rhos, dt)
+            law = law_model(tde, f, s, dt)
+            analysis = analyse(chain, estimator, law, lambda_range, rhos, dt, lag)
             tried += 1
             first = first or analysis
             if analysis.accepted:
