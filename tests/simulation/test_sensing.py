@@ -351,9 +351,9 @@ def test_measure_before_reset_is_refused():
 
 
 def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
-    """L = lipschitz_constant(2 max |a_d| + K1 |S0|^nu1 + K2 |S0|^nu2): the reference's and the
-    reaching law's accelerations at the case's start, not the worst case of effort over inertia
-    (readings item 34)."""
+    """L = lipschitz_constant(2 max |a_d| + K1 |S0|^nu1 + K2 |S0|^nu2 + max |d| (M^-1)_ii): the
+    reference's and the reaching law's accelerations at the case's start and the disturbance's
+    on the joint, not the worst case of effort over inertia (readings item 35)."""
     from sfsmc.cases.plan import build_plan, needed_acceleration, reaching_speed
     from sfsmc.control.gains import SFSMCGains
     from sfsmc.simulation.differentiator import lipschitz_constant
@@ -366,8 +366,13 @@ def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
     np.testing.assert_allclose(
         needed, needed_acceleration(np.abs(a_d).max(axis=0), case.gains, 2, s0)
     )
+    # eq 72's peaks, 2.5 and 1.5 N m (reached within 0.01 over 2 s), through M^-1 at q = 0
+    times = np.arange(0.0, 2.0, 2.5e-4)
+    peaks = np.abs(plan.disturbance(times)).max(axis=0)
+    np.testing.assert_allclose(peaks, [2.5, 1.5], atol=0.02)
+    pushed = peaks * np.diag(np.linalg.inv(plan.robot.mass_matrix(np.zeros(2))))
     resolved = plan.sensing.differentiator_gain
-    np.testing.assert_allclose(resolved, lipschitz_constant(needed, 1, DT), rtol=1e-9)
+    np.testing.assert_allclose(resolved, lipschitz_constant(needed + pushed, 1, DT), rtol=1e-9)
     assert plan.sensing.differentiator_order == 1
     # a start inside the ball still asks the reaching law's K1 + K2 at |S| = 1 rad/s
     small = needed_acceleration(np.zeros(2), SFSMCGains(), 2, np.zeros(2))

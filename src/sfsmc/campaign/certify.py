@@ -9,7 +9,7 @@ import os
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -178,7 +178,7 @@ def certify(
 
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
     from ..cases.case import design_case
-    from ..cases.plan import build_plan
+    from ..cases.plan import build_plan, campaign_sensing, reference_box
     from ..cases.rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
     from ..simulation.references import Quintic
@@ -241,8 +241,19 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     references = None
     if moves:
         move = np.asarray(plan.reference.goal) - np.asarray(plan.reference.start)
-        goals = np.clip(starts + move, plan.robot.lower, plan.robot.upper)
+        goals = np.clip(starts + move, *reference_box(plan.robot))
         references = (starts, goals)
+    # a differentiator's "auto" gain, resolved for the default case, must cover every run
+    each = (
+        [
+            Quintic(start=a, goal=b, duration=plan.reference.duration, t0=plan.reference.t0)
+            for a, b in zip(*references, strict=True)
+        ]
+        if references is not None
+        else None
+    )
+    plan = campaign_sensing(plan, q0, v0, each)
+    context = replace(context, plan=json.dumps(dict(plan.rebuild), sort_keys=True))
     mass_factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
     plant_draws = sample_plant_draws(
         plan.plant_settings, options["plant_draws"], options["seed"], options["plant_range"]
@@ -350,7 +361,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
 
 
 def run_bound_fields(design, plan, runs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Each run's own bound T_max(e0, v0) (readings item 36) and settling / that bound; NaN for
+    """Each run's own bound T_max(e0, v0) (readings item 37) and settling / that bound; NaN for
     the explicit law (eqs 46-48 have no such form) and for a diverged run's ratio."""
     count = len(runs["runs"])
     if design.implicit is None:

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..cases.plan import reference_box
 from ..exceptions import ScenarioError
 
 #: Initial velocities of a joint without a URDF velocity limit [rad/s or m/s].
@@ -29,8 +30,9 @@ def sample_initial_states(
     one turn of a continuous one) [rad or m], or, with ``position_range``, into ``center`` +-
     position_range clipped into the limits; the next n into +- each joint's URDF velocity limit
     (``velocity_range`` None; :data:`FALLBACK_VELOCITY` where the URDF gives none), or into
-    +- ``velocity_range`` [rad/s or m/s]; the last n, if asked, into the limits again: where
-    each run's reference starts (readings item 36).
+    +- ``velocity_range`` [rad/s or m/s]; the last n, if asked, into the limits shrunk as the
+    default move's are (:func:`sfsmc.cases.plan.reference_box`): where each run's reference
+    starts (readings item 37).
     """
     from scipy.stats import qmc
 
@@ -53,7 +55,10 @@ def sample_initial_states(
     unit = sampler.random_base2(max(1, math.ceil(math.log2(count))))[:count]
     q0 = lower + unit[:, :n] * (upper - lower)
     v0 = (2.0 * unit[:, n : 2 * n] - 1.0) * speed
-    starts = box_lower + unit[:, 2 * n :] * (box_upper - box_lower) if reference_starts else None
+    starts = None
+    if reference_starts:  # inside the limits, as the default move is
+        inner_lower, inner_upper = reference_box(robot)
+        starts = inner_lower + unit[:, 2 * n :] * (inner_upper - inner_lower)
     return q0, v0, starts
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -131,6 +131,8 @@ class Plan:
             each run's measured initial state, :meth:`reference_from`), else None.
         plant_settings: The plant integrated (``[plant]`` with ``--plant`` over it): its engine
             and the effects the nominal model leaves out (:mod:`sfsmc.plant_settings`).
+        auto_differentiator_gain: The differentiator's gain was ``"auto"`` (resolved for the
+            plan's case; :func:`campaign_sensing` resolves it for a campaign's runs).
     """
 
     name: str
@@ -152,6 +154,7 @@ class Plan:
     sensing: SensingSettings = field(default_factory=SensingSettings)
     online: Mapping[str, Any] | None = None
     plant_settings: PlantSettings = field(default_factory=PlantSettings)
+    auto_differentiator_gain: bool = False
 
     def reference_from(self, q0: np.ndarray, v0: np.ndarray, stream: int = 0) -> Reference:
         """The reference of a run that starts at (q0, v0) and draws noise stream ``stream``:
@@ -334,10 +337,24 @@ def _rebuild_target(target: str) -> str:
 
 
 # -- a bare robot -------------------------------------------------------------------------------
+#: A reference stays this share of each joint's range inside its limits: a reference on a limit
+#: leaves it by the tracking error (certify, Panda, differentiator, noisy, 2 samples of delay:
+#: 17 of 50 runs whose quintic ended on a limit left it by 1-2 mrad).
+REFERENCE_INSET = 0.1
+
+
+def reference_box(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The joint limits shrunk by :data:`REFERENCE_INSET` of each range [rad or m]: where the
+    default move and certify's references start and end (a continuous joint's are infinite)."""
+    span = robot.upper - robot.lower
+    return robot.lower + REFERENCE_INSET * span, robot.upper - REFERENCE_INSET * span
+
+
 def default_move(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A bare robot's case: start pose, goal and initial position, all inside the limits.
 
-    The start pose is the neutral pose clipped into the limits shrunk by 10 % of each range;
+    The start pose is the neutral pose clipped into the limits shrunk by
+    :data:`REFERENCE_INSET` of each range (:func:`reference_box`);
     the goal moves every joint by 0.5 rad (a prismatic joint by 0.5 of its length per radian,
     :attr:`Robot.joint_scale`; alternating sign, or back where that would leave the shrunk
     box); the arm starts :data:`DEFAULT_INITIAL_OFFSET` delta-balls off the start pose on every
@@ -348,8 +365,7 @@ def default_move(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     :data:`REACH_MARGIN` of a joint's effort limit, or its speed more than that share of the
     velocity limit, the move is halved, up to 4 times.
     """
-    span = robot.upper - robot.lower
-    inner_lo, inner_hi = robot.lower + 0.1 * span, robot.upper - 0.1 * span
+    inner_lo, inner_hi = reference_box(robot)
     start = np.clip(np.zeros(robot.nv), inner_lo, inner_hi)
     signs = np.where(np.arange(robot.nv) % 2 == 0, 1.0, -1.0)
     scale = np.asarray(robot.joint_scale, dtype=float)
@@ -427,6 +443,7 @@ def _plan_for_robot(
         robot.name,
         gains=base,
         start=(initial, np.zeros(robot.nv)),
+        disturbance=default_disturbance(robot.nv, robot.effort_limit),
     )
     plant_settings = _plant_settings(
         PlantSettings(), overrides["plant"], robot, simulation, robot.name
@@ -468,6 +485,7 @@ def _plan_for_robot(
         },
         sensing=sensing,
         plant_settings=plant_settings,
+        auto_differentiator_gain=_auto_gain(sensing, {}, overrides["sensing"]),
     )
 
 
@@ -527,6 +545,7 @@ def _plan_from_scenario(
             where,
             gains=gains or scenario.gains,
             reference_acceleration=_online_acceleration(online),
+            disturbance=_disturbance(scenario, plant, seed),
         )
         q_seen, v_seen = first_measurement(sensing, simulation.dt, q0, v0)
         reference = online_reference(online, q_seen, v_seen, plant, where=f"{where}: reference")
@@ -552,6 +571,7 @@ def _plan_from_scenario(
             where,
             gains=gains or scenario.gains,
             start=(q0, v0),
+            disturbance=_disturbance(scenario, plant, seed),
         )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
@@ -592,6 +612,7 @@ def _plan_from_scenario(
         sensing=sensing,
         online=online,
         plant_settings=plant_settings,
+        auto_differentiator_gain=_auto_gain(sensing, scenario.sensing, overrides["sensing"]),
     )
 
 
@@ -665,7 +686,7 @@ def _plant_settings(
 
 #: The velocity estimator of a ``[sensing]`` setup with noise, quantization or a delay that
 #: names none: the one the sampled-loop analysis and ``benchmarks/envelope.py`` favour
-#: (readings item 34); a closed-form plant has no nominal model for it: the difference.
+#: (readings item 35); a closed-form plant has no nominal model for it: the difference.
 DEFAULT_ESTIMATOR = "observer"
 
 
@@ -680,6 +701,7 @@ def _sensing(
     gains: SFSMCGains | None = None,
     reference_acceleration: float | None = None,
     start: tuple[np.ndarray, np.ndarray] | None = None,
+    disturbance: Disturbance | None = None,
 ) -> SensingSettings:
     """``[sensing]`` with the ``--sensing`` keys over it, checked against the run and the robot.
 
@@ -728,7 +750,57 @@ def _sensing(
         )
     else:  # an online reference starts where the robot is: no reaching to follow
         peak, speed = np.full(plant.nv, reference_acceleration or 0.0), np.ones(plant.nv)
-    return settings.resolve_gain(needed_acceleration(peak, gains, plant.nv, speed), simulation.dt)
+    needed = needed_acceleration(peak, gains, plant.nv, speed)
+    needed = needed + disturbance_acceleration(plant, disturbance, simulation.duration)
+    return settings.resolve_gain(needed, simulation.dt)
+
+
+def _auto_gain(
+    sensing: SensingSettings, table: Mapping[str, Any], override: Mapping[str, Any] | None
+) -> bool:
+    """Whether a differentiator's gain was left ``"auto"`` by the scenario and ``--sensing``."""
+    merged = {**table, **(override or {})}
+    return (
+        sensing.velocity == "differentiator" and merged.get("differentiator_gain", "auto") == "auto"
+    )
+
+
+def campaign_sensing(
+    plan: Plan, q0: np.ndarray, v0: np.ndarray, references: Sequence[Reference] | None
+) -> Plan:
+    """``plan`` with a differentiator's ``"auto"`` gain resolved for a whole campaign.
+
+    The plan resolves it for its own case (:func:`needed_acceleration` at the case's start);
+    the runs of ``certify`` start anywhere in the limits at up to the velocity limits, and a
+    gain sized for the default start lets the differentiator lose its sliding mode there
+    (UR5, clean: L = 44 rad/s^2, 3 of 4 runs from such starts diverged with a velocity
+    error RMS of 21 rad/s). So the gain covers every run: per joint, the largest reference
+    acceleration and |S0| over the runs (``references``, one per run, or the plan's own).
+    The gain is written into :attr:`Plan.rebuild`, so the workers and the worst case's replay
+    measure with it. Any other plan is returned as it is.
+    """
+    if not plan.auto_differentiator_gain or plan.online is not None:
+        return plan
+    robot, gains = plan.robot, plan.cases[0].gains
+    runs = references if references is not None else [plan.reference] * len(q0)
+    times = np.linspace(0.0, plan.simulation.duration, 2001)
+    peak = np.zeros(robot.nv)
+    speed = np.ones(robot.nv)
+    for reference, q, v in zip(runs, q0, v0, strict=True):
+        peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0))
+        speed = np.maximum(speed, reaching_speed(robot, gains, q, v, reference))
+    needed = needed_acceleration(peak, gains, robot.nv, speed)
+    needed = needed + disturbance_acceleration(robot, plan.disturbance, plan.simulation.duration)
+    auto_settings = dataclasses.replace(plan.sensing, differentiator_gain="auto")
+    sensing = auto_settings.resolve_gain(needed, plan.simulation.dt)
+    override = {**(plan.rebuild.get("sensing") or {})}
+    override["differentiator_gain"] = list(sensing.differentiator_gain)
+    return dataclasses.replace(
+        plan,
+        sensing=sensing,
+        rebuild={**plan.rebuild, "sensing": override},
+        resolved={**plan.resolved, "sensing": dataclasses.asdict(sensing)},
+    )
 
 
 def needed_acceleration(
@@ -739,11 +811,30 @@ def needed_acceleration(
     1 rad/s; the inertia-shaped form's gains are accelerations; Table 1's 5 where "auto").
     The disturbance and the model error are cancelled by the torque, not by the joint's motion,
     so the worst case of effort over inertia (which set L to 2e6-2.4e7 on UR5 and Panda) is not
-    what the differentiator has to follow (readings item 34)."""
+    what the differentiator has to follow (readings item 35)."""
     k1 = np.broadcast_to(np.asarray(5.0 if gains.k1 is None else gains.k1, float), (n,))
     k2 = np.broadcast_to(np.asarray(5.0 if gains.k2 is None else gains.k2, float), (n,))
     s = np.maximum(np.asarray(reaching_speed, dtype=float), 1.0)
     return 2.0 * np.asarray(reference_peak, float) + k1 * s**gains.nu1 + k2 * s**gains.nu2
+
+
+def disturbance_acceleration(
+    plant: Robot | Plant, disturbance: Disturbance | None, duration: float
+) -> np.ndarray:
+    """What the disturbance does to each joint before the estimate cancels it [rad/s^2]:
+    max_t |d_i(t)| over the run over 1 / (M^-1)_ii at the robot's neutral position, the
+    inertia joint i presents to its own torque (0 for a closed-form plant or no disturbance).
+
+    The one-sample estimate cancels d a sample late, and a light wrist follows what is left:
+    xArm7's last joint (1e-4 kg m^2) under eq 72 scaled to its 20 N m, 0.5 N m at its peak,
+    accelerates at up to 5000 rad/s^2, and a differentiator sized for the reference alone
+    (L = 300) loses its sliding mode and the run diverges (readings item 35).
+    """
+    if disturbance is None or not isinstance(plant, Robot):
+        return np.zeros(plant.nv)
+    times = np.arange(0.0, min(duration, 10.0), 2.5e-4)  # 40 samples per period at 100 Hz
+    peak = np.abs(np.asarray(disturbance(times))).max(axis=0)
+    return peak * np.diag(np.linalg.inv(plant.mass_matrix(plant.neutral())))
 
 
 def reaching_speed(
