@@ -37,6 +37,7 @@ from _common import table
 from sfsmc.campaign.certify import certify
 from sfsmc.cases.case import design_case, simulate_case
 from sfsmc.cases.plan import build_plan
+from sfsmc.control.sampled_loop import format_filters
 from sfsmc.simulation.loop import integrator_for, prepare_loop, resolve_plant
 
 ROBOTS = ("ur5", "panda", "z1")
@@ -122,8 +123,8 @@ def cell(name: str, label: str, spec: str, engine: str, starts: int, duration: f
         f"{ratio:.2f}",
         (plan, result),  # the plant's cost is timed once every campaign is over
         (
-            f"tde filter {law.tde_filter * 1e3:g} ms, step {law.step:g}"
-            if law.tde_filter > 0 or law.step < 1
+            f"tde filter {format_filters(law.tde_filter)}, step {law.step:g}"
+            if max(law.tde_filter) > 0 or law.step < 1
             else "-"
         ),
     ]

@@ -163,8 +163,10 @@ class ControllerSettings:
             joint (``certify``'s worst_case.toml pins them).
         tde: Implicit law: order of the time-delay estimate of the lumped uncertainty
             (0 none, 1 the last sample's, 2 extrapolated; readings item 27); default 1.
-        tde_filter: Implicit law: time constant [s] of a low-pass on the time-delay estimate;
-            default 20 ms when ``[sensing]`` adds noise or quantization, 0 otherwise.
+        tde_filter: Implicit law: time constant [s] of a low-pass on the time-delay estimate,
+            one or one per joint; default chosen per joint by the design from ``[sensing]``'s
+            noise and quantization and the joint's inertia and effort limit (0 without noise;
+            readings item 35).
         step: Implicit law: the largest share of S one reaching step removes, in (0, 1]; default
             chosen by the sampled-loop analysis (1, the implicit root, where the loop allows).
         sigma, m0: Pin the law's sigma (eq 28) and, in the paper's form, m0 (eq 25) instead of
@@ -180,7 +182,7 @@ class ControllerSettings:
     tde: int | None = None
     sigma: float | None = None
     m0: float | None = None
-    tde_filter: float | None = None
+    tde_filter: float | tuple[float, ...] | None = None
     step: float | None = None
 
     def __post_init__(self) -> None:
@@ -204,9 +206,11 @@ class ControllerSettings:
                         f"controller.{key} is a setting of the implicit law; the explicit law "
                         'is the paper\'s (controller.discretization = "explicit")'
                     )
-        if self.tde_filter is not None and not 0 <= self.tde_filter < math.inf:
+        filters = self.tde_filter if isinstance(self.tde_filter, tuple) else (self.tde_filter,)
+        if self.tde_filter is not None and not all(0 <= f < math.inf for f in filters):
             raise ScenarioError(
-                f"controller.tde_filter = {self.tde_filter!r} must be a time constant >= 0 [s]"
+                f"controller.tde_filter = {self.tde_filter!r} must be a time constant >= 0 [s] "
+                "(one, or one per joint)"
             )
         if self.step is not None and not (
             isinstance(self.step, int | float)

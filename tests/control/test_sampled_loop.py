@@ -18,14 +18,21 @@ from sfsmc.cases.case import design_case, simulate_case
 from sfsmc.control.controllers.sfsmc import SFSMC
 from sfsmc.control.measurement import MeasurementSetup, measurement_chain
 from sfsmc.control.sampled_loop import (
+    FILTERS,
     GAIN_MARGIN,
+    NOISE_SHARE,
+    NOISY_TDE_FILTER,
     LawModel,
+    _system_at,
     analyse,
+    law_model,
     loop_matrices,
     loop_matrix,
+    noise_filters,
+    noise_gain,
     spectral_radius,
 )
-from sfsmc.exceptions import SensingError
+from sfsmc.exceptions import GainError, SensingError
 
 
 def _design(sensing: dict, name: str = "panda", duration: float = 2.0):
@@ -132,3 +139,129 @@ def test_pinned_settings_the_loop_cannot_take_are_refused_naming_the_nearest(tmp
     scenario.write_text(accepted.replace("tde_filter = 0.0", f"tde_filter = {filtered}"))
     plan = sfsmc.build_plan(scenario, duration=1.0)
     assert design_case(plan, plan.cases[0]).loop.analysis.accepted
+
+
+# --- the estimate's filter per joint, from the position noise ---------------------------------
+
+NOISY = {"velocity": "observer", "delay": 1, "position_noise": 5e-5}
+
+
+def test_each_joint_gets_the_shortest_filter_its_noise_budget_allows():
+    """UR5: the shoulder (M_hat_11 up to 3.5 kg m^2, 150 N m) needs a filter, the last wrist
+    (0.014 kg m^2, 28 N m) none; each choice is the shortest whose predicted torque noise is
+    within NOISE_SHARE of the effort, checked here against noise_gain itself."""
+    plan, _, design = _design(NOISY, "ur5", 1.0)
+    filters = design.tde_filter
+    assert filters[0] > 0 and filters[-1] == 0
+    a = design.loop.analysis
+    setup = plan.sensing.setup()
+    chain, estimator = setup.chain(plan.simulation.dt), setup.estimator(plan.simulation.dt)
+    inertia = design.model_error.joint_inertia_max_nominal
+    top = (a.rho_range[1], a.rho_range[1])
+
+    def torque_std(f: float, j: int) -> float:
+        law = law_model(1, f, 1.0, plan.simulation.dt)
+        g = noise_gain(chain, estimator, law, a.lambda_range, top, plan.simulation.dt)
+        return inertia[j] * setup.position_std * g / plan.simulation.dt
+
+    for j, f in enumerate(filters):
+        limit = NOISE_SHARE * plan.robot.effort_limit[j]
+        assert torque_std(f, j) <= limit
+        shorter = [c for c in (0.0, *FILTERS) if c < f]
+        assert all(torque_std(c, j) > limit for c in shorter), (j, f)
+    assert "filters per joint" in design.loop.reason
+
+
+def test_without_noise_or_effort_limits_the_filters_are_the_floor_or_the_default():
+    setup = MeasurementSetup(velocity="observer", delay=1, position_std=5e-5)
+    ranges = ((0.7, 0.9), (0.0, 0.99))
+    clean = dataclasses.replace(setup, position_std=0.0)
+    assert noise_filters(clean, 1e-3, *ranges, [1.0, 1.0], [10.0, 10.0], floor=0.003) == (
+        0.003,
+        0.003,
+    )
+    assert noise_filters(setup, 1e-3, *ranges, [1.0], [np.inf]) == (NOISY_TDE_FILTER,)
+    # Levant's differentiator keeps one filter: the raw estimate's noise outruns its gain L
+    levant = dataclasses.replace(setup, velocity="differentiator")
+    assert (
+        noise_filters(levant, 1e-3, *ranges, [1.0, 1e-4], [10.0, 10.0]) == (NOISY_TDE_FILTER,) * 2
+    )
+
+
+def test_the_noise_gain_falls_with_the_filter_and_is_zero_for_the_true_velocity():
+    dt = 1e-3
+    setup = MeasurementSetup(velocity="observer", delay=1, position_std=5e-5)
+    chain, estimator = setup.chain(dt), setup.estimator(dt)
+    gains = [
+        noise_gain(chain, estimator, law_model(1, f, 1.0, dt), (0.7, 0.9), (0.99, 0.99), dt)
+        for f in (0.0, 0.005, 0.02)
+    ]
+    assert gains[0] > gains[1] > gains[2] > 0
+    exact = MeasurementSetup()
+    law = law_model(1, 0.0, 1.0, dt)
+    assert noise_gain(exact.chain(dt), exact.estimator(dt), law, (0.7, 0.9), (0.9, 0.9), dt) == 0
+
+
+def test_the_noise_gain_predicts_the_linear_loops_simulated_noise():
+    """The H2 norm against a simulation of the same linearised system driven by white noise."""
+    dt = 1e-3
+    setup = MeasurementSetup(velocity="observer", delay=1, position_std=5e-5)
+    law = law_model(1, 0.005, 1.0, dt)
+    chain, estimator = setup.chain(dt), setup.estimator(dt)
+    predicted = noise_gain(chain, estimator, law, (0.8, 0.8), (0.9, 0.9), dt)
+    a, b, c, d = _system_at(chain, estimator, law, 0.8, 0.9, dt)
+    rng = np.random.default_rng(0)
+    state, out = np.zeros(len(b)), []
+    for w in rng.standard_normal(200_000):
+        out.append(c @ state + d * w)
+        state = a @ state + b * w
+    assert np.std(out[1000:]) == pytest.approx(predicted, rel=0.03)
+
+
+def test_a_per_joint_filter_is_the_kernels_per_joint_low_pass():
+    """tde_filter = [f, f, ...] is the law of tde_filter = f, sample for sample; a wrong length
+    is refused naming the rule."""
+    plan, case, design = _design({}, "ur5", 0.05)
+    uniform = SFSMC.from_values(plan.robot, {**design.law_values(), "tde_filter": 0.01})
+    listed = SFSMC.from_values(plan.robot, {**design.law_values(), "tde_filter": [0.01] * 6})
+    assert listed.tde_filter == (0.01,) * 6
+    reference = np.stack([case.q0, np.zeros(6), np.zeros(6)])
+    for k in range(5):
+        q = case.q0 + 0.01 * k
+        np.testing.assert_array_equal(
+            uniform(k * 1e-3, q, np.zeros(6), reference),
+            listed(k * 1e-3, q, np.zeros(6), reference),
+        )
+    with pytest.raises(GainError, match="one or 6"):
+        SFSMC.from_values(plan.robot, {**design.law_values(), "tde_filter": [0.01] * 5})
+
+
+def test_the_lightest_wrist_tracks_under_noise_and_delay():
+    """xArm7's last joint (1e-4 kg m^2): one 20 ms filter on every joint left it 0.37 rad off
+    its reference; its own (none) tracks it, and the heavy joints keep theirs."""
+    run = sfsmc.track("xarm7", sensing=NOISY, duration=6.0).cases[0]
+    assert run.design.tde_filter[-1] == 0 and run.design.tde_filter[0] >= 0.005
+    assert max(run.metrics.final_abs_error) < 0.02
+    assert not run.verdict.failures
+
+
+def test_the_predicted_actuator_lag_boundary_holds_in_simulation():
+    """UR5, the law as designed without a lag (no filter, the full step): the analysis puts
+    the lag it survives between 0.5 and 0.6 ms; behind 0.5 ms the law tracks, behind 0.6 ms
+    it does not (docs/plants.md measured 66-97 % of the samples saturated there)."""
+    plan, case, design = _design({}, "ur5", 2.0)
+    a = design.loop.analysis
+    law = law_model(1, 0.0, 1.0, plan.simulation.dt)
+    radius = {
+        lag: analyse(a.chain, a.estimator, law, a.lambda_range, a.rho_range, 1e-3, lag).radius
+        for lag in (5e-4, 6e-4)
+    }
+    assert radius[5e-4] < 1.0 < radius[6e-4]
+    outcome = {}
+    for lag in (5e-4, 6e-4):
+        lagged = sfsmc.build_plan("ur5", plant={"actuator_lag": lag}, duration=2.0)
+        controller = SFSMC.from_values(lagged.robot, design.law_values())
+        outcome[lag] = _tracks(
+            *simulate_case(lagged, controller, case.q0, case.v0, delta=0.3)
+        )
+    assert outcome == {5e-4: True, 6e-4: False}

@@ -24,7 +24,7 @@ from ..control.fixed_time import (
     settling_bounds,
 )
 from ..control.gains import SFSMCGains
-from ..control.sampled_loop import GAIN_MARGIN, SEARCH
+from ..control.sampled_loop import GAIN_MARGIN, SEARCH, format_filters
 from ..model.robot import Robot
 from .case import design_case
 from .plan import Plan, RobotOptions, build_plan
@@ -168,7 +168,7 @@ class BoundReport:
             traverse = max(b.e_initial)
             lines += [
                 f"T_max of the law that runs: {b.T_max:.4f} s  (the implicit law as shipped, "
-                f"readings items 28, 36; {cap})",
+                f"readings items 28, 37; {cap})",
                 f"  T_r  reaching               {b.T_r_sampled:10.4f} s   ({b.reaching_samples} "
                 f"samples from the largest |S(0)| the velocity limits allow; the flow's "
                 f"{b.T_r:.4f} s)",
@@ -335,7 +335,7 @@ class BoundReport:
 
 
 def _loop_lines(design: Design) -> list[str]:
-    """The sampled-loop analysis of the implicit law (readings item 34)."""
+    """The sampled-loop analysis of the implicit law (readings item 35)."""
     choice, chain = design.loop, design.measurement
     a = choice.analysis
     low, high = a.lambda_stable
@@ -344,14 +344,14 @@ def _loop_lines(design: Design) -> list[str]:
     high_text = f">= {high:.3g}" if high >= hi * SEARCH * (1 - 1e-9) else f"{high:.3g}"
     margin = "inf" if a.margin == float("inf") else f"{a.margin:.3g}"
     return [
-        f"Sampled loop under the measurements (readings item 34): velocity {chain.estimator}, "
+        f"Sampled loop under the measurements (readings item 35): velocity {chain.estimator}, "
         f"delay {chain.delay} (the law's chain lags {chain.lag:.3g} samples)",
         f"  spectral radius         {a.radius:.4f}   (worst over eig Lambda in "
         f"[{a.lambda_range[0]:.4g}, {a.lambda_range[1]:.4g}] and the reaching step's rho in "
         f"[{a.rho_range[0]:.3f}, {a.rho_range[1]:.3f}])",
         f"  stable for Lambda in    [{low_text}, {high_text}]: margin {margin} "
         f"(required {GAIN_MARGIN:g})",
-        f"  chosen                  tde_filter {choice.tde_filter * 1e3:g} ms, reaching step "
+        f"  chosen                  tde_filter {format_filters(choice.tde_filter)}, reaching step "
         f"{choice.step:g} ({choice.reason})",
     ]
 

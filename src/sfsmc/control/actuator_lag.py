@@ -1,5 +1,6 @@
 """What the implicit law does about a first-order actuator lag it does not model (``[plant]
-actuator_lag``): a low-pass on its time-delay estimate, or a refusal before the work.
+actuator_lag``): the sampled-loop analysis chooses for it, or the plant is refused before the
+work.
 
 The implicit law's step is deadbeat: it commands the torque that takes S to S+ within one
 sample, and its time-delay estimate (readings item 27) reads last sample's mismatch as
@@ -22,9 +23,6 @@ from ..exceptions import GainError
 
 #: A lag up to this share of the sampling period needs nothing (measured, module docstring).
 FREE_LAG_SHARE = 0.5
-
-#: The estimate's low-pass time constant as a multiple of the lag above that share.
-LAG_FILTER_FACTOR = 2.0
 
 #: The largest lag [s] the low-passed estimate was measured to track under (default cases of
 #: UR5, Panda and Z1 at 1 kHz, docs/plants.md); a larger one is refused before the work.

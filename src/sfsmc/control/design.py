@@ -51,7 +51,14 @@ from .fixed_time import (
 )
 from .gains import SFSMCGains
 from .measurement import MeasurementChain, MeasurementSetup
-from .sampled_loop import LoopChoice, analyse, choose_loop, law_model, reaching_ratio_range
+from .sampled_loop import (
+    LoopChoice,
+    analyse,
+    choose_loop,
+    law_model,
+    noise_filters,
+    reaching_ratio_range,
+)
 
 #: ``auto`` picks the paper's form while 1/(1 - sigma) stays below this (readings item 14).
 AUTO_AMPLIFICATION_LIMIT = 10.0
@@ -154,7 +161,7 @@ class Design:
     effort: tuple[float, ...] | None = None
     measurement: MeasurementChain = field(default_factory=MeasurementChain)
     step: float = 1.0
-    tde_filter: float = 0.0
+    tde_filter: tuple[float, ...] | float = 0.0
     spectrum: tuple[float, float] = (math.nan, math.nan)
     implicit: ImplicitBounds | None = None
     loop: LoopChoice | None = None
@@ -168,7 +175,7 @@ class Design:
     def run_bounds(
         self, q0: np.ndarray, v0: np.ndarray, reference: np.ndarray, law: SFSMC | None = None
     ) -> ImplicitBounds | None:
-        """T_max(e0, v0): the implicit law's bound from one run's own start (readings item 36):
+        """T_max(e0, v0): the implicit law's bound from one run's own start (readings item 37):
         the traversal from its |e_i(0)| (wrapped for a continuous joint), the reaching from its
         |S_i(0)| (eq 36 at the start); None for the explicit law (eqs 46-48 have no such
         form). ``reference``: (q_d, v_d, a_d) at t = 0, shape (3, n); ``law``: this design's
@@ -201,7 +208,7 @@ class Design:
             "T_max": self.t_max,
             "T_r": law.T_r_sampled if law else self.settling.T_r,
             "T_s": law.T_s if law else self.settling.T_s,
-            "T_max_of": "the implicit law as shipped (readings items 28, 36)"
+            "T_max_of": "the implicit law as shipped (readings items 28, 37)"
             if law
             else "the paper's law, explicit (eqs 46-48)",
             "T_max_assumes": list(IMPLICIT_ASSUMPTIONS) if law else ["ideal sliding"],
@@ -248,7 +255,7 @@ class Design:
             "effort": list(self.effort) if self.effort else None,
             "measurement": self.measurement.to_dict(),
             "step": self.step,
-            "tde_filter": self.tde_filter,
+            "tde_filter": _plain_filter(self.tde_filter),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -275,7 +282,7 @@ class Design:
             "delay": self.measurement.delay,
             "measurement": self.measurement.to_dict(),
             "step": self.step,
-            "tde_filter": self.tde_filter,
+            "tde_filter": _plain_filter(self.tde_filter),
             "spectrum_Minv_Mn": list(self.spectrum),
             **self.t_max_fields(),
             "implicit": self.implicit.to_dict() if self.implicit else None,
@@ -304,7 +311,7 @@ def design(
     sigma: float | None = None,
     m0: float | None = None,
     measurement: MeasurementSetup | None = None,
-    tde_filter: float | None = None,
+    tde_filter: float | Sequence[float] | None = None,
     preferred_tde_filter: float = 0.0,
     step: float | None = None,
     actuator_lag: float = 0.0,
@@ -331,14 +338,17 @@ def design(
             sampled ones (a replay of a law designed on another plant).
         measurement: What the law measures (``[sensing]``'s delay and velocity estimator,
             :class:`sfsmc.control.measurement.MeasurementSetup`; default the true state): the
-            implicit law's predictions follow its chain (readings item 34), its sampled loop is
+            implicit law's predictions follow its chain (readings item 35), its sampled loop is
             analysed (:mod:`sfsmc.control.sampled_loop`), and an estimated velocity makes
             ``switching = "auto"`` tanh (:func:`_switching`).
-        tde_filter, step: The estimate's low-pass time constant [s] and the reaching step's
-            largest share of S, pinned; None (default): the first settings whose sampled loop
-            is accepted, from ``preferred_tde_filter`` and the full step
+        tde_filter, step: The estimate's low-pass time constant [s] (one or per joint) and the
+            reaching step's largest share of S, pinned; None (default): the first settings
+            whose sampled loop is accepted, from each joint's filter under the position noise
+            (:func:`sfsmc.control.sampled_loop.noise_filters`, no shorter than
+            ``preferred_tde_filter``) and the full step
             (:func:`sfsmc.control.sampled_loop.choose_loop`).
-        preferred_tde_filter: Where the filter search starts [s] (:func:`tde_filter_for`).
+        preferred_tde_filter: The shortest filter the search starts from [s]
+            (:func:`tde_filter_for`).
         actuator_lag: The time constant of a first-order actuator the plant has and the model
             does not (``[plant] actuator_lag``) [s]: part of the sampled-loop analysis.
 
@@ -357,6 +367,11 @@ def design(
         )
     implicit = discretization == "implicit"
     measurement = MeasurementSetup() if measurement is None else measurement
+    if tde_filter is not None and np.ndim(tde_filter) and len(tde_filter) != robot.nv:
+        raise GainError(
+            f"controller.tde_filter has {len(tde_filter)} entries; {robot.name} has {robot.nv} "
+            "joints"
+        )
     delay, exact_velocity = measurement.delay, measurement.velocity == "exact"
     pinned_sigma, pinned_m0 = sigma, m0
     gains.check_joints(robot.nv)
@@ -454,6 +469,8 @@ def design(
             tde_filter=tde_filter,
             step=step,
             lag=actuator_lag,
+            joint_inertia=model_error.joint_inertia_max_nominal,
+            effort=np.inf * np.ones(robot.nv) if effort is None else np.asarray(effort, float),
         )
         bounds = implicit_bounds(
             gains,
@@ -486,7 +503,7 @@ def design(
         tde=tde if implicit else 0,
         measurement=measurement.chain(dt) if implicit else MeasurementChain(),
         step=loop.step if loop else 1.0,
-        tde_filter=loop.tde_filter if loop else 0.0,
+        tde_filter=loop.tde_filter if loop else (0.0,) * robot.nv,
         loop=loop,
         effort=None if effort is None else tuple(float(x) for x in effort),
         spectrum=spectrum,
@@ -511,9 +528,11 @@ def _choose_loop(
     scale: float,
     w: float | None,
     preferred_filter: float,
-    tde_filter: float | None,
+    tde_filter: float | Sequence[float] | None,
     step: float | None,
     lag: float = 0.0,
+    joint_inertia: Sequence[float] = (),
+    effort: Sequence[float] = (),
 ) -> LoopChoice:
     """The sampled loop's settings (:func:`choose_loop`), or a one-line refusal naming the
     nearest measurement setup whose loop would be accepted."""
@@ -534,6 +553,19 @@ def _choose_loop(
     )
     spectrum = (max(spectrum[0], 1e-9), spectrum[1])
 
+    def preferred(candidate: MeasurementSetup) -> tuple[float, ...]:
+        return noise_filters(
+            candidate,
+            dt,
+            spectrum,
+            rho_range,
+            joint_inertia,
+            effort,
+            tde=tde,
+            floor=preferred_filter,
+            lag=lag,
+        )
+
     def choice(candidate: MeasurementSetup) -> LoopChoice | None:
         return choose_loop(
             candidate,
@@ -541,10 +573,11 @@ def _choose_loop(
             spectrum,
             rho_range,
             tde=tde,
-            preferred_filter=preferred_filter,
+            preferred_filter=preferred(candidate),
             tde_filter=tde_filter,
             step=step,
             lag=lag,
+            joints=n,
         )
 
     chosen = choice(setup)
@@ -555,10 +588,12 @@ def _choose_loop(
     nearest = None
     if tde_filter is not None or step is not None:
         free = choose_loop(
-            setup, dt, spectrum, rho_range, tde=tde, preferred_filter=preferred_filter
+            setup, dt, spectrum, rho_range, tde=tde, preferred_filter=preferred(setup), joints=n
         )
         if free is not None:
-            nearest = f"controller.step = {free.step:g}, tde_filter = {free.tde_filter:g} s"
+            nearest = (
+                f"controller.step = {free.step:g}, tde_filter = {_toml_filter(free.tde_filter)} s"
+            )
     alternatives = [replace(setup, delay=d) for d in range(setup.delay - 1, -1, -1)] + [
         replace(setup, velocity=v, filter_cutoff=None, differentiator_order=None)
         for v in ALTERNATIVES
@@ -570,7 +605,9 @@ def _choose_loop(
     first = analyse(
         setup.chain(dt),
         setup.estimator(dt),
-        law_model(tde, preferred_filter if tde_filter is None else tde_filter, step or 1.0, dt),
+        law_model(
+            tde, _largest(preferred(setup) if tde_filter is None else tde_filter), step or 1.0, dt
+        ),
         spectrum,
         rho_range,
         dt,
@@ -610,7 +647,7 @@ def _switching(gains: SFSMCGains, form: str, implicit: bool, exact_velocity: boo
 def error_ranges(robot: Robot) -> np.ndarray:
     """The largest |e_i(0)| a start and a reference within the URDF limits allow [rad or m]: the
     whole range of a bounded joint (up to 4 pi for the UR arms' +-2 pi), pi for a continuous
-    one, whose error the law wraps (readings item 36)."""
+    one, whose error the law wraps (readings item 37)."""
     return np.where(robot.continuous, math.pi, np.asarray(robot.upper) - np.asarray(robot.lower))
 
 
@@ -679,15 +716,28 @@ def reference_peak_speed(reference, horizon: float, dt: float) -> np.ndarray:
     return peak
 
 
-#: The time-delay estimate's low-pass [s] when the measurements are noisy or quantized: the
-#: one-sample estimate passes the noise of S at 1/h (readings item 27 measures a sweep of it
-#: on UR5).
-NOISY_TDE_FILTER = 0.02
+def _largest(filters: float | Sequence[float]) -> float:
+    return float(np.max(filters))
+
+
+def _plain_filter(filters: float | Sequence[float]) -> float | list[float]:
+    """A filter for JSON: one number when every joint has it, else the list."""
+    values = np.atleast_1d(np.asarray(filters, dtype=float))
+    return float(values[0]) if np.all(values == values[0]) else [float(v) for v in values]
+
+
+def _toml_filter(filters: Sequence[float]) -> str:
+    value = _plain_filter(filters)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return "[" + ", ".join(f"{v:g}" for v in value) + "]"
 
 
 def tde_filter_for(chosen: float | None, sensing) -> float:
-    """``[controller] tde_filter``, or by default 20 ms under noisy or quantized sensing, else
-    the time constant 1/(2 pi f_c) of a ``filtered`` velocity, else 0 [s].
+    """``[controller] tde_filter``, or by default the shortest filter the design may choose:
+    the time constant 1/(2 pi f_c) of a ``filtered`` velocity, else 0 [s]. Under noisy or
+    quantized positions the design lengthens it per joint from a torque-noise budget
+    (:func:`sfsmc.control.sampled_loop.noise_filters`; readings item 35).
 
     An estimate faster than the velocity it is built from reads the filter's lag as
     uncertainty and feeds it back: Panda's default case with ``velocity = "filtered"`` at
@@ -696,9 +746,7 @@ def tde_filter_for(chosen: float | None, sensing) -> float:
     """
     if chosen is not None:
         return chosen
-    noisy = sensing.position_noise > 0 or sensing.position_resolution > 0
-    lag = 1.0 / (2.0 * math.pi * sensing.filter_cutoff) if sensing.velocity == "filtered" else 0.0
-    return max(NOISY_TDE_FILTER if noisy else 0.0, lag)
+    return 1.0 / (2.0 * math.pi * sensing.filter_cutoff) if sensing.velocity == "filtered" else 0.0
 
 
 def sfsmc_from_spec(spec: Mapping[str, Any], context: DesignContext) -> SFSMC:

@@ -37,7 +37,7 @@ T_MAX_MEANING = (
 
 
 #: What the implicit law's T_max assumes, each checked by the runs that lean on it
-#: (:func:`sfsmc.cases.verdict.assess`; readings item 36).
+#: (:func:`sfsmc.cases.verdict.assess`; readings item 37).
 IMPLICIT_ASSUMPTIONS = (
     "the effort box does not bind (the law's correction is not saturated)",
     "the time-delay estimate's error stays within the robust gain w",
@@ -169,7 +169,7 @@ def settling_bounds(gains: SFSMCGains, n: int, l: float) -> SettlingBounds:
 @dataclass(frozen=True)
 class ImplicitBounds:
     """The settling bound of the implicit law as shipped (:mod:`sfsmc.control.controllers.sfsmc`)
-    [s], from every state the robot allows or from one run's own start (readings items 28, 36).
+    [s], from every state the robot allows or from one run's own start (readings items 28, 37).
 
     Attributes:
         T_r: Reaching time of the flow, the worst joint's: the scalar system

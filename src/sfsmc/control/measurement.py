@@ -28,7 +28,7 @@ The law's next expected measurement is then E_(k+1) = m_k + [z^-d G (h u)]_k and
 of today's S is s_now = m_k + [z^-1 Q/A (h u)]_k + lag d_hat, with
 Q = (A - z^-d B) / (1 - z^-1) (a polynomial, as A(1) = B(1)) and lag = Q(1) / A(1) samples, the
 chain's delay at zero frequency. For G = 1 this is exactly the Smith predictor of readings item
-27 (s_now = m_k + sum_(j=1..d) h u_(k-j) + d d_hat); readings item 34 derives the rest and
+27 (s_now = m_k + sum_(j=1..d) h u_(k-j) + d d_hat); readings item 35 derives the rest and
 measures what it changes.
 """
 
@@ -247,7 +247,7 @@ class MeasurementSetup:
 
 
 #: Levant's differentiator's order when none is given: 1, the smallest velocity error under
-#: noise for the gain the run needs (readings item 34).
+#: noise for the gain the run needs (readings item 35).
 DEFAULT_ORDER = 1
 #: The observer's model-miss rate when none is given [rad/s^3] (:func:`observer_gains`).
 DEFAULT_OBSERVER_RATE = 1e4

@@ -6,7 +6,7 @@ sampling rate through its one-sample estimate of the lumped uncertainty (reading
 prediction of today's S (:mod:`sfsmc.control.measurement`) and its reaching step; whether that
 loop contracts depends on the delay, the estimator, the estimate's filter and how far the
 plant's inertia is from the model's. This module builds the loop's linearisation for one joint
-and measures its spectral radius (readings item 34 derives it).
+and measures its spectral radius (readings item 35 derives it).
 
 **The model.** On the time scale of a few samples S moves with the velocity (the e-part of eq 36
 is slow), and the plant, commanded the acceleration a_r + u through the nominal model, answers
@@ -111,8 +111,23 @@ def _matrix_at(
     dt: float,
     lag: float = 0.0,
 ) -> np.ndarray:
-    """The linearised loop's transition matrix for one joint (module docstring), built by
-    stepping the loop once from each unit state.
+    """The linearised loop's transition matrix for one joint (module docstring)."""
+    return _system_at(chain, estimator, law, lam, rho, dt, lag)[0]
+
+
+def _system_at(
+    chain: MeasurementChain,
+    estimator: EstimatorModel,
+    law: LawModel,
+    lam: float,
+    rho: float,
+    dt: float,
+    lag: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The linearised loop for one joint as a system (A, B, C, D) from a position noise w at
+    the estimator's input (the encoder reads q + w) to the correction x = h u the law
+    commands: state+ = A state + B w, x = C state + D w. Built by stepping the loop once from
+    each unit state and from a unit noise.
 
     Args:
         chain: The chain the law models (its delay and the filters of its predictions).
@@ -149,21 +164,22 @@ def _matrix_at(
         ]
     )
 
-    def step(state: np.ndarray) -> np.ndarray:
+    def step(state: np.ndarray, noise: float = 0.0) -> tuple[np.ndarray, float]:
         s = layout.split(state)
         q, v = s["plant"]
+        read = q + noise  # what the encoder gives; the plant moves with q
         past = s["positions"]
         # the estimator at this sample, on the position and velocity of now
         if estimator.kind == "exact":
             measured = v
         elif estimator.kind == "difference":
-            measured = (q - past[0]) / h
+            measured = (read - past[0]) / h
         elif estimator.kind == "filtered":
-            raw = (q - past[0]) / h
+            raw = (read - past[0]) / h
             s["filter"][0] = s["filter"][0] + estimator.alpha * (raw - s["filter"][0])
             measured = s["filter"][0]
         elif estimator.kind == "differentiator":
-            window = np.concatenate([[q], past[:order]])
+            window = np.concatenate([[read], past[:order]])
             measured = float(weights @ window) / h
         elif estimator.kind == "observer":
             l_q, l_v, l_d = estimator.gains
@@ -171,7 +187,7 @@ def _matrix_at(
             acceleration = s["applied"][0] / h + d_hat
             q_pred = q_hat + h * v_hat + 0.5 * h * h * acceleration
             v_pred = v_hat + h * acceleration
-            innovation = q - q_pred
+            innovation = read - q_pred
             s["observer"] = np.array(
                 [
                     q_pred + l_q * innovation,
@@ -182,7 +198,7 @@ def _matrix_at(
             measured = s["observer"][1]
         else:
             raise GainError(f"estimator {estimator.kind!r} has no loop model")
-        s["positions"] = _push(past, q)
+        s["positions"] = _push(past, read)
         if chain.delay:
             seen = s["line"][-1]
             s["line"] = _push(s["line"], measured)
@@ -222,9 +238,12 @@ def _matrix_at(
         else:
             s["plant"] = np.array([q + h * v + 0.5 * h * lam * correction, v + lam * correction])
         s["applied"] = np.array([correction])
-        return layout.join(s)
+        return layout.join(s), correction
 
-    matrix = np.column_stack([step(e) for e in np.eye(layout.size)])
+    columns = [step(e) for e in np.eye(layout.size)]
+    matrix = np.column_stack([c[0] for c in columns])
+    output = np.array([c[1] for c in columns])
+    noise_in, noise_out = step(np.zeros(layout.size), 1.0)
     # Shifting every position (q, the past ones, q_hat) by one constant changes nothing the law
     # sees: an eigenvalue 1 that is not the loop's. Change basis to that shift and drop it.
     shift = np.zeros(layout.size)
@@ -237,7 +256,13 @@ def _matrix_at(
     basis[:, first] = shift
     reduced = np.linalg.solve(basis, matrix @ basis)
     keep = np.arange(layout.size) != first
-    return reduced[np.ix_(keep, keep)]
+    noise_reduced = np.linalg.solve(basis, noise_in)
+    return (
+        reduced[np.ix_(keep, keep)],
+        noise_reduced[keep],
+        (output @ basis)[keep],  # the shift is invisible to the law: its column is 0
+        float(noise_out),
+    )
 
 
 @dataclass(frozen=True)
@@ -442,10 +467,59 @@ def analyse(
     )
 
 
+def noise_gain(
+    chain: MeasurementChain,
+    estimator: EstimatorModel,
+    law: LawModel,
+    lambda_range: tuple[float, float],
+    rho_range: tuple[float, float],
+    dt: float,
+    lag: float = 0.0,
+) -> float:
+    """The standard deviation of the correction x = h u [rad/s] per unit standard deviation of
+    white position noise at the encoder [rad], the worst of the ranges' ends (inf where the
+    loop is unstable): the H2 norm of the linearised loop (:func:`_system_at`) from the noise
+    to the command, from the discrete Lyapunov equation P = A P A^T + B B^T.
+
+    The torque noise of joint i is about M_hat_ii x / h times the encoder's noise. Only the
+    noise through the velocity estimate is modelled (the e-part of eq 36 is slow): an exact
+    velocity has none.
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+
+    worst = 0.0
+    for lam in {float(lambda_range[0]), float(lambda_range[1])}:
+        for rho in {float(rho_range[0]), float(rho_range[1])}:
+            a, b, c, d = _system_at(chain, estimator, law, lam, rho, dt, lag)
+            if a.size == 0:
+                worst = max(worst, abs(d))
+                continue
+            if spectral_radius(a) >= 1.0:
+                return math.inf
+            p = solve_discrete_lyapunov(a, np.outer(b, b))
+            worst = max(worst, math.sqrt(max(float(c @ p @ c) + d * d, 0.0)))
+    return worst
+
+
 #: Time constants [s] the design tries for the estimate's low-pass, beyond the preferred one.
 FILTERS = (0.002, 0.005, 0.01, 0.02, 0.05)
 #: Reaching steps the design tries, largest first.
 STEPS = (1.0, 0.5, 0.25)
+#: Under noisy or quantized positions each joint's estimate filter is the shortest whose torque
+#: noise (its standard deviation, :func:`noise_gain`) stays within this share of the joint's
+#: effort limit: 3 sigma of noise then uses under 40 % of the box (UR5's shoulder: 5 ms; a 1e-4
+#: kg m^2 wrist: none).
+NOISE_SHARE = 0.125
+#: The filter [s] of a noisy joint without an effort limit (no budget to measure against).
+NOISY_TDE_FILTER = 0.02
+
+
+def format_filters(filters: Sequence[float]) -> str:
+    """``5 ms`` when every joint has one filter, ``[5, 5, 0.0] ms`` per joint otherwise."""
+    values = [f * 1e3 for f in filters]
+    if len(set(values)) == 1:
+        return f"{values[0]:g} ms"
+    return "[" + ", ".join(f"{v:g}" for v in values) + "] ms"
 
 
 @dataclass(frozen=True)
@@ -453,15 +527,15 @@ class LoopChoice:
     """What the design chose for the sampled loop, and why.
 
     Attributes:
-        analysis: The loop analysed with the chosen settings.
-        tde_filter: The estimate's low-pass time constant [s].
+        analysis: The loop analysed with the chosen settings (the joints' worst filter).
+        tde_filter: The estimate's low-pass time constant per joint [s].
         step: The reaching step's largest share of S.
         reason: One line: what was chosen and why.
         tried: How many settings were analysed.
     """
 
     analysis: LoopAnalysis
-    tde_filter: float
+    tde_filter: tuple[float, ...]
     step: float
     reason: str
     tried: int
@@ -469,7 +543,7 @@ class LoopChoice:
     def to_dict(self) -> dict:
         return {
             **self.analysis.to_dict(),
-            "tde_filter": self.tde_filter,
+            "tde_filter": list(self.tde_filter),
             "reason": self.reason,
             "tried": self.tried,
         }
@@ -480,6 +554,65 @@ def law_model(tde: int, tde_filter: float, step: float, dt: float) -> LawModel:
     return LawModel(tde=tde, tde_gain=1.0 if tde_filter == 0 else dt / (dt + tde_filter), step=step)
 
 
+def noise_filters(
+    setup: MeasurementSetup,
+    dt: float,
+    lambda_range: tuple[float, float],
+    rho_range: tuple[float, float],
+    joint_inertia: Sequence[float],
+    effort: Sequence[float],
+    *,
+    tde: int = 1,
+    floor: float = 0.0,
+    lag: float = 0.0,
+) -> tuple[float, ...]:
+    """Each joint's estimate filter under the setup's position noise [s]: the shortest of
+    ``floor`` and :data:`FILTERS` above it whose torque noise, M_hat_ii,max sigma_q g / h with
+    g the loop's :func:`noise_gain`, is at most :data:`NOISE_SHARE` of the joint's effort limit
+    (the slowest when none is; :data:`NOISY_TDE_FILTER` without a limit); ``floor`` for
+    every joint without noise, :data:`NOISY_TDE_FILTER` on every joint for Levant's
+    differentiator (the comment in the code says why).
+
+    g is taken at the top of the reaching step's rho range, where the loop spends its time
+    while tracking (at rho = 0, deadbeat, it is 4 to 20 times larger; the budget is calibrated
+    against simulation in the tests). The filter is a trade: a light wrist (1e-4 kg m^2) needs
+    the raw estimate to cancel a disturbance of 4000 rad/s^2, a heavy shoulder saturates on
+    the noise without a filter (readings item 35).
+
+    Args:
+        joint_inertia: max over q of M_hat_ii(q) per joint [kg m^2 or kg].
+        effort: The effort limits [N m or N] (inf: none).
+        floor: The shortest filter the estimator allows [s] (a filtered velocity's lag).
+    """
+    n = len(joint_inertia)
+    if setup.position_std <= 0:
+        return (float(floor),) * n
+    if setup.velocity == "differentiator":
+        # Levant's differentiator follows accelerations up to its gain L only; the raw estimate's
+        # torque noise moves a light joint faster than that (UR5's wrist_3 at 0 ms: 255 rad/s^2
+        # of noise against L = 72) and it loses its sliding mode: the run diverged
+        return (max(float(floor), NOISY_TDE_FILTER),) * n
+    chain, estimator = setup.chain(dt), setup.estimator(dt)
+    top = (rho_range[1], rho_range[1])
+    candidates = [float(floor)] + [f for f in FILTERS if f > floor]
+    gains: dict[float, float] = {}
+
+    def torque_std(f: float, inertia: float) -> float:
+        if f not in gains:
+            law = law_model(tde, f, 1.0, dt)
+            gains[f] = noise_gain(chain, estimator, law, lambda_range, top, dt, lag)
+        return inertia * setup.position_std * gains[f] / dt
+
+    chosen = []
+    for inertia, limit in zip(joint_inertia, effort, strict=True):
+        if not math.isfinite(limit):
+            chosen.append(max(float(floor), NOISY_TDE_FILTER))
+            continue
+        fits = (f for f in candidates if torque_std(f, inertia) <= NOISE_SHARE * limit)
+        chosen.append(next(fits, candidates[-1]))
+    return tuple(chosen)
+
+
 def choose_loop(
     setup: MeasurementSetup,
     dt: float,
@@ -487,14 +620,21 @@ def choose_loop(
     rho_range: tuple[float, float],
     *,
     tde: int = 1,
-    preferred_filter: float = 0.0,
-    tde_filter: float | None = None,
+    preferred_filter: float | Sequence[float] = 0.0,
+    tde_filter: float | Sequence[float] | None = None,
     step: float | None = None,
     lag: float = 0.0,
+    joints: int | None = None,
 ) -> LoopChoice | None:
     """The first settings, in order of preference, whose loop is :attr:`LoopAnalysis.accepted`:
-    the preferred (or pinned) estimate filter with the full reaching step, then smaller steps,
-    then slower filters (:data:`FILTERS`, :data:`STEPS`); None when none is.
+    the preferred (or pinned) estimate filters with the full reaching step, then smaller steps,
+    then every joint's filter raised to at least each of :data:`FILTERS` in turn
+    (:data:`STEPS`); None when none is.
+
+    The linearised loop is one joint's (module docstring); with filters that differ between the
+    joints, every distinct filter's loop must be accepted over the whole lambda range, and the
+    worst is reported: the coupling of joints with different filters through Lambda is left
+    out (readings item 35).
 
     Args:
         setup: The measurement setup (its chain and estimator).
@@ -502,27 +642,42 @@ def choose_loop(
         rho_range: The reaching step's rho range from the gains at the full step
             (:func:`reaching_ratio_range`); a step s raises its lower end to 1 - s.
         tde: The estimate's order.
-        preferred_filter: Where the filter search starts [s] (20 ms under noise).
+        preferred_filter: Where the filter search starts [s], one or per joint
+            (:func:`noise_filters`).
         tde_filter, step: Pinned by the user ([controller]): not searched.
         lag: A first-order actuator's time constant [s] the plant puts behind the command.
+        joints: The number of joints (for scalar filters; default: the filters' length or 1).
     """
     chain, estimator = setup.chain(dt), setup.estimator(dt)
-    filters = (
-        [tde_filter]
-        if tde_filter is not None
-        else [preferred_filter] + [f for f in FILTERS if f > preferred_filter]
-    )
+
+    def per_joint(value: float | Sequence[float]) -> tuple[float, ...]:
+        if isinstance(value, int | float):
+            return (float(value),) * (joints or 1)
+        return tuple(float(v) for v in value)
+
+    if tde_filter is not None:
+        filter_sets = [per_joint(tde_filter)]
+    else:
+        preferred = per_joint(preferred_filter)
+        filter_sets = [preferred]
+        for f in FILTERS:
+            raised = tuple(max(p, f) for p in preferred)
+            if raised != filter_sets[-1]:
+                filter_sets.append(raised)
     steps = [step] if step is not None else list(STEPS)
     tried = 0
     first: LoopAnalysis | None = None
-    for f in filters:
+    for filters in filter_sets:
         for s in steps:
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
-            law = law_model(tde, f, s, dt)
-            analysis = analyse(chain, estimator, law, lambda_range, rhos, dt, lag)
+            analyses = [
+                analyse(chain, estimator, law_model(tde, f, s, dt), lambda_range, rhos, dt, lag)
+                for f in sorted(set(filters))
+            ]
             tried += 1
-            first = first or analysis
-            if analysis.accepted:
+            worst = max(analyses, key=lambda a: (not a.accepted, a.radius))
+            first = first or worst
+            if all(a.accepted for a in analyses):
                 if tried == 1:
                     why = "as designed"
                 else:
@@ -531,5 +686,10 @@ def choose_loop(
                         f">= {GAIN_MARGIN:g} (the default's: radius {first.radius:.4f}, margin "
                         f"{first.margin:.3g})"
                     )
-                return LoopChoice(analysis, f, s, why, tried)
+                if tde_filter is None and len(set(filters)) > 1:
+                    why += (
+                        f"; filters per joint from the position noise, torque noise <= "
+                        f"{NOISE_SHARE:g} of each effort limit"
+                    )
+                return LoopChoice(worst, filters, s, why, tried)
     return None

@@ -43,8 +43,8 @@ def _sig(x: float, r: float) -> float:
 #: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (sampling period h,
 #: order of the time-delay estimate, whether a previous sample exists, how w is found, the
 #: largest share of S the reaching law may remove in one sample, the estimate's low-pass gain).
-NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, STEP, TDE_GAIN = range(14)
-PARAMS = 14
+NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, STEP = range(13)
+PARAMS = 13
 #: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
 #: time-delay estimate (:func:`sfsmc_implicit_torque`).
 W_EQ44, W_RESIDUAL = 0, 1
@@ -100,7 +100,7 @@ def surface(
     for one reference per state (an online reference planned from each run's start); gains:
     per joint (``C1_ROW ...``, (SURFACE_ROWS, n)): C1, C2, the cap, K_a, K_b and delta of eqs
     30-31 (delta per joint: a prismatic joint's ball scales with its stroke), and whether e
-    wraps into [-pi, pi] (a continuous joint: the short way round, readings item 36);
+    wraps into [-pi, pi] (a continuous joint: the short way round, readings item 37);
     constants: (alpha, r, beta, beta_factor) of eqs 30, 36 and readings item 3; out (3, B n):
     S, (C1 B(e) + beta C2 D^(beta-1)(e)) e_dot and a_r. e = q - q_d, e_dot = v - v_d (eq 9).
     """
@@ -155,11 +155,11 @@ def sfsmc_torque(
 
     surface_out: :func:`surface`'s (S, rate, a_r); pinocchio_out: C0 v + g0 by RNEA (paper
     form) or rnea(q, v, a_r) of the nominal model (shaped); coriolis: C_hat(q, v), (n, n) or
-    (B, n, n) (shaped; ignored by the paper form); joint: (K1, K2, rho_w) (3, n); params: see
-    ``NU1 ...``. eta = M0 (rate - a_d) - (C0 v + g0) (eq 39, paper) or C_hat S - rnea(a_r)
-    (readings item 14); tau0 = -K1 Sig^nu1(S) - K2 Sig^nu2(S) (eq 41); w = (a0 + a1 ||v||^2 +
-    sigma ||tau0 - eta||) / (1 - sigma) (eq 44); tau1 = -b(S) w (eqs 42-43) or
-    -tanh(rho_w S / 2) w (eqs 66-67, readings item 7).
+    (B, n, n) (shaped; ignored by the paper form); joint: (K1, K2, rho_w, the estimate's
+    low-pass gain, unused here) (4, n); params: see ``NU1 ...``. eta = M0 (rate - a_d) -
+    (C0 v + g0) (eq 39, paper) or C_hat S - rnea(a_r) (readings item 14); tau0 = -K1 Sig^nu1(S)
+    - K2 Sig^nu2(S) (eq 41); w = (a0 + a1 ||v||^2 + sigma ||tau0 - eta||) / (1 - sigma)
+    (eq 44); tau1 = -b(S) w (eqs 42-43) or -tanh(rho_w S / 2) w (eqs 66-67, readings item 7).
     """
     S, rate = surface_out[0], surface_out[1]
     p, vf, out = pinocchio_out.reshape(-1), v.reshape(-1), tau.reshape(-1)
@@ -246,7 +246,6 @@ def sfsmc_implicit_torque(
     tanh = params[SWITCHING] == TANH
     order = int(params[TDE])
     step = params[STEP]  # 1: the implicit root itself
-    smoothing = params[TDE_GAIN]  # 1: the raw estimate; < 1: a first-order low-pass of it
     started = params[STARTED] > 0
     residual = params[W_MODE] == W_RESIDUAL
     scale = 1.0 if shaped else m0  # F is an acceleration: the paper's torques over m0
@@ -283,6 +282,7 @@ def sfsmc_implicit_torque(
             estimate = 0.0
             if order > 0 and started:
                 d_hat = S[i] - state[EXPECTED, i]
+                smoothing = joint[3, j]  # 1: the raw estimate; < 1: a first-order low-pass
                 if smoothing < 1.0:
                     d_hat = state[ESTIMATE, i] + smoothing * (d_hat - state[ESTIMATE, i])
                 estimate = d_hat if order == 1 else 2.0 * d_hat - state[ESTIMATE, i]

@@ -622,6 +622,8 @@ class ModelErrorBounds:
             the V-to-||S||^2 factor of the reaching bound with V = S^T M_hat S / 2.
         joint_inertia_min_nominal: min over q of 1 / (M_hat^-1(q))_ii [kg m^2]: the smallest
             inertia joint i presents to its own torque while the other joints move freely.
+        joint_inertia_max_nominal: max over q of M_hat_ii(q) [kg m^2]: the largest torque a
+            unit acceleration of joint i asks for (what a noisy estimate costs in torque).
         mu_min, mu_max: The extreme eigenvalues of M^-1(q) M_hat(q) over the samples: the
             implicit law's time-delay estimate contracts while they lie in (0, 2) (readings
             item 27).
@@ -630,6 +632,7 @@ class ModelErrorBounds:
     sigma: float
     lambda_max_nominal: float
     joint_inertia_min_nominal: tuple[float, ...]
+    joint_inertia_max_nominal: tuple[float, ...]
     mu_min: float
     mu_max: float
     q_sigma: tuple[float, ...]
@@ -683,6 +686,9 @@ def _model_error_bounds(points: InertiaSamples) -> ModelErrorBounds:
         lambda_max_nominal=float(np.linalg.eigvalsh(nominal_stack)[:, -1].max()),
         joint_inertia_min_nominal=tuple(
             float(x) for x in (1.0 / nominal_inverse_diagonal).min(axis=0)
+        ),
+        joint_inertia_max_nominal=tuple(
+            float(x) for x in np.diagonal(nominal_stack, axis1=1, axis2=2).max(axis=0)
         ),
         mu_min=float(mu.min()),
         mu_max=float(mu.max()),

@@ -94,13 +94,14 @@ class SFSMC(Controller):
             none).
         measurement: Implicit law: how the measurements it is given lag the state (a delay and
             a velocity estimator, :class:`~sfsmc.control.measurement.MeasurementChain`); its
-            expectation and its prediction of today's S follow it (readings items 27, 34).
+            expectation and its prediction of today's S follow it (readings items 27, 35).
             Default: the true state.
         step: Implicit law: the largest share of S its reaching law removes in one sample, in
             (0, 1]; 1 (default) is the implicit root itself, deadbeat near S = 0; the
             sampled-loop analysis may choose less (:mod:`sfsmc.control.sampled_loop`).
         tde_filter: Implicit law: time constant [s] of a first-order low-pass on the
-            time-delay estimate (0: none), against measurement noise (readings item 27).
+            time-delay estimate (0: none), one or per joint, against measurement noise
+            (readings items 27, 35).
     """
 
     def __init__(
@@ -119,7 +120,7 @@ class SFSMC(Controller):
         effort: Sequence[float] | None = None,
         measurement: MeasurementChain | None = None,
         step: float = 1.0,
-        tde_filter: float = 0.0,
+        tde_filter: float | Sequence[float] = 0.0,
     ) -> None:
         if form not in FORMS:
             raise GainError(f"controller.form = {form!r} is not one of {', '.join(FORMS)}")
@@ -179,18 +180,24 @@ class SFSMC(Controller):
         surface_gains[sfsmc_step.WRAP_ROW] = np.asarray(robot.continuous, dtype=float)
         self._surface_gains = surface_gains
         self._constants = np.array([c.alpha, c.r, gains.beta, beta_factor])
+        try:
+            filters = np.array(np.broadcast_to(np.asarray(tde_filter, dtype=float), (n,)))
+        except (TypeError, ValueError):
+            filters = np.full(n, np.nan)
+        if not (np.isfinite(filters).all() and (filters >= 0).all()):
+            raise GainError(
+                f"tde_filter = {tde_filter!r} must be a time constant >= 0 [s], one or {n}"
+            )
+        self.tde_filter = tuple(float(f) for f in filters)
+        smoothing = np.where(filters == 0, 1.0, dt / (dt + filters))
         self._joint = np.array(
-            [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n)]
+            [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n), smoothing]
         )
         params = np.zeros(sfsmc_step.PARAMS)
         params[sfsmc_step.NU1], params[sfsmc_step.NU2] = gains.nu1, gains.nu2
         params[sfsmc_step.A0], params[sfsmc_step.A1] = gains.a0, gains.a1
         params[sfsmc_step.SIGMA], params[sfsmc_step.H], params[sfsmc_step.TDE] = sigma, dt, tde
         params[sfsmc_step.STEP] = step
-        if not (math.isfinite(tde_filter) and tde_filter >= 0):
-            raise GainError(f"tde_filter = {tde_filter!r} must be a time constant >= 0 [s]")
-        self.tde_filter = float(tde_filter)
-        params[sfsmc_step.TDE_GAIN] = 1.0 if tde_filter == 0 else dt / (dt + tde_filter)
         params[sfsmc_step.M0] = m0 if form == "paper" else 0.0
         tanh = gains.switching == "tanh"
         params[sfsmc_step.SWITCHING] = sfsmc_step.TANH if tanh else sfsmc_step.UNIT
