@@ -35,6 +35,7 @@ ESTIMATORS = {
     "difference": {},
     "filtered": {"filter_cutoff": 50.0},
     "differentiator": {},
+    "observer": {},
 }
 
 
@@ -119,7 +120,8 @@ def main(argv: list[str]) -> None:
     if "--sensing" in argv:
         print(
             "SFSMC under 2^20 counts/turn, 5e-5 rad noise, 1 sample of delay; bare robot names, "
-            "6 s at 1 kHz (filtered: 50 Hz; differentiator: Levant, order 2, L auto)"
+            "6 s at 1 kHz (filtered: 50 Hz; differentiator: Levant, order 1, L auto; observer: "
+            "rate 1e4)"
         )
         print(sensing_table())
         return

@@ -62,3 +62,23 @@ def test_snippet_runs(label, request, capsys):
         source = source.replace(RUN_DIR, str(request.getfixturevalue("table2_run")))
     exec(compile(source, f"paper_readings.md[{label}]", "exec"), {"__name__": "__main__"})
     assert capsys.readouterr().out.strip(), f"[{label}] printed nothing"
+
+
+def test_every_item_the_code_cites_is_written_and_indexed():
+    """'readings item N' (or 'items N, M') in the source, the docs and the CLI's output names
+    an item of docs/paper_readings.md that exists and that its index lists."""
+    items, _ = _split()
+    written = set(re.findall(r'<a id="item-(\d+)"></a>', items))
+    indexed = set(re.findall(r"^\| \[(\d+)\]\(#item-\1\) \|", items, re.M))
+    assert written == indexed, sorted(written ^ indexed, key=int)
+    root = READINGS.parents[1]
+    cited: dict[str, str] = {}
+    sources = [*(root / "src").rglob("*.py"), *(root / "docs").glob("*.md"), root / "README.md"]
+    for path in sources:
+        text = path.read_text(encoding="utf-8")
+        for numbers in re.findall(r"readings items? ((?:\d+(?:, | and )?)+)", text):
+            for number in re.findall(r"\d+", numbers):
+                cited.setdefault(number, str(path.relative_to(root)))
+    assert len(cited) > 20  # the pattern finds the citations (26 distinct items when written)
+    missing = {n: where for n, where in cited.items() if n not in written}
+    assert not missing, missing

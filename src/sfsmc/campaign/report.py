@@ -272,7 +272,7 @@ def _own_bound(runs: dict[str, np.ndarray], duration: float) -> dict[str, Any] |
         "median_ratio": float(np.median(settled)) if settled.size else None,
         "T_max_run_max": float(np.max(runs["T_max_run"])),
         "meaning": "settling time to delta over the bound from the run's own start, T_max(e0, "
-        "v0) (readings item 36); above 1: the run broke its own bound; censored: shorter than "
+        "v0) (readings item 37); above 1: the run broke its own bound; censored: shorter than "
         "its bound and not settled",
     }
 

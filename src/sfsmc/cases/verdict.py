@@ -45,7 +45,7 @@ def assess(
     reaching: float | None = None,
     diverged: str | None = None,
 ) -> Verdict:
-    """Did the run do what was asked? A run that did not says so (readings items 6, 35).
+    """Did the run do what was asked? A run that did not says so (readings items 6, 36).
 
     Failures (exit status 1, ``"tracked": false``), whether or not the run covers T_max:
 
@@ -57,7 +57,7 @@ def assess(
     * more than :data:`SATURATED_LIMIT` of the samples saturated (the command sat on the effort
       box): the law was not in control;
     * the run covered T_max (the law's: eqs 46-48 for the explicit law, the implicit law's
-      readings items 28, 36) but the error was not inside the ball |e_i| <= delta by T_max, or
+      readings items 28, 37) but the error was not inside the ball |e_i| <= delta by T_max, or
       it covered ``t_max_run``, the bound from its own start, T_max(e0, v0), and settled after.
 
     The implicit law's T_max assumes (``IMPLICIT_ASSUMPTIONS``) an effort box that does not

@@ -57,7 +57,7 @@ The gain L
 for a signal sampled every h. ``"auto"`` takes the accelerations the run needs
 (:func:`sfsmc.cases.plan.needed_acceleration`: the reference's and the reaching law's), not the
 worst case of effort over inertia, which sets L 2e6 to 2.4e7 on UR5 and Panda and passes the
-encoder's noise through as the largest velocity error of the estimators (readings item 34).
+encoder's noise through as the largest velocity error of the estimators (readings item 35).
 """
 
 from __future__ import annotations

@@ -455,7 +455,7 @@ def error_limits(plant: Robot | Plant) -> np.ndarray:
 
     No position in the limits is that far from any reference inside them, so an error this
     large is a controller that lost the joint (or a joint spinning off), not a transient; every
-    state inside the limits is below it (readings item 36).
+    state inside the limits is below it (readings item 37).
     """
     if not isinstance(plant, Robot):
         return np.full(plant.nv, np.inf)

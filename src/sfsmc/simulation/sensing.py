@@ -128,7 +128,7 @@ def measure_sample(
 #: The accepted values of ``SensingSettings.velocity``.
 VELOCITY_ESTIMATORS = ESTIMATORS  # exact, difference, filtered, differentiator, observer
 
-#: Default order of the differentiator (readings item 34: order 1 has the smallest error)
+#: Default order of the differentiator (readings item 35: order 1 has the smallest error)
 DEFAULT_DIFFERENTIATOR_ORDER = DEFAULT_ORDER
 
 #: Noise samples drawn per generator call (the stream does not depend on it).
