@@ -21,6 +21,7 @@ from sfsmc.campaign import (
     sample_initial_states,
     sample_mass_factors,
 )
+from sfsmc.campaign.sampling import STOP_SHARE, stoppable_velocities
 from sfsmc.cli import certify as certify_verb
 from sfsmc.exceptions import ScenarioError, SfsmcError
 from sfsmc.model.robot import load_robot
@@ -68,6 +69,25 @@ def test_samples_are_seeded_and_within_the_limits():
     assert np.abs(q0 - starts).max() > 2 * np.pi  # starts and references a turn apart and more
     factors = sample_mass_factors(4, seed=3, mass_range=(0.8, 1.2))
     assert factors[0] == 1.0 and np.all((factors >= 0.8) & (factors <= 1.2))
+
+
+def test_no_start_is_drawn_that_cannot_stop_before_its_limit():
+    """UR5's elbow 0.6 mrad from its upper limit, drawn at 2.23 rad/s towards it, needs 9.7 mrad
+    to stop at the largest deceleration its effort could give it: the drawn speed is capped at
+    sqrt(2 a d) with a half that authority; away from the limit, or far from it, it is kept."""
+    robot = load_robot("ur5")
+    q = np.array([0.0, -1.5, robot.upper[2] - 6e-4, -1.5, 0.5, 0.0])
+    drawn = np.array([[0.3, -0.3, 2.23, 0.1, 0.1, 0.1], [0.3, -0.3, -2.23, 0.1, 0.1, 0.1]])
+    capped = stoppable_velocities(robot, np.stack([q, q]), drawn)
+    authority = STOP_SHARE * robot.effort_limit[2] * np.linalg.inv(robot.mass_matrix(q))[2, 2]
+    assert capped[0, 2] == pytest.approx(np.sqrt(2 * authority * 6e-4))
+    assert capped[0, 2] < 0.6 and drawn[0, 2] ** 2 / (2 * authority / STOP_SHARE) > 6e-4
+    np.testing.assert_array_equal(capped[1], drawn[1])  # moving away: as drawn
+    np.testing.assert_array_equal(np.delete(capped[0], 2), np.delete(drawn[0], 2))
+    # at the limit itself, moving out: at rest
+    at_limit = q.copy()
+    at_limit[2] = robot.upper[2]
+    assert stoppable_velocities(robot, at_limit[None], drawn[:1])[0, 2] == 0.0
 
 
 def test_summary_histogram_and_the_worst_case_replays_with_track(reference):

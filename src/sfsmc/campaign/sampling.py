@@ -12,6 +12,9 @@ from ..exceptions import ScenarioError
 
 #: Initial velocities of a joint without a URDF velocity limit [rad/s or m/s].
 FALLBACK_VELOCITY = 1.0
+#: A start must be able to stop before its limit on this share of the joint's deceleration
+#: authority (:func:`stoppable_velocities`).
+STOP_SHARE = 0.5
 
 
 def sample_initial_states(
@@ -30,9 +33,10 @@ def sample_initial_states(
     one turn of a continuous one) [rad or m], or, with ``position_range``, into ``center`` +-
     position_range clipped into the limits; the next n into +- each joint's URDF velocity limit
     (``velocity_range`` None; :data:`FALLBACK_VELOCITY` where the URDF gives none), or into
-    +- ``velocity_range`` [rad/s or m/s]; the last n, if asked, into the limits shrunk as the
-    default move's are (:func:`sfsmc.cases.plan.reference_box`): where each run's reference
-    starts (readings item 37).
+    +- ``velocity_range`` [rad/s or m/s], and then no faster towards a limit than the joint
+    can stop before it (:func:`stoppable_velocities`); the last n, if asked, into the limits
+    shrunk as the default move's are (:func:`sfsmc.cases.plan.reference_box`): where each
+    run's reference starts (readings item 37).
     """
     from scipy.stats import qmc
 
@@ -54,12 +58,37 @@ def sample_initial_states(
     sampler = qmc.Sobol(d=dimensions, scramble=True, seed=seed)
     unit = sampler.random_base2(max(1, math.ceil(math.log2(count))))[:count]
     q0 = lower + unit[:, :n] * (upper - lower)
-    v0 = (2.0 * unit[:, n : 2 * n] - 1.0) * speed
+    v0 = stoppable_velocities(robot, q0, (2.0 * unit[:, n : 2 * n] - 1.0) * speed)
     starts = None
     if reference_starts:  # inside the limits, as the default move is
         inner_lower, inner_upper = reference_box(robot)
         starts = inner_lower + unit[:, 2 * n :] * (inner_upper - inner_lower)
     return q0, v0, starts
+
+
+def stoppable_velocities(robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+    """``v0`` with each joint's speed towards the limit it moves to capped at sqrt(2 a d)
+    [rad/s or m/s]: d the distance to that limit, a = :data:`STOP_SHARE` effort_i
+    (M^-1(q0))_ii, a share of the largest deceleration the effort limit could give the joint
+    with every other joint free and no gravity (an upper bound).
+
+    A start faster than sqrt(2 a d) at the full authority passes the limit whatever any
+    controller commands (UR5's elbow 0.6 mrad from its limit at 2.23 rad/s needs 9.7 mrad to
+    stop): it is not a state the robot allows. At the full authority the law, which does not
+    know the limits, still passed them by 1.8 mrad from that start (it brakes at its reaching
+    law's pace, against gravity); at half of it, the start is one a law can keep. Joints
+    without an effort limit or a bounded range are left as drawn.
+    """
+    lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    effort = np.asarray(robot.effort_limit, dtype=float)
+    capped = np.array(v0, dtype=float)
+    for k, (q, v) in enumerate(zip(q0, capped, strict=True)):
+        authority = STOP_SHARE * effort * np.diag(np.linalg.inv(robot.mass_matrix(q)))
+        room = np.where(v > 0, upper - q, q - lower)
+        limit = np.sqrt(2.0 * authority * np.maximum(room, 0.0))
+        bounded = np.isfinite(limit)
+        capped[k, bounded] = np.clip(v[bounded], -limit[bounded], limit[bounded])
+    return capped
 
 
 def sample_mass_factors(count: int, seed: int, mass_range: Sequence[float]) -> np.ndarray:
