@@ -150,3 +150,20 @@ def test_urdf_path_with_srdf_beside_it(paper_arm):
     assert np.allclose(by_path.model.armature, [J1, J2])
     # a path loads with the default gravity and uncertainty, not the folder's robot.toml
     assert np.allclose(by_path.gravity, [0, 0, -9.81])
+
+
+def test_a_folder_without_a_robot_does_not_hide_the_robot_of_its_name(tmp_path, monkeypatch):
+    """`sfsmc track ur5 --out ur5` then `sfsmc certify ur5` in the same place: the run
+    directory holds no URDF, so `ur5` is still the example-robot-data arm; a folder of another
+    name without a robot is refused naming what it lacks."""
+    from sfsmc.exceptions import RobotNotFoundError
+    from sfsmc.model.sources import resolve_robot
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ur5").mkdir()
+    (tmp_path / "ur5" / "summary.json").write_text("{}")
+    urdf = resolve_robot("ur5").urdf
+    assert urdf.is_file() and tmp_path not in urdf.parents  # example-robot-data's, not ./ur5
+    (tmp_path / "my_arm").mkdir()
+    with pytest.raises(RobotNotFoundError, match=r"my_arm: a robot folder needs robot.toml"):
+        resolve_robot("my_arm")

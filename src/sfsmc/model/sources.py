@@ -177,9 +177,12 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
     """
     text = str(robot)
     path = Path(text).expanduser()
+    # a folder that holds no robot does not hide the robot of that name: `sfsmc track ur5
+    # --out ur5` then `sfsmc certify ur5` in the same place certifies UR5
+    not_a_robot = path.is_dir() and not _holds_robot(path) and _named(text)
     if path.is_file():
         source = _from_urdf_file(path)
-    elif path.is_dir():
+    elif path.is_dir() and not not_a_robot:
         source = _from_folder(path)
     elif text in EXAMPLE_ROBOTS:
         source = _from_example(text)
@@ -214,6 +217,17 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
             source.description,
         )
     return source
+
+
+def _holds_robot(folder: Path) -> bool:
+    return (folder / "robot.toml").is_file() or _folder_urdf(folder, strict=False) is not None
+
+
+def _named(text: str) -> bool:
+    """``text`` is a bare name of a known robot (no path separator)."""
+    if "/" in text or "\\" in text:
+        return False
+    return text in EXAMPLE_ROBOTS or any((f / text).is_dir() for f in robot_folders())
 
 
 def _from_urdf_file(path: Path) -> RobotSource:
