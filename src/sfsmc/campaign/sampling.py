@@ -74,10 +74,12 @@ def stoppable_velocities(robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
 
     A start faster than sqrt(2 a d) at the full authority passes the limit whatever any
     controller commands (UR5's elbow 0.6 mrad from its limit at 2.23 rad/s needs 9.7 mrad to
-    stop): it is not a state the robot allows. At the full authority the law, which does not
-    know the limits, still passed them by 1.8 mrad from that start (it brakes at its reaching
-    law's pace, against gravity); at half of it, the start is one a law can keep. Joints
-    without an effort limit or a bounded range are left as drawn.
+    stop): it is not a state the robot allows. Half the authority leaves room for gravity and
+    the other joints (capped at the full one, the law passed that limit by 1.8 mrad; at half,
+    it stayed within 0.74 mrad). The law itself knows no limits and brakes at its reaching
+    law's pace, so a start a few mm from a limit at speed can still pass it: the verdict
+    says so (readings item 37). Joints without an effort limit or a bounded range are left as
+    drawn.
     """
     lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
     effort = np.asarray(robot.effort_limit, dtype=float)

@@ -71,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
 
         if args.robot is None and args.scenario is None:
             raise ScenarioError("bound needs a ROBOT or --scenario FILE")
+        from ..simulation.first_use import prepare
+
+        prepare(plant_step=False)  # the design's implicit roots are numba's
         with sampling_bar(not args.no_progress):
             report = bound(
                 args.robot,

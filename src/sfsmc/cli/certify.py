@@ -134,6 +134,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         with status_line(not args.no_progress) as status, sampling_bar(not args.no_progress):
             status(f"sfsmc certify: loading {args.target} and designing the law")
+            from ..simulation.first_use import prepare
+
+            prepare(plant_step=False)  # its workers build the plant step under a lock
             report = _certify(args, certify, progress)
     finally:
         if bar is not None:

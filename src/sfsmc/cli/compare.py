@@ -81,6 +81,9 @@ def _run(args: argparse.Namespace) -> int:
             )
             if args.html:
                 plan.robot.visual_model()  # every mesh found, before the runs
+            from ..simulation.first_use import prepare
+
+            prepare()
             with sampling_bar(not args.no_progress):
                 result = compare(plan, progress=None if args.no_progress else progress_bar)
             result.write(out)

@@ -74,6 +74,7 @@ def _run(args: argparse.Namespace, status) -> int:
     from ..cases.rundir import default_run_directory, reserved
     from ..cases.serialize import jsonable
     from ..cases.track import track
+    from ..simulation.first_use import prepare
 
     plan = build_plan(
         args.target,
@@ -94,6 +95,7 @@ def _run(args: argparse.Namespace, status) -> int:
     if args.html or args.view:
         plan.robot.visual_model()  # every mesh found, before the simulation, not after it
     with reserved(out):  # checked and held before minutes of simulation
+        prepare()  # announce what compiles; the plant step builds beside numba's kernels
         viewer = None
         if args.view:
             from ..viz import LiveViewer
