@@ -74,12 +74,13 @@ def test_samples_are_seeded_and_within_the_limits():
 def test_no_start_is_drawn_that_cannot_stop_before_its_limit():
     """UR5's elbow 0.6 mrad from its upper limit, drawn at 2.23 rad/s towards it, needs 9.7 mrad
     to stop at the largest deceleration its effort could give it: the drawn speed is capped at
-    sqrt(2 a d) with a half that authority; away from the limit, or far from it, it is kept."""
+    sqrt(2 a d) with a half that authority less gravity's share; away from the limit it is kept."""
     robot = load_robot("ur5")
     q = np.array([0.0, -1.5, robot.upper[2] - 6e-4, -1.5, 0.5, 0.0])
     drawn = np.array([[0.3, -0.3, 2.23, 0.1, 0.1, 0.1], [0.3, -0.3, -2.23, 0.1, 0.1, 0.1]])
     capped = stoppable_velocities(robot, np.stack([q, q]), drawn)
-    authority = STOP_SHARE * robot.effort_limit[2] * np.linalg.inv(robot.mass_matrix(q))[2, 2]
+    spare = robot.effort_limit[2] - abs(robot.gravity_torque(q)[2])  # what gravity leaves
+    authority = STOP_SHARE * spare * np.linalg.inv(robot.mass_matrix(q))[2, 2]
     assert capped[0, 2] == pytest.approx(np.sqrt(2 * authority * 6e-4))
     assert capped[0, 2] < 0.6 and drawn[0, 2] ** 2 / (2 * authority / STOP_SHARE) > 6e-4
     np.testing.assert_array_equal(capped[1], drawn[1])  # moving away: as drawn

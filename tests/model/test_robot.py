@@ -167,3 +167,13 @@ def test_a_folder_without_a_robot_does_not_hide_the_robot_of_its_name(tmp_path, 
     (tmp_path / "my_arm").mkdir()
     with pytest.raises(RobotNotFoundError, match=r"my_arm: a robot folder needs robot.toml"):
         resolve_robot("my_arm")
+
+
+def test_a_run_directory_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    from sfsmc.cases.plan import build_plan
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper_table2").mkdir()  # `sfsmc track paper_table2 --out paper_table2`
+    (tmp_path / "paper_table2" / "summary.json").write_text("{}")
+    plan = build_plan("paper_table2", duration=0.1)
+    assert plan.scenario is not None and plan.scenario.name == "paper_table2.toml"

@@ -68,24 +68,26 @@ def sample_initial_states(
 
 def stoppable_velocities(robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
     """``v0`` with each joint's speed towards the limit it moves to capped at sqrt(2 a d)
-    [rad/s or m/s]: d the distance to that limit, a = :data:`STOP_SHARE` effort_i
-    (M^-1(q0))_ii, a share of the largest deceleration the effort limit could give the joint
-    with every other joint free and no gravity (an upper bound).
+    [rad/s or m/s]: d the distance to that limit, a = :data:`STOP_SHARE` (effort_i - |g_i(q0)|)
+    (M^-1(q0))_ii, a share of the deceleration the effort left over from holding the arm
+    against gravity could give the joint with every other joint free (an upper bound).
 
-    A start faster than sqrt(2 a d) at the full authority passes the limit whatever any
+    A start faster than sqrt(2 a d) at the full share passes the limit whatever any
     controller commands (UR5's elbow 0.6 mrad from its limit at 2.23 rad/s needs 9.7 mrad to
-    stop): it is not a state the robot allows. Half the authority leaves room for gravity and
-    the other joints (capped at the full one, the law passed that limit by 1.8 mrad; at half,
-    it stayed within 0.74 mrad). The law itself knows no limits and brakes at its reaching
-    law's pace, so a start a few mm from a limit at speed can still pass it: the verdict
-    says so (readings item 37). Joints without an effort limit or a bounded range are left as
-    drawn.
+    stop): it is not a state the robot allows. Half of it leaves room for the other joints and
+    the braking itself (capped at the full authority without gravity, the law passed that
+    limit by 1.8 mrad; at half, it stayed within 0.74 mrad; xArm7's shoulder, 0.21 rad from
+    its limit at 2 rad/s with most of its 50 N m holding the arm up, passed it by 0.23 rad
+    before gravity was counted). The law itself knows no limits and brakes at its reaching
+    law's pace, so a start a few mm from a limit at speed can still pass it: the verdict says
+    so (readings item 37). Joints without an effort limit or a bounded range are left as drawn.
     """
     lower, upper = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
     effort = np.asarray(robot.effort_limit, dtype=float)
     capped = np.array(v0, dtype=float)
     for k, (q, v) in enumerate(zip(q0, capped, strict=True)):
-        authority = STOP_SHARE * effort * np.diag(np.linalg.inv(robot.mass_matrix(q)))
+        spare = np.maximum(effort - np.abs(robot.gravity_torque(q)), 0.0)
+        authority = STOP_SHARE * spare * np.diag(np.linalg.inv(robot.mass_matrix(q)))
         room = np.where(v > 0, upper - q, q - lower)
         limit = np.sqrt(2.0 * authority * np.maximum(room, 0.0))
         bounded = np.isfinite(limit)

@@ -32,6 +32,7 @@ from ..control.switching import f, sig, switching_constants
 from ..exceptions import ArgumentError, ScenarioError, SensingError
 from ..model.plant import PLANTS, Plant
 from ..model.robot import Robot, load_robot
+from ..model.sources import holds_robot
 from ..plant_settings import PlantSettings
 from ..settings import (
     ControllerSettings,
@@ -190,9 +191,13 @@ def classify_target(target: str | Path) -> tuple[str, Path | str]:
     path = Path(text).expanduser()
     if path.is_file():
         return ("scenario", path) if path.suffix.lower() == ".toml" else ("robot", text)
+    found = find_scenario(text)
+    if path.is_dir() and found is not None and not holds_robot(path):
+        # a run directory named like a bundled scenario (`sfsmc track paper_table2 --out
+        # paper_table2`) does not hide the scenario
+        return "scenario", found
     if path.is_dir() or path.suffix.lower() in (".urdf", ".xml"):
         return "robot", text
-    found = find_scenario(text)
     return ("scenario", found) if found is not None else ("robot", text)
 
 

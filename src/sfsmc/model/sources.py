@@ -179,7 +179,7 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
     path = Path(text).expanduser()
     # a folder that holds no robot does not hide the robot of that name: `sfsmc track ur5
     # --out ur5` then `sfsmc certify ur5` in the same place certifies UR5
-    not_a_robot = path.is_dir() and not _holds_robot(path) and _named(text)
+    not_a_robot = path.is_dir() and not holds_robot(path) and _named(text)
     if path.is_file():
         source = _from_urdf_file(path)
     elif path.is_dir() and not not_a_robot:
@@ -219,7 +219,8 @@ def resolve_robot(robot: str | Path, srdf: str | Path | None = None) -> RobotSou
     return source
 
 
-def _holds_robot(folder: Path) -> bool:
+def holds_robot(folder: Path) -> bool:
+    """Whether ``folder`` is a robot folder (``robot.toml``, one URDF, or one MJCF file)."""
     return (folder / "robot.toml").is_file() or _folder_urdf(folder, strict=False) is not None
 
 
