@@ -261,7 +261,30 @@ def test_the_predicted_actuator_lag_boundary_holds_in_simulation():
     for lag in (5e-4, 6e-4):
         lagged = sfsmc.build_plan("ur5", plant={"actuator_lag": lag}, duration=2.0)
         controller = SFSMC.from_values(lagged.robot, design.law_values())
-        outcome[lag] = _tracks(
-            *simulate_case(lagged, controller, case.q0, case.v0, delta=0.3)
-        )
+        outcome[lag] = _tracks(*simulate_case(lagged, controller, case.q0, case.v0, delta=0.3))
     assert outcome == {5e-4: True, 6e-4: False}
+
+
+def test_a_per_joint_filter_pinned_in_a_scenario_is_the_one_that_runs(tmp_path, capsys):
+    """`[controller] tde_filter = [...]`: planned, designed, printed by `bound`; a list of
+    the wrong length is refused in one line naming the rule."""
+    from sfsmc.cli import main
+
+    scenario = tmp_path / "pinned.toml"
+    scenario.write_text(
+        'robot = "ur5"\n[controller]\ntde_filter = [0.01, 0.01, 0, 0, 0, 0]\n'
+        '[sensing]\nvelocity = "observer"\ndelay = 1\nposition_noise = 5e-5\n'
+    )
+    plan = sfsmc.build_plan(scenario, duration=0.1)
+    design = design_case(plan, plan.cases[0])
+    assert design.tde_filter == (0.01, 0.01, 0.0, 0.0, 0.0, 0.0)
+    assert design.controller().tde_filter == design.tde_filter
+    assert main(["bound", "--scenario", str(scenario), "--no-progress"]) == 0
+    assert "tde_filter [10, 10, 0, 0, 0, 0] ms, reaching step 1 (as designed)" in (
+        capsys.readouterr().out
+    )
+    scenario.write_text('robot = "ur5"\n[controller]\ntde_filter = [0.01, 0.01]\n')
+    assert main(["bound", "--scenario", str(scenario), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "controller.tde_filter has 2 entries; ur5 has 6 joints" in err
+    assert err.count("\n") == 1

@@ -34,6 +34,9 @@ def test_numba_is_announced_until_every_module_has_a_cache_index(tmp_path, monke
     pycache = first_use.PACKAGE / last.parent / "__pycache__"
     pycache.mkdir()
     (pycache / f"{last.stem}.step-3.py311.nbi").write_text("")
+    assert not first_use.numba_cached()  # with NUMBA_CACHE_DIR set, numba reads only there
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # numba's user cache: tmp_path/numba
     assert first_use.numba_cached()
     first_use.prepare(plant_step=False)
     assert capsys.readouterr().err == ""

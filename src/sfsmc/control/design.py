@@ -470,7 +470,7 @@ def design(
             step=step,
             lag=actuator_lag,
             joint_inertia=model_error.joint_inertia_max_nominal,
-            effort=np.inf * np.ones(robot.nv) if effort is None else np.asarray(effort, float),
+            effort=np.full(robot.nv, np.inf) if effort is None else np.asarray(effort, float),
         )
         bounds = implicit_bounds(
             gains,

@@ -32,6 +32,13 @@ simulation on both sides of the boundary.
 Because Lambda has real positive eigenvalues and the law is the same on every joint, the
 linearised n-joint loop is the scalar one for each eigenvalue of Lambda: one joint's analysis
 over [lambda_min, lambda_max] covers the arm (with the sector's rho shared by the joints).
+Under a noisy encoder the estimate's filter differs between the joints (:func:`noise_filters`);
+the arm's loop then no longer splits exactly, and each distinct filter's loop is checked over
+the whole range (:func:`choose_loop`): the coupling of unlike joints through Lambda's
+off-diagonal part is left out.
+
+:func:`noise_gain` is the same linearisation driven by the encoder's noise: the H2 norm from a
+white position error to the commanded correction, which sizes those filters.
 """
 
 from __future__ import annotations

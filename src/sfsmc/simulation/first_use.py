@@ -1,10 +1,11 @@
 """What a first run compiles: announced before it starts, the two compilers side by side.
 
 A fresh install compiles twice before its first closed loop: numba compiles the law's, the
-sensor's and the loop's arithmetic (``cache=True`` kernels, about 20 s, cached beside the code
+sensor's and the loop's arithmetic (``cache=True`` kernels, about 11 s, cached beside the code
 or in numba's user cache), and the C++ compiler builds the plant step
-(:mod:`sfsmc.simulation.plant_step.build`, about 30 s, cached in ``~/.cache/sfsmc``). One
-after the other they took 50 of the 60 s of the first ``sfsmc track ur5``. :func:`prepare`
+(:mod:`sfsmc.simulation.plant_step.build`, 88 s measured, cached in ``~/.cache/sfsmc``). One
+after the other, the first ``sfsmc track ur5`` took 121 s; side by side 109 s
+(``benchmarks/first_use.py``). :func:`prepare`
 says what is about to compile and starts the C++ build in a thread, where it waits on the
 compiler's process (no GIL held) while numba works in the main thread: on two cores the two
 overlap.
@@ -32,14 +33,18 @@ PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def numba_cached() -> bool:
-    """Whether every kernel module has an index in numba's cache (beside the module, in
-    ``$NUMBA_CACHE_DIR``, or in numba's user-wide cache)."""
-    places = [Path(os.environ["NUMBA_CACHE_DIR"])] if os.environ.get("NUMBA_CACHE_DIR") else []
-    places.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba")
+    """Whether every kernel module has an index in numba's cache: in ``$NUMBA_CACHE_DIR`` when
+    it is set (numba then looks nowhere else), else beside the module or in numba's user-wide
+    cache."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    if chosen:  # numba then reads and writes there only
+        places = [Path(chosen)]
+    else:
+        places = [Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba"]
     for module in NUMBA_MODULES:
         path = PACKAGE / module
         pattern = f"{path.stem}.*.nbi"
-        if any((path.parent / "__pycache__").glob(pattern)):
+        if not chosen and any((path.parent / "__pycache__").glob(pattern)):
             continue
         if not any(any(place.rglob(pattern)) for place in places if place.is_dir()):
             return False
@@ -70,7 +75,7 @@ def prepare(plant_step: bool = True) -> threading.Thread | None:
     if not numba_cached():
         print(
             "sfsmc: compiling the law's, the sensor's and the loop's arithmetic with numba, "
-            "once (about 20 s; cached beside the code)",
+            "once (about 10 s; cached beside the code)",
             file=sys.stderr,
             flush=True,
         )
