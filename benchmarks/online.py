@@ -1,7 +1,7 @@
 """What a reference that starts where the robot is changes, from anywhere in the joint limits.
 
-``sfsmc certify ROBOT`` from N starts anywhere in the joint limits (velocities within
-+-1 rad/s), once with the bare name's reference (a quintic from the start pose, wherever the
+``sfsmc certify ROBOT`` from N starts anywhere in the joint limits (velocities up to the URDF
+limits), once with the bare name's reference (a quintic from the start pose, wherever the
 robot is) and once with ``[reference] kind = "online"``: ruckig plans, from each run's measured
 start, a jerk-limited motion to the same goal within the URDF's velocity limits
 (``max_acceleration`` 2 rad/s^2, ``max_jerk`` 20 rad/s^3). Printed: settling to delta and to
@@ -77,7 +77,10 @@ def main(argv: list[str]) -> None:
         "diverged",
         "unplanned",
     ]
-    print(f"certify from {count} starts anywhere in the limits, +-1 rad/s, 6 s at 1 kHz")
+    print(
+        f"certify from {count} starts anywhere in the limits, velocities up to the URDF limits, "
+        "6 s at 1 kHz"
+    )
     print(table(header, rows))
 
 

@@ -11,8 +11,8 @@ design's bounds) on each engine:
 - all: the three together.
 
 Per cell: ``sfsmc certify ROBOT --initial-states 50 --duration 6 --plant ...`` (starts anywhere
-in the joint limits, +-1 rad/s; diverged runs, the worst settling time to delta against the
-T_max the design prints, the peak |tau| / effort), then the default case (10 s,
+in the joint limits, velocities up to the URDF limits; diverged runs, the worst settling time
+to delta against the T_max the design prints, the peak |tau| / effort), then the default case (10 s,
 ``sfsmc track ROBOT --plant ...``: its final |e|, its chattering against the floor), and the
 plant's cost per sample (the plant step alone replaying the default case's torques, timed
 after every campaign, best of 3; the nominal Pinocchio cell is the rigid-body floor).
@@ -147,7 +147,8 @@ def main(quick: bool = False) -> None:
         print("  ".join(row), file=sys.stderr, flush=True)
     print(
         f"The law on plants it does not model: {starts} starts anywhere in the limits "
-        f"(+-1 rad/s, {duration:g} s), then the default case (10 s at 1 kHz, 2 RK4 substeps)"
+        f"(velocities up to the URDF limits, {duration:g} s), then the default case (10 s at "
+        "1 kHz, 2 RK4 substeps)"
     )
     print(
         table(

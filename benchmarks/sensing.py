@@ -21,28 +21,33 @@ from _common import best_of, table
 
 from sfsmc.cases.case import design_case
 from sfsmc.cases.plan import build_plan
+from sfsmc.model.robot import load_robot
 from sfsmc.simulation.batch import simulate_batch
-from sfsmc.simulation.loop import simulate
+from sfsmc.simulation.loop import nominal_acceleration, simulate
 from sfsmc.simulation.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
 
 RUNS = 100
 REALISTIC = {"position_resolution": 2 * math.pi / 2**20, "position_noise": 5e-5, "delay": 1}
 EXTRA = {"filtered": {"filter_cutoff": 50.0}, "differentiator": {"differentiator_gain": 1e6}}
+PANDA = load_robot("panda")
 
 
 def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) -> float:
-    """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset."""
+    """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset; the observer
+    runs Panda's nominal forward dynamics (one ABA per state and call) on a torque."""
     runs = None if len(shape) == 1 else shape[0]
-    sensor = Sensor(settings, 1e-3, shape[-1], runs=runs)
+    acceleration = nominal_acceleration(PANDA) if settings.velocity == "observer" else None
+    sensor = Sensor(settings, 1e-3, shape[-1], runs=runs, acceleration=acceleration)
     rng = np.random.default_rng(0)
     q = rng.uniform(-1, 1, size=(calls, *shape))
     v = rng.uniform(-1, 1, size=(calls, *shape))
+    tau = rng.uniform(-1, 1, size=shape)
     best = math.inf
     for _ in range(5):
         sensor.reset(q[0], v[0])  # builds the generators: once per run, not per sample
         start = time.perf_counter()
         for k in range(calls):
-            sensor.measure(q[k], v[k])
+            sensor.measure(q[k], v[k], tau)
         best = min(best, time.perf_counter() - start)
     return best / calls * 1e6
 
