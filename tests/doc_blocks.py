@@ -59,9 +59,9 @@ def run(code: str, label: str) -> str:
 def _same_token(got: str, want: str) -> bool:
     if got == want:
         return True
-    if _NUMBER.match(got.rstrip(",;:")) and _NUMBER.match(want.rstrip(",;:")):
-        a, b = float(got.rstrip(",;:")), float(want.rstrip(",;:"))
-        return math.isclose(a, b, rel_tol=RELATIVE, abs_tol=1e-12)
+    got, want = got.strip("[](),;:"), want.strip("[](),;:")  # a number in a list or a tuple
+    if _NUMBER.match(got) and _NUMBER.match(want):
+        return math.isclose(float(got), float(want), rel_tol=RELATIVE, abs_tol=1e-12)
     return False
 
 

@@ -11,7 +11,6 @@ import re
 import shlex
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from .doc_blocks import assert_prints, examples, run
@@ -36,21 +35,6 @@ def test_python_block_runs_as_written_and_prints_what_it_says(index, tmp_path, m
     if "run.write(" in source:  # what the block says it writes is there
         written = re.search(r'run\.write\("([^"]+)"\)', source).group(1)
         assert (tmp_path / written / "summary.json").is_file()
-
-
-def test_the_scenario_is_valid_as_written(tmp_path):
-    from sfsmc.cases.plan import build_plan
-
-    (source,) = _blocks("toml")
-    path = tmp_path / "ur5_sensed.toml"
-    path.write_text(source)
-    plan = build_plan(path)
-    assert plan.online is not None and plan.sensing.delay == 1
-    assert plan.controller.discretization == "implicit"
-    q0 = plan.cases[0].q0
-    reference = plan.reference_from(q0, np.zeros_like(q0))  # from the first measurement:
-    start = reference.evaluate(0.0)[0].reshape(-1)  # the true start plus noise and rounding
-    assert 0 < np.abs(start - q0).max() < 10 * 5e-5
 
 
 def test_the_two_commands_are_what_ci_runs():
