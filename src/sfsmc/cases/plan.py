@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -438,6 +438,7 @@ def _plan_for_robot(
     )
     sampling = SamplingSettings(seed=seed, **_present({"samples": overrides["samples"]}))
     base.check_joints(robot.nv)
+    disturbance = default_disturbance(robot.nv, robot.effort_limit)
     case = Case("sfsmc", base, initial, np.zeros(robot.nv))
     sensing = _sensing(
         {},
@@ -448,7 +449,7 @@ def _plan_for_robot(
         robot.name,
         gains=base,
         start=(initial, np.zeros(robot.nv)),
-        disturbance=default_disturbance(robot.nv, robot.effort_limit),
+        disturbance=disturbance,
     )
     plant_settings = _plant_settings(
         PlantSettings(), overrides["plant"], robot, simulation, robot.name
@@ -474,7 +475,7 @@ def _plan_for_robot(
         name=robot.name,
         plant=robot,
         reference=reference,
-        disturbance=default_disturbance(robot.nv, robot.effort_limit),
+        disturbance=disturbance,
         cases=(case,),
         controller=controller,
         simulation=simulation,
@@ -535,6 +536,7 @@ def _plan_from_scenario(
             controller_table[key] = overrides[key]
     controller = from_table(ControllerSettings, controller_table, f"{where}: controller")
     online = scenario.reference if scenario.reference.get("kind") == "online" else None
+    disturbance = _disturbance(scenario, plant, seed)
     if online is not None:
         if not isinstance(plant, Robot):
             raise ScenarioError(f"{where}: reference kind = 'online' needs a URDF robot")
@@ -550,7 +552,7 @@ def _plan_from_scenario(
             where,
             gains=gains or scenario.gains,
             reference_acceleration=_online_acceleration(online),
-            disturbance=_disturbance(scenario, plant, seed),
+            disturbance=disturbance,
         )
         q_seen, v_seen = first_measurement(sensing, simulation.dt, q0, v0)
         reference = online_reference(online, q_seen, v_seen, plant, where=f"{where}: reference")
@@ -576,7 +578,7 @@ def _plan_from_scenario(
             where,
             gains=gains or scenario.gains,
             start=(q0, v0),
-            disturbance=_disturbance(scenario, plant, seed),
+            disturbance=disturbance,
         )
     base = _with_rho_w(gains or scenario.gains, overrides["rho_w"])
     cases = _cases(scenario, base, q0, v0, n, where, overrides["rho_w"])
@@ -590,7 +592,7 @@ def _plan_from_scenario(
         name=scenario.name,
         plant=plant,
         reference=reference,
-        disturbance=_disturbance(scenario, plant, seed),
+        disturbance=disturbance,
         cases=cases,
         controller=controller,
         simulation=simulation,
@@ -748,15 +750,11 @@ def _sensing(
         return settings
     gains = gains or SFSMCGains()
     if reference is not None:
-        times = np.linspace(0.0, simulation.duration, 2001)
-        peak = np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0)
-        speed = (
-            np.ones(plant.nv) if start is None else reaching_speed(plant, gains, *start, reference)
-        )
+        runs = [(reference, *start)] if start is not None else [(reference, None, None)]
+        needed = run_accelerations(plant, gains, runs, simulation.duration, disturbance)
     else:  # an online reference starts where the robot is: no reaching to follow
-        peak, speed = np.full(plant.nv, reference_acceleration or 0.0), np.ones(plant.nv)
-    needed = needed_acceleration(peak, gains, plant.nv, speed)
-    needed = needed + disturbance_acceleration(plant, disturbance, simulation.duration)
+        peak = np.full(plant.nv, reference_acceleration or 0.0)
+        needed = run_accelerations(plant, gains, [], simulation.duration, disturbance, peak)
     return settings.resolve_gain(needed, simulation.dt)
 
 
@@ -787,15 +785,9 @@ def campaign_sensing(
     if not plan.auto_differentiator_gain or plan.online is not None:
         return plan
     robot, gains = plan.robot, plan.cases[0].gains
-    runs = references if references is not None else [plan.reference] * len(q0)
-    times = np.linspace(0.0, plan.simulation.duration, 2001)
-    peak = np.zeros(robot.nv)
-    speed = np.ones(robot.nv)
-    for reference, q, v in zip(runs, q0, v0, strict=True):
-        peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0))
-        speed = np.maximum(speed, reaching_speed(robot, gains, q, v, reference))
-    needed = needed_acceleration(peak, gains, robot.nv, speed)
-    needed = needed + disturbance_acceleration(robot, plan.disturbance, plan.simulation.duration)
+    references = references if references is not None else [plan.reference] * len(q0)
+    runs = zip(references, q0, v0, strict=True)
+    needed = run_accelerations(robot, gains, runs, plan.simulation.duration, plan.disturbance)
     auto_settings = dataclasses.replace(plan.sensing, differentiator_gain="auto")
     sensing = auto_settings.resolve_gain(needed, plan.simulation.dt)
     override = {**(plan.rebuild.get("sensing") or {})}
@@ -808,15 +800,41 @@ def campaign_sensing(
     )
 
 
+def run_accelerations(
+    plant: Robot | Plant,
+    gains: SFSMCGains,
+    runs: Iterable[tuple[Reference, np.ndarray | None, np.ndarray | None]],
+    duration: float,
+    disturbance: Disturbance | None,
+    peak: np.ndarray | None = None,
+) -> np.ndarray:
+    """What a differentiator must follow over ``runs`` [rad/s^2] per joint:
+    :func:`needed_acceleration` at the largest reference peak |a_d| over ``duration`` and the
+    largest |S0| of the runs' starts (q0, v0; None: no reaching), plus the disturbance's
+    :func:`disturbance_acceleration`. ``peak``: a reference peak to start from (an online
+    reference's declared acceleration)."""
+    times = np.linspace(0.0, duration, 2001)
+    peak = np.zeros(plant.nv) if peak is None else np.asarray(peak, dtype=float)
+    speed = np.ones(plant.nv)
+    for reference, q0, v0 in runs:
+        peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0))
+        if q0 is not None:
+            speed = np.maximum(speed, reaching_speed(plant, gains, q0, v0, reference))
+    needed = needed_acceleration(peak, gains, plant.nv, speed)
+    return needed + disturbance_acceleration(plant, disturbance, duration)
+
+
 def needed_acceleration(
     reference_peak: np.ndarray, gains: SFSMCGains, n: int, reaching_speed: np.ndarray
 ) -> np.ndarray:
     """The accelerations a run needs per joint [rad/s^2]: twice the reference's peak |a_d| and
     the reaching law's K1 |S0|^nu1 + K2 |S0|^nu2 at the |S| the run starts from (at least
     1 rad/s; the inertia-shaped form's gains are accelerations; Table 1's 5 where "auto").
-    The disturbance and the model error are cancelled by the torque, not by the joint's motion,
-    so the worst case of effort over inertia (which set L to 2e6-2.4e7 on UR5 and Panda) is not
-    what the differentiator has to follow (readings item 35)."""
+    The disturbance and the model error are cancelled by the torque, not by the joint's motion
+    (what the joint feels of the disturbance before the estimate cancels it is
+    :func:`disturbance_acceleration`), so the worst case of effort over inertia (which set L to
+    2e6-2.4e7 on UR5 and Panda) is not what the differentiator has to follow (readings item
+    35)."""
     k1 = np.broadcast_to(np.asarray(5.0 if gains.k1 is None else gains.k1, float), (n,))
     k2 = np.broadcast_to(np.asarray(5.0 if gains.k2 is None else gains.k2, float), (n,))
     s = np.maximum(np.asarray(reaching_speed, dtype=float), 1.0)
