@@ -9,6 +9,7 @@ from pathlib import Path
 from .options import (
     add_plant_option,
     check_html_beside,
+    print_run,
     progress_bar,
     report_problems,
     sampling_bar,
@@ -106,7 +107,6 @@ def _run_plants(args: argparse.Namespace) -> int:
     from ..cases.compare import compare_plants
     from ..cases.plan import build_plan
     from ..cases.rundir import default_run_directory, reserved
-    from ..cases.serialize import jsonable
 
     plan = build_plan(args.scenario, purpose="track", duration=args.duration)
     out = Path(args.out) if args.out else default_run_directory(f"{plan.name}-plants")
@@ -124,9 +124,4 @@ def _run_plants(args: argparse.Namespace) -> int:
         from ..viz import export_html
 
         export_html(out, Path(args.html))
-    if args.json:
-        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
-    else:
-        print(result)
-        print(f"wrote {out}/")
-    return report_problems(result.problems(), failed=not result.tracked)
+    return print_run(result, out, args.json)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -250,3 +251,16 @@ def report_problems(problems: list[tuple[str, str]], failed: bool) -> int:
     if failed:
         print("sfsmc: the run did not do what was asked (see the warnings)", file=sys.stderr)
     return EXIT_DID_NOT_TRACK if failed else 0
+
+
+def print_run(result, out: Path, as_json: bool) -> int:
+    """A written run's summary (``--json``: the summary object with ``out``) or its table and
+    where it went on stdout, its problems on stderr; the exit status."""
+    if as_json:
+        from ..cases.serialize import jsonable
+
+        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
+    else:
+        print(result)
+        print(f"wrote {out}/")
+    return report_problems(result.problems(), failed=not result.tracked)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -13,8 +12,8 @@ from .options import (
     add_sensing_option,
     check_html_beside,
     positive,
+    print_run,
     progress_bar,
-    report_problems,
     robot_options,
     sampling_bar,
     sensing_overrides,
@@ -72,7 +71,6 @@ def _run(args: argparse.Namespace, status) -> int:
     status(f"sfsmc track: loading {args.target}")  # before the imports: they take a second
     from ..cases.plan import build_plan
     from ..cases.rundir import default_run_directory, reserved
-    from ..cases.serialize import jsonable
     from ..cases.track import track
     from ..simulation.first_use import prepare
 
@@ -121,9 +119,4 @@ def _run(args: argparse.Namespace, status) -> int:
         status(f"sfsmc track: writing {args.html}")
         export_html(out, Path(args.html))
     status.clear()
-    if args.json:
-        print(json.dumps(jsonable({**result.summary(), "out": str(out)}), indent=2))
-    else:
-        print(result)
-        print(f"wrote {out}/")
-    return report_problems(result.problems(), failed=not result.tracked)
+    return print_run(result, out, args.json)
