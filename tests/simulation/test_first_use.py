@@ -8,38 +8,50 @@ from sfsmc.simulation import first_use
 from sfsmc.simulation.plant_step import build
 
 
-def _empty_package(tmp_path: Path) -> Path:
-    package = tmp_path / "sfsmc"
-    for module in first_use.NUMBA_MODULES:
-        (package / module).parent.mkdir(parents=True, exist_ok=True)
-        (package / module).write_text("")
-    return package
+def test_numba_is_announced_once_when_it_first_compiles(monkeypatch, capsys):
+    import numba
+    from numba.core import event
 
-
-def test_numba_is_announced_until_every_module_has_a_cache_index(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(first_use, "PACKAGE", _empty_package(tmp_path))
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    cache = tmp_path / "numba"
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
-    assert not first_use.numba_cached()
-    assert first_use.prepare(plant_step=False) is None
-    assert "compiling the law's, the sensor's and the loop's arithmetic" in capsys.readouterr().err
-    for module in first_use.NUMBA_MODULES[:-1]:
-        (cache / "deep" / f"{Path(module).stem}.kernel-12.py311.nbi").parent.mkdir(
-            parents=True, exist_ok=True
-        )
-        (cache / "deep" / f"{Path(module).stem}.kernel-12.py311.nbi").write_text("")
-    assert not first_use.numba_cached()  # one module still has none
-    last = Path(first_use.NUMBA_MODULES[-1])
-    pycache = first_use.PACKAGE / last.parent / "__pycache__"
-    pycache.mkdir()
-    (pycache / f"{last.stem}.step-3.py311.nbi").write_text("")
-    assert not first_use.numba_cached()  # with NUMBA_CACHE_DIR set, numba reads only there
-    monkeypatch.delenv("NUMBA_CACHE_DIR")
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))  # numba's user cache: tmp_path/numba
-    assert first_use.numba_cached()
+    if first_use._notice is not None:  # this process registered one already: set it aside
+        event.unregister("numba:compile", first_use._notice)
+        monkeypatch.setattr(first_use, "_notice", None)
     first_use.prepare(plant_step=False)
+    first_use.prepare(plant_step=False)  # registered once
+    assert capsys.readouterr().err == ""  # nothing compiled yet: nothing said
+
+    @numba.njit  # no cache: compiled here
+    def twice(x):
+        return 2 * x
+
+    @numba.njit
+    def thrice(x):
+        return 3 * x
+
+    assert twice(2) == 4 and thrice(2) == 6
+    assert capsys.readouterr().err.splitlines() == [first_use.NOTICE]  # once, for two compiles
+    twice(3.0)
     assert capsys.readouterr().err == ""
+    event.unregister("numba:compile", first_use._notice)
+
+
+def test_a_bad_input_on_a_fresh_install_is_one_line(tmp_path):
+    """CI's case: no numba cache anywhere, a bad URDF; the error is the only line on stderr."""
+    import os
+    import subprocess
+    import sys
+
+    urdf = tmp_path / "robot.urdf"
+    urdf.write_text("")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), SFSMC_NATIVE="0")
+    done = subprocess.run(
+        [str(Path(sys.executable).with_name("sfsmc")), "bound", str(urdf), "--samples", "64"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [f"sfsmc: error: {urdf}: the URDF file is empty"]
 
 
 def test_the_plant_step_is_built_in_a_thread_when_not_cached(tmp_path, monkeypatch):

@@ -16,6 +16,7 @@ import contextlib
 import functools
 import json
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +128,18 @@ def robot_drawn(page, min_triangles: int = 100) -> bool:
     }"""
     )
     return stats["meshes"] > 0 and stats["triangles"] > EMPTY_SCENE_TRIANGLES + min_triangles
+
+
+def drawn_within(page, timeout: float = 20.0) -> bool:
+    """:func:`robot_drawn`, asked again until it holds or ``timeout`` s pass: a live viewer's
+    meshes may arrive after the trace that :func:`wait_for_scene` waits for (a loaded CI
+    machine took longer than one look)."""
+    deadline = time.monotonic() + timeout
+    while not robot_drawn(page):
+        if time.monotonic() > deadline:
+            return False
+        page.wait_for_timeout(200)
+    return True
 
 
 def poses_at(page, paths: list[str], times: list[float]) -> list[list[tuple]]:
@@ -357,7 +370,7 @@ def test_live_page_draws_and_plays_a_run(browser, runs):
         page = open_page(browser, viewer.url, offline=False)
         wait_for_scene(page, timeout=20)
         assert viewer.server.browsers() == 1
-        assert robot_drawn(page)
+        assert drawn_within(page)
         check_playing(page)
         check_follows_kinematics(page, robot, result, speed=2.0, fps=20.0)
         assert page.errors == []

@@ -73,6 +73,32 @@ def state_rows(chain: np.ndarray) -> int:
     return STATE_ROWS + kept + 2 * na
 
 
+@njit(cache=True, inline="always")
+def _filter_history(
+    chain: np.ndarray,
+    numerator: int,
+    taps: int,
+    denominator: int,
+    order: int,
+    state: np.ndarray,
+    outputs: int,
+    column: int,
+) -> float:
+    """One step of a filter [B/A] of the chain over column's corrections h u (``HISTORY``
+    rows, newest first): B's taps at ``chain[numerator:]``, A's at ``chain[denominator:]``
+    (A[0] = 1), its last outputs in the ``order`` rows from ``outputs``, shifted and the new
+    output pushed on top; the new output."""
+    out = 0.0
+    for back in range(taps):
+        out += chain[numerator + back] * state[HISTORY + back, column]
+    for back in range(1, order):
+        out -= chain[denominator + back] * state[outputs + back - 1, column]
+    for back in range(order - 1, 0, -1):
+        state[outputs + back, column] = state[outputs + back - 1, column]
+    state[outputs, column] = out
+    return out
+
+
 #: Per sample, the residual's envelope keeps this share of its last value (peak hold).
 W_DECAY = 0.99
 #: Forms of :func:`sfsmc_torque`: eta of eq 39 (paper) or of the Slotine-Li form (shaped).
@@ -361,24 +387,10 @@ def sfsmc_implicit_torque(
             state[HISTORY, i] = h * u[j]
             # the next measurement is this one moved by the corrections as the chain passes
             # them on: y = [z^-d B/A h u] (the nominal loop, Lambda = I)
-            expected = 0.0
-            for back in range(nb):
-                expected += chain[b0 + back] * state[HISTORY + back, i]
-            for back in range(1, na):
-                expected -= chain[a0_ + back] * state[expected_rows + back - 1, i]
-            for back in range(na - 1, 0, -1):
-                state[expected_rows + back, i] = state[expected_rows + back - 1, i]
-            state[expected_rows, i] = expected
+            expected = _filter_history(chain, b0, nb, a0_, na, state, expected_rows, i)
             state[EXPECTED, i] = S[i] + expected
             if nq > 0:  # the predictor's [Q/A h u], read as z^-1 of it at the next sample
-                predicted = 0.0
-                for back in range(nq):
-                    predicted += chain[q0 + back] * state[HISTORY + back, i]
-                for back in range(1, na):
-                    predicted -= chain[a0_ + back] * state[predictor_rows + back - 1, i]
-                for back in range(na - 1, 0, -1):
-                    state[predictor_rows + back, i] = state[predictor_rows + back - 1, i]
-                state[predictor_rows, i] = predicted
+                _filter_history(chain, q0, nq, a0_, na, state, predictor_rows, i)
             if state[SATURATED, i] > 0:
                 any_saturated = True
     return any_saturated
