@@ -9,10 +9,9 @@ does, in the same order, timing each phase:
   that has it, the figure helper is started first, as the verb does
   (:mod:`sfsmc.cases.figure_helper`);
 * ``plan and design``: :func:`sfsmc.cases.plan.build_plan` and the design of each case;
-* ``simulation``: the controller built and the closed loop run (:func:`sfsmc.simulation.loop.
-  simulate`);
-* ``outputs``: metrics, verdict, the run directory (trajectory, figures, summary.json) and the
-  printed table;
+* ``simulation``: the controller built, the closed loop run, its metrics, verdict and
+  run bound (the rest of :func:`sfsmc.cases.track.track`);
+* ``outputs``: the run directory (trajectory, figures, summary.json) and the printed table;
 * ``exit``: from the last phase to the parent seeing the process end (the interpreter's
   teardown; the child ends as the ``sfsmc`` command of the same commit does).
 
@@ -68,60 +67,22 @@ def child(robot: str, out: Path) -> dict[str, float]:
 
 
 def _main_job(robot: str, out: Path, times: dict[str, float], lap) -> dict[str, float]:
-    from sfsmc.cases.case import design_case
-    from sfsmc.cases.metrics import compute_metrics
     from sfsmc.cases.plan import build_plan
     from sfsmc.cases.rundir import check_writable
-    from sfsmc.cases.serialize import jsonable  # noqa: F401
-    from sfsmc.cases.track import CaseResult, TrackRun
-    from sfsmc.cases.verdict import assess
-    from sfsmc.simulation.loop import simulate
+    from sfsmc.cases.track import track
 
     lap("imports")
     plan = build_plan(robot, purpose="track")
     check_writable(out)
-    designs = [design_case(plan, case) for case in plan.cases]
-    lap("plan and design")
-    sim = plan.simulation
-    results = []
-    for case, design in zip(plan.cases, designs, strict=True):
-        results.append(
-            simulate(
-                plan.plant,
-                design.controller(),
-                plan.reference_from(case.q0, case.v0),
-                plan.disturbance,
-                case.q0,
-                case.v0,
-                dt=sim.dt,
-                substeps=sim.substeps,
-                duration=sim.duration,
-                effort_limits=sim.effort_limits,
-                sensing=plan.sensing,
-            )
-        )
+
+    def designed(label: str, total: int) -> None:
+        # track calls this once a case is designed, before its loop: the shipped function's
+        # own phases, not a copy of it (which would drift from it)
+        if "plan and design" not in times:
+            lap("plan and design")
+
+    run = track(plan, progress=designed)
     lap("simulation")
-    outcomes = []
-    for case, design, result in zip(plan.cases, designs, results, strict=True):
-        met = plan.metrics
-        delta = met.delta if met.delta is not None else case.gains.delta
-        metrics = compute_metrics(
-            result,
-            plan.plant,
-            start=met.start,
-            delta=delta,
-            tolerance=met.tolerance,
-            s_tolerance=met.s_tolerance,
-        )
-        verdict = assess(
-            plan.plant,
-            metrics,
-            duration=sim.duration,
-            effort_limits=sim.effort_limits,
-            t_max=design.t_max,
-        )
-        outcomes.append(CaseResult(case, result, metrics, design, verdict))
-    run = TrackRun(plan, tuple(outcomes))
     run.write(out)
     text = str(run)
     lap("outputs")
@@ -203,6 +164,12 @@ def main() -> None:
         f"  load average {os.getloadavg()[0]:.2f} at the end (the cpu column is this process's "
         "own time: what the phase costs on an idle core; outputs wait on the figure processes)"
     )
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        print(
+            "  note: PYTHONDONTWRITEBYTECODE is set: a module without its .pyc is compiled from "
+            "source at every import (seconds for numpy, scipy and numba); pip writes them at "
+            "install, so a user's imports are faster than these unless they are there"
+        )
 
 
 if __name__ == "__main__":

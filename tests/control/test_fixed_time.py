@@ -8,10 +8,12 @@ import pytest
 from scipy import integrate
 
 from sfsmc.control.fixed_time import (
+    power_sum_tail,
     reaching_time_paper,
     reaching_time_rigorous,
     settling_bounds,
     sliding_time_paper,
+    sliding_time_tight,
     worst_case_time,
 )
 from sfsmc.control.gains import SFSMCGains
@@ -81,3 +83,36 @@ def test_tight_sliding_time_matches_a_simulation_of_eq_59():
         atol=1e-12,
     )
     assert solution.t_events[0][0] == pytest.approx(bounds.T_s_tight, rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "p", "q", "x0"),
+    [
+        (1.0, 1.0, 0.5, 1.5, 1e-6),  # a tiny start: the slow branch x^p dominates for decades
+        (7.0, 0.2, 0.6, 1.4, 0.3),
+        (50.0, 50.0, 0.2, 2.5, 100.0),  # far out: only the fast branch
+        (0.05, 3.0, 0.9, 1.05, 1e-3),  # q near 1: a long, slow tail
+        (2.0, 9.0, 0.01, 3.0, 1e3),
+    ],
+)
+def test_power_sum_tail_agrees_with_scipy_quad(a, b, p, q, x0):
+    """The numpy quadrature that keeps scipy out of the main job, against QUADPACK."""
+
+    def f(x: float) -> float:
+        return 1.0 / (a * x**p + b * x**q) if x < 1e300 else 0.0  # beyond: below 1e-15
+
+    want = sum(
+        integrate.quad(f, lo, hi, limit=500, epsabs=0.0, epsrel=1e-12)[0]
+        for lo, hi in ((x0, 10 * x0), (10 * x0, 1e3 * x0), (1e3 * x0, math.inf))
+    )
+    assert power_sum_tail(a, b, p, q, x0) == pytest.approx(want, rel=1e-9)
+
+
+def test_power_sum_tail_refuses_what_it_cannot_integrate():
+    with pytest.raises(ValueError, match="q > 1"):
+        power_sum_tail(1.0, 1.0, 0.5, 1.0, 1.0)  # x^-1: the tail diverges
+
+
+def test_the_tight_sliding_time_is_the_whole_integral_from_delta():
+    want = integrate.quad(lambda e: 1.0 / (2.0 * e**0.5 + 3.0 * e**1.5), 0.01, math.inf)[0]
+    assert sliding_time_tight(2.0, 3.0, 0.5, 1.5, 0.01) == pytest.approx(want, rel=1e-9)

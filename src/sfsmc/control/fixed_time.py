@@ -89,10 +89,52 @@ def worst_case_time(a: float, b: float, p: float, q: float) -> float:
     ``Gamma(m_p) Gamma(m_q) / (q - p) * a^(-m_q) * b^(-m_p)``, m_p = (1-p)/(q-p),
     m_q = (q-1)/(q-p).
     """
-    from scipy import special  # scipy's subpackages cost seconds to import: only where used
-
     m_p, m_q = (1 - p) / (q - p), (q - 1) / (q - p)
-    return special.gamma(m_p) * special.gamma(m_q) / (q - p) * a ** (-m_q) * b ** (-m_p)
+    return math.gamma(m_p) * math.gamma(m_q) / (q - p) * a ** (-m_q) * b ** (-m_p)
+
+
+#: Gauss-Legendre nodes and weights on [0, 1], per panel of :func:`power_sum_tail`.
+_NODES, _WEIGHTS = (lambda x, w: ((x + 1) / 2, w / 2))(*np.polynomial.legendre.leggauss(20))
+#: The part of the tail :func:`power_sum_tail` may leave out, relative to the tail.
+TAIL_TOLERANCE = 1e-16
+
+
+def power_sum_tail(a: float, b: float, p: float, q: float, x0: float) -> float:
+    """``int_x0^inf dx / (a x^p + b x^q)`` for a, b, x0 > 0 and q > 1 [s when x is |S| or |e|].
+
+    In u = ln(x / x0) the integrand x / (a x^p + b x^q) is smooth and, once b x^q dominates,
+    decays as exp(-(q - 1) u), so panels of width 1 in u with 20 Gauss-Legendre nodes each
+    integrate it to rounding; they stop at the U beyond which the rest, at most
+    (x0 e^U)^(1-q) / (b (q - 1)), is below :data:`TAIL_TOLERANCE` of a lower bound of the tail
+    (the integrand decreases, so the tail exceeds x0 / (a (2 x0)^p + b (2 x0)^q)). It replaces
+    scipy's ``quad``, whose import (a second) the main job paid for one number
+    (``tests/control/test_fixed_time.py`` holds it to ``quad``).
+    """
+    if not (a > 0 and b > 0 and x0 > 0 and q > 1):
+        raise ValueError(f"power_sum_tail needs a, b, x0 > 0 and q > 1 ({a}, {b}, {x0}, {q})")
+    lower = x0 / (a * (2 * x0) ** p + b * (2 * x0) ** q)
+    # (x0 e^U)^(1-q) / (b (q-1)) = tol * lower  <=>  U = ln(...) / (1 - q) - ln x0
+    end = math.log(TAIL_TOLERANCE * lower * b * (q - 1)) / (1 - q) - math.log(x0)
+    panels = min(max(1, math.ceil(end)), 10**6)  # q near 1: long, but still milliseconds
+    log_x = math.log(x0) + (np.arange(panels)[:, None] + _NODES[None, :]).ravel()
+    # x / (a x^p + b x^q) with the powers as exponentials: far out the second one overflows to
+    # inf and the integrand to 0, where x^q itself would give inf / inf
+    with np.errstate(over="ignore"):
+        integrand = 1.0 / (a * np.exp((p - 1) * log_x) + b * np.exp((q - 1) * log_x))
+    return float(np.tile(_WEIGHTS, panels) @ integrand)
+
+
+def _crossing(f, value: float, low: float) -> float:
+    """The x >= low where the increasing f(x) reaches value (bisection, to rounding)."""
+    high = max(2.0 * low, 1.0)
+    while f(high) < value:
+        high *= 2.0
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if middle in (low, high):
+            break
+        low, high = (middle, high) if f(middle) < value else (low, middle)
+    return high
 
 
 def sliding_time_paper(c1: float, c2: float, alpha: float, beta: float) -> float:
@@ -107,10 +149,7 @@ def sliding_time_lemma1(c1: float, c2: float, alpha: float, beta: float) -> floa
 
 def sliding_time_tight(c1: float, c2: float, alpha: float, beta: float, delta: float) -> float:
     """Exact worst-case time for eq 59 to bring |e| from anywhere down to delta [s]."""
-    from scipy import integrate
-
-    value, _ = integrate.quad(lambda e: 1.0 / (c1 * e**alpha + c2 * e**beta), delta, math.inf)
-    return float(value)
+    return power_sum_tail(c1, c2, alpha, beta, delta)
 
 
 @dataclass(frozen=True)
@@ -227,14 +266,14 @@ def capped_sliding_time(
     if not math.isfinite(cap):
         return sliding_time_tight(c1, c2, alpha, beta, delta)
 
-    from scipy import integrate, optimize
-
     def part(e: float) -> float:  # C1 f(e) + C2 sig^beta(e) on the outer branch, e >= delta
         return c1 * e**alpha + c2 * e**beta
 
-    e_p = delta if part(delta) >= cap else optimize.brentq(lambda e: part(e) - cap, delta, 1e6)
+    e_p = delta if part(delta) >= cap else _crossing(part, cap, delta)
     traverse = max(0.0, farthest + cap * t_r + i_s - e_p) / cap
-    rest = integrate.quad(lambda e: 1.0 / part(e), delta, e_p)[0] if e_p > delta else 0.0
+    rest = 0.0
+    if e_p > delta:  # int_delta^e_p de / part(e), as the difference of two tails
+        rest = power_sum_tail(c1, c2, alpha, beta, delta) - power_sum_tail(c1, c2, alpha, beta, e_p)
     return traverse + rest
 
 
@@ -252,12 +291,9 @@ def reaching_time_from(k1: float, k2: float, nu1: float, nu2: float, s0: float) 
         return whole
     if s0 <= 0:
         return 0.0
-    from scipy import integrate
-
     # the supremum less the tail beyond s0 (one quadrature over [0, s0] misses the mass near 0
     # for a large s0)
-    tail, _ = integrate.quad(lambda s: 1.0 / (k1 * s**nu1 + k2 * s**nu2), s0, math.inf, limit=200)
-    return float(whole - tail)
+    return float(whole - power_sum_tail(k2, k1, nu2, nu1, s0))
 
 
 def implicit_bounds(
