@@ -172,3 +172,17 @@ def test_certify_plant_draws_need_a_declared_effect(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert status == 2 and "--plant-draws = 2 samples the declared plant effects" in err
+
+
+@pytest.mark.parametrize("robot", ["ur5", "paper_2dof"])
+def test_compare_of_a_robot_without_plants_says_what_compare_takes(capsys, robot):
+    assert main(["compare", robot]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"sfsmc: error: {robot} is a robot:"), err
+    assert "[[controllers]]" in err[0] and f"sfsmc compare {robot} --plant" in err[0]
+
+
+def test_compare_of_a_missing_file_is_still_no_such_scenario(capsys, tmp_path):
+    missing = tmp_path / "nosuch.toml"
+    assert main(["compare", str(missing)]) == 2
+    assert "no such scenario file" in capsys.readouterr().err

@@ -58,6 +58,13 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.plant and plant_comparison_target(args.scenario):
         return _run_plants(args)
+    if not args.plant and _names_a_robot(args.scenario):
+        raise ScenarioError(
+            f"{args.scenario} is a robot: compare runs a comparison scenario (one with "
+            "[[controllers]], e.g. paper_table2), or one law on several plants with --plant "
+            f"KEY=VALUE,... (e.g. sfsmc compare {args.scenario} --plant engine=pinocchio "
+            "--plant engine=mujoco)"
+        )
     scenario = load_scenario(args.scenario)
     if args.plant and len(args.plant) > 1:
         raise ScenarioError(
@@ -125,3 +132,14 @@ def _run_plants(args: argparse.Namespace) -> int:
 
         export_html(out, Path(args.html))
     return print_run(result, out, args.json)
+
+
+def _names_a_robot(target: str) -> bool:
+    """Whether TARGET is a robot that exists (a URDF or MJCF file, a robot folder, a known
+    name): compare without --plant then says what it takes instead of "no such scenario"."""
+    from ..cases.plan import classify_target
+    from ..model.sources import known_robot_names
+
+    if classify_target(target)[0] != "robot":
+        return False
+    return Path(target).expanduser().exists() or target in known_robot_names()
