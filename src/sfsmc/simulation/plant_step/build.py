@@ -7,7 +7,8 @@ pure-Python install: the shared library is keyed by the source, the flags, the P
 version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default ``~/.cache/sfsmc``) with its
 sha256 beside it: a library is loaded only when its bytes match (a truncated one would kill the
 process with SIGBUS), and one that does not is built again, with a warning. Building takes
-about 90 s on two cores (88 s measured); concurrent processes wait on a lock and build it once.
+about 30 s on two cores (28 s measured; 88 s before the step ran computeMinverse's passes over
+its own 12 joint kinds); concurrent processes wait on a lock and build it once.
 
 ``SFSMC_NATIVE=0`` turns the compiled step off (the loop then runs the Python integrator,
 same results).
@@ -150,7 +151,7 @@ def build(prefix: Path, cxx: str, output: Path) -> None:
         if output.exists():  # another process built it while this one waited
             return
         print(
-            f"sfsmc: compiling the plant's RK4 step against Pinocchio, once (one to two minutes; "
+            f"sfsmc: compiling the plant's RK4 step against Pinocchio, once (about 30 s; "
             f"kept in {output.parent})",
             file=sys.stderr,
             flush=True,

@@ -23,6 +23,7 @@
 
 #include <cmath>
 #include <exception>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,59 @@ pinocchio::JointModel joint_of(int kind, const Eigen::Vector3d& axis) {
   }
 }
 
+// pinocchio::computeMinverse(model, data, q), its three passes run as Pinocchio runs them
+// (pinocchio/src/algorithm/aba.hxx, impl::computeMinverse), but each joint's pass dispatched
+// over the 12 joint kinds a Plant can hold instead of all 25 of Pinocchio's joint variant:
+// the same per-joint code (the passes' algo<Joint>), so the same arithmetic, bit for bit. The
+// library instantiates only the (model, data) overload, so calling computeMinverse(q) here made
+// g++ instantiate every pass for every joint type (Composite and Mimic included): ~45 s of the
+// ~90 s build (28 s without).
+// Calls algo(joint model, joint data) with the joint's own types, for the kinds a Plant holds.
+template <class JointModelT, class Algo>
+bool run_if(const pinocchio::JointModel& jmodel, pinocchio::JointData& jdata, const Algo& algo) {
+  const JointModelT* model = boost::get<JointModelT>(&jmodel.toVariant());
+  if (model == nullptr) return false;
+  algo(*model, boost::get<typename JointModelT::JointDataDerived>(jdata.toVariant()));
+  return true;
+}
+
+template <class Algo>
+void run_pass(const pinocchio::JointModel& jmodel, pinocchio::JointData& jdata, const Algo& algo) {
+  using namespace pinocchio;
+  if (run_if<JointModelRX>(jmodel, jdata, algo) || run_if<JointModelRY>(jmodel, jdata, algo) ||
+      run_if<JointModelRZ>(jmodel, jdata, algo) ||
+      run_if<JointModelRevoluteUnaligned>(jmodel, jdata, algo) ||
+      run_if<JointModelRUBX>(jmodel, jdata, algo) || run_if<JointModelRUBY>(jmodel, jdata, algo) ||
+      run_if<JointModelRUBZ>(jmodel, jdata, algo) ||
+      run_if<JointModelRevoluteUnboundedUnaligned>(jmodel, jdata, algo) ||
+      run_if<JointModelPX>(jmodel, jdata, algo) || run_if<JointModelPY>(jmodel, jdata, algo) ||
+      run_if<JointModelPZ>(jmodel, jdata, algo) ||
+      run_if<JointModelPrismaticUnaligned>(jmodel, jdata, algo))
+    return;
+  throw std::invalid_argument("computeMinverse: a joint kind a Plant cannot hold");
+}
+
+void compute_minverse(const pinocchio::Model& model, pinocchio::Data& data, const ConstRef& q) {
+  using namespace pinocchio;
+  using JointIndex = Model::JointIndex;
+  PINOCCHIO_CHECK_ARGUMENT_SIZE(
+      q.size(), model.nq, "The joint configuration vector is not of right size");
+  data.Minv.template triangularView<Eigen::Upper>().setZero();
+  using Pass1 = impl::ComputeMinverseForwardStep1<double, 0, JointCollectionDefaultTpl, ConstRef>;
+  for (JointIndex i = 1; i < (JointIndex)model.njoints; ++i)
+    run_pass(model.joints[i], data.joints[i],
+             [&](const auto& jm, auto& jd) { Pass1::algo(jm, jd, model, data, q); });
+  data.Fcrb[0].setZero();
+  using Pass2 = impl::ComputeMinverseBackwardStep<double, 0, JointCollectionDefaultTpl>;
+  for (JointIndex i = (JointIndex)model.njoints - 1; i > 0; --i)
+    run_pass(model.joints[i], data.joints[i],
+             [&](const auto& jm, auto& jd) { Pass2::algo(jm, jd, model, data); });
+  using Pass3 = impl::ComputeMinverseForwardStep2<double, 0, JointCollectionDefaultTpl>;
+  for (JointIndex i = 1; i < (JointIndex)model.njoints; ++i)
+    run_pass(model.joints[i], data.joints[i],
+             [&](const auto& jm, auto& jd) { Pass3::algo(jm, jd, model, data); });
+}
+
 // ABA at joint positions q (nv), as sfsmc.model.robot.Robot.configuration maps them.
 void acceleration(Plant& p, const Vector& q, const Vector& v, const double* tau, const double* d,
                   Vector& out) {
@@ -110,8 +164,7 @@ void effect_acceleration(Plant& p, const Vector& q, const Vector& v, const doubl
   const int m = static_cast<int>(p.stuck.size());
   hold.resize(m);
   if (m == 0) return;
-  pinocchio::computeMinverse<double, 0, JointCollectionDefaultTpl, ConstRef>(
-      p.model, p.data, ConstRef(p.config));
+  compute_minverse(p.model, p.data, ConstRef(p.config));
   // data.Minv holds the upper triangle
   auto minv = [&p](int a, int b) { return a <= b ? p.data.Minv(a, b) : p.data.Minv(b, a); };
   Eigen::MatrixXd block(m, m);
@@ -255,9 +308,9 @@ void* sfsmc_plant_new(int njoints, const int* kinds, const int* parents, const d
     m.gravity.linear(Eigen::Vector3d(gravity[0], gravity[1], gravity[2]));
     p->data = pinocchio::Data(m);
     for (int i = 1; i < njoints; ++i) {
-      const int iq = m.joints[i].idx_q(), iv = m.joints[i].idx_v();
-      if (m.joints[i].nq() == m.joints[i].nv()) {
-        for (int k = 0; k < m.joints[i].nq(); ++k) {
+      const int iq = m.idx_qs[i], iv = m.idx_vs[i];  // the joint's idx_q(), idx_v()
+      if (m.nqs[i] == m.nvs[i]) {
+        for (int k = 0; k < m.nqs[i]; ++k) {
           p->plain_q.push_back(iq + k);
           p->plain_v.push_back(iv + k);
         }
