@@ -491,6 +491,7 @@ def test_a_truncated_compiled_library_is_rebuilt_with_a_warning_not_a_bus_error(
     code = (
         "import os, shutil, warnings\n"
         "from sfsmc.simulation.plant_step import build\n"
+        "build.prebuilt = lambda: None  # the cache's library, not one a wheel installed\n"
         "real = build.library_path(build.pinocchio_prefix(), build.compiler())\n"
         "build.load()\n"
         f"os.environ['SFSMC_CACHE_DIR'] = {str(tmp_path)!r}\n"

@@ -56,6 +56,7 @@ def test_a_bad_input_on_a_fresh_install_is_one_line(tmp_path):
 
 def test_the_plant_step_is_built_in_a_thread_when_not_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("SFSMC_CACHE_DIR", str(tmp_path))  # no library there
+    monkeypatch.setattr(build, "prebuilt", lambda: None)  # nor one installed with the wheel
     monkeypatch.setenv("SFSMC_NATIVE", "1")
     calls = []
     monkeypatch.setattr(build, "build", lambda prefix, cxx, library: calls.append(library))

@@ -9,6 +9,7 @@ integrator (``SFSMC_NATIVE=0``), bit for bit where the arithmetic is the same.
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -149,6 +150,7 @@ def test_a_joint_kind_it_does_not_rebuild_falls_back_quietly(recwarn):
 
 def test_a_failed_build_warns_once_and_the_run_still_works(tmp_path, monkeypatch):
     """No usable compiler: one warning that says why, then the Python integrator's numbers."""
+    monkeypatch.setattr(build, "prebuilt", lambda: None)  # a wheel's library is not asked
     failing = tmp_path / "broken-c++"
     failing.write_text("#!/bin/sh\necho 'error: this compiler is broken' >&2\nexit 1\n")
     failing.chmod(0o755)
@@ -173,6 +175,8 @@ def test_a_failed_build_warns_once_and_the_run_still_works(tmp_path, monkeypatch
 def test_a_damaged_cached_library_is_built_again(tmp_path, monkeypatch):
     """A library in the cache that does not load (a crash mid-copy, a disk error) is replaced
     by a new build (here a copy of the real one, to spare the suite 30 s of compiling)."""
+    monkeypatch.setattr(build, "prebuilt", lambda: None)  # the cache's path, not a wheel's
+    build.load.cache_clear()
     real = build.library_path(build.pinocchio_prefix(), build.compiler())
     build.load()  # the real library exists
     monkeypatch.setenv("SFSMC_CACHE_DIR", str(tmp_path))
@@ -189,3 +193,66 @@ def test_a_damaged_cached_library_is_built_again(tmp_path, monkeypatch):
         assert path.read_bytes() == real.read_bytes()
     finally:
         build.load.cache_clear()
+
+
+def _wheel_library(tmp_path, monkeypatch, **changes):
+    """A prebuilt library as the wheel ships it (a copy of the one loaded here) and its record,
+    with ``changes`` to the record."""
+    import json
+
+    import sfsmc.simulation.plant_step.build as module
+
+    library = tmp_path / build.PREBUILT.name
+    shutil.copy(build.load()._name, library)
+    record = {
+        "pinocchio": pin.__version__,
+        "source_sha256": build._digest(build.SOURCE),
+        "flags": list(build.FLAGS),
+        "definitions": list(build.DEFINITIONS),
+        "platform": __import__("sys").platform,
+        "library_sha256": build._digest(library),
+        **changes,
+    }
+    library.with_suffix(".json").write_text(json.dumps(record))
+    monkeypatch.setattr(module, "PREBUILT", library)
+    return library
+
+
+def test_the_wheels_library_is_used_only_when_its_record_matches(tmp_path, monkeypatch):
+    library = _wheel_library(tmp_path, monkeypatch)
+    assert build.prebuilt() == library
+    for change in ({"pinocchio": "3.9.0"}, {"source_sha256": "0" * 64}, {"flags": ["-O3"]}):
+        _wheel_library(tmp_path, monkeypatch, **change)
+        assert build.prebuilt() is None, change  # another Pinocchio, source or flags: rebuilt
+    library = _wheel_library(tmp_path, monkeypatch)
+    library.write_bytes(library.read_bytes()[:1000])  # damaged after install
+    assert build.prebuilt() is None
+    library.with_suffix(".json").unlink()
+    assert build.prebuilt() is None
+
+
+def test_a_wheels_library_is_what_load_returns_and_first_use_builds_nothing(tmp_path, monkeypatch):
+    from sfsmc.simulation import first_use
+
+    library = _wheel_library(tmp_path, monkeypatch)
+    monkeypatch.setenv("SFSMC_CACHE_DIR", str(tmp_path / "empty"))  # no cached library
+    monkeypatch.setattr(build, "build", lambda *args: pytest.fail("built despite the wheel's"))
+    build.load.cache_clear()
+    try:
+        assert build.load()._name == str(library)
+        assert first_use.prepare() is None  # no thread: nothing to compile
+    finally:
+        build.load.cache_clear()
+
+
+def test_an_installed_wheel_carries_its_compiled_step():
+    """The README's install (``pip install .``, a wheel) compiles the step into the package;
+    only a source checkout (editable install) builds it on first use."""
+    import sfsmc
+
+    checkout = (Path(sfsmc.__file__).resolve().parents[2] / "pyproject.toml").is_file()
+    if checkout:
+        assert build.prebuilt() is None or build.PREBUILT.is_file()
+    else:
+        assert build.prebuilt() == build.PREBUILT, "the wheel has no usable prebuilt plant step"
+        assert build.load()._name == str(build.PREBUILT)

@@ -77,7 +77,7 @@ def prepare(plant_step: bool = True) -> threading.Thread | None:
     nothing is built."""
     from .plant_step import build
 
-    native = plant_step and build.enabled()
+    native = plant_step and build.enabled() and build.prebuilt() is None  # a wheel's: built
     if native:
         try:
             prefix, cxx = build.pinocchio_prefix(), build.compiler()

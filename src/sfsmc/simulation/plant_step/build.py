@@ -2,11 +2,14 @@
 
 The pip wheels of Pinocchio (``pin``) ship its headers and ``libpinocchio_default`` under
 ``cmeel.prefix``, and ``cmeel-eigen`` ships Eigen's headers there too, so a C++ compiler is all
-the step needs. It is built on first use, not at install time, so that ``pip install`` stays a
-pure-Python install: the shared library is keyed by the source, the flags, the Pinocchio
-version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default ``~/.cache/sfsmc``) with its
-sha256 beside it: a library is loaded only when its bytes match (a truncated one would kill the
-process with SIGBUS), and one that does not is built again, with a warning. Building takes
+the step needs. ``pip install`` compiles it into the wheel (``hatch_build.py``, with the same
+command; :data:`PREBUILT`, loaded when its record matches this source, flags and Pinocchio).
+Without it (an editable install, ``SFSMC_PREBUILD=0``, another Pinocchio, no compiler at
+install) it is built on first use: the shared library is keyed by the source, the flags, the
+Pinocchio version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default
+``~/.cache/sfsmc``) with its sha256 beside it: a library is loaded only when its bytes match
+(a truncated one would kill the process with SIGBUS), and one that does not is built again,
+with a warning. Building takes
 about 30 s on two cores (28 s measured; 88 s before the step ran computeMinverse's passes over
 its own 12 joint kinds); concurrent processes wait on a lock and build it once.
 
@@ -16,10 +19,12 @@ same results).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import functools
 import hashlib
+import json
 import os
 import shutil
 import subprocess
@@ -31,6 +36,9 @@ from pathlib import Path
 from ...exceptions import SfsmcWarning
 
 SOURCE = Path(__file__).with_name("plant_step.cpp")
+
+#: The library a wheel ships (hatch_build.py compiles it at install time), and its record.
+PREBUILT = SOURCE.with_name("plant_step_prebuilt.so")
 
 #: Pinocchio's own compile definitions for its users (pinocchioTargets.cmake): the extern
 #: template declarations that make the step call the library's ABA instead of instantiating
@@ -158,26 +166,49 @@ def build(prefix: Path, cxx: str, output: Path) -> None:
         )
         with tempfile.TemporaryDirectory(dir=output.parent) as work:
             staged = Path(work) / output.name
-            try:
-                done = subprocess.run(
-                    build_command(prefix, SOURCE, staged, cxx),
-                    capture_output=True,
-                    text=True,
-                    timeout=BUILD_TIMEOUT,
-                    check=False,
-                )
-            except subprocess.TimeoutExpired:
-                raise NativeUnavailable(
-                    f"compiling {SOURCE.name} took more than {BUILD_TIMEOUT} s"
-                ) from None
-            if done.returncode != 0:
-                errors = [line for line in done.stderr.splitlines() if "error" in line]
-                first = (errors or done.stderr.splitlines() or ["no output"])[0]
+            returncode, stderr = _compile(build_command(prefix, SOURCE, staged, cxx), Path(work))
+            if returncode != 0:
+                errors = [line for line in stderr.splitlines() if "error" in line]
+                first = (errors or stderr.splitlines() or ["no output"])[0]
                 raise NativeUnavailable(f"compiling {SOURCE.name} failed: {first.strip()}")
             record = Path(work) / digest_path(output).name
             record.write_text(_digest(staged) + "\n")
             os.replace(record, digest_path(output))  # the hash first: never a library without
             os.replace(staged, output)
+
+
+#: Compilers running now, with their staging folders: stopped when this process exits.
+_running: dict[subprocess.Popen, Path] = {}
+
+
+def _compile(command: list[str], work: Path) -> tuple[int, str]:
+    """Run the compiler; (its exit status, its stderr). A build in a daemon thread
+    (:mod:`sfsmc.simulation.first_use`) dies with the process, but its compiler would not:
+    :func:`_stop_compilers` kills it and removes its staging folder at exit."""
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    _running[process] = work
+    try:
+        _, stderr = process.communicate(timeout=BUILD_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.communicate()
+        raise NativeUnavailable(
+            f"compiling {SOURCE.name} took more than {BUILD_TIMEOUT} s"
+        ) from None
+    finally:
+        _running.pop(process, None)
+    return process.returncode, stderr
+
+
+@atexit.register
+def _stop_compilers() -> None:
+    for process, work in list(_running.items()):
+        process.kill()
+        with contextlib.suppress(OSError, subprocess.SubprocessError):
+            process.wait(timeout=5)
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def digest_path(library: Path) -> Path:
@@ -206,6 +237,30 @@ def verify(library: Path) -> str | None:
     return None if actual == recorded else "its bytes do not match their recorded hash (damaged)"
 
 
+def prebuilt() -> Path | None:
+    """The wheel's library when it was built from this source, these flags and this Pinocchio
+    (its record says so) and its bytes are the ones recorded; else None."""
+    try:
+        record = json.loads(PREBUILT.with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        return None
+    import pinocchio
+
+    wanted = {
+        "pinocchio": pinocchio.__version__,
+        "source_sha256": _digest(SOURCE),
+        "flags": list(FLAGS),
+        "definitions": list(DEFINITIONS),
+        "platform": sys.platform,
+    }
+    if any(record.get(key) != value for key, value in wanted.items()):
+        return None
+    try:
+        return PREBUILT if _digest(PREBUILT) == record.get("library_sha256") else None
+    except OSError:
+        return None
+
+
 @functools.cache
 def load() -> ctypes.CDLL:
     """The compiled step, built if need be.
@@ -215,6 +270,17 @@ def load() -> ctypes.CDLL:
     """
     if not enabled():
         raise NativeUnavailable("turned off by SFSMC_NATIVE=0")
+    shipped = prebuilt()  # imports pinocchio: its libpinocchio_default is loaded first
+    if shipped is not None:
+        try:
+            return _declare(ctypes.CDLL(str(shipped)))
+        except (OSError, AttributeError) as error:
+            warnings.warn(
+                f"the compiled plant step installed with sfsmc ({shipped}) does not load "
+                f"({error}); building one for this machine",
+                SfsmcWarning,
+                stacklevel=3,
+            )
     prefix, cxx = pinocchio_prefix(), compiler()
     path = library_path(prefix, cxx)
     for attempt in (1, 2):  # a library that does not load (a damaged cache) is built again
