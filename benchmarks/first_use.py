@@ -1,13 +1,19 @@
-"""The first ``sfsmc track ur5`` on a fresh machine: how long, and what the overlap saves.
+"""The first ``sfsmc track ur5`` after the README's install: how long the install and the first
+run take, and what compiling the plant step at install time saved.
 
-Each run gets empty caches (``SFSMC_CACHE_DIR`` for the plant step and the designs,
-``NUMBA_CACHE_DIR`` for numba's kernels), so it compiles everything a fresh install compiles.
-``overlapped`` is the command as shipped (the C++ plant step builds in a thread while numba
-compiles, :mod:`sfsmc.simulation.first_use`); ``one after the other`` is the same command
-with that thread not started, as before. The two alternate, and a warm run (every cache full)
-is timed beside them. Wall seconds, median of the runs.
+* ``pip install .``: the README's install into a fresh virtual environment (downloads from
+  pip's cache, so this is the build, not the network): it compiles the C++ plant step into the
+  wheel (``hatch_build.py``).
+* ``first track, wheel``: the first ``sfsmc track ur5`` in that environment, every cache empty
+  (``SFSMC_CACHE_DIR`` for the designs, ``NUMBA_CACHE_DIR`` for numba's kernels): numba compiles
+  (announced), the plant step is the wheel's.
+* ``first track, checkout``: the same from this source checkout (an editable install has no
+  prebuilt step), every cache empty: the C++ build runs at first use, in a thread beside numba
+  (:mod:`sfsmc.simulation.first_use`), as every install did before.
+* ``warm``: the wheel's environment again with its caches full.
 
-Run: ``python benchmarks/first_use.py`` (``--runs N``, default 2; about 4 minutes).
+Wall seconds, median of the runs. Run: ``python benchmarks/first_use.py`` (``--runs N``,
+default 2; about 5 minutes).
 """
 
 from __future__ import annotations
@@ -22,49 +28,65 @@ from pathlib import Path
 
 from _common import table
 
+ROOT = Path(__file__).resolve().parents[1]
 TRACK = ["track", "ur5", "--no-progress"]
-SEQUENTIAL = (
-    "import sys\n"
-    "import sfsmc.simulation.first_use as first_use\n"
-    "shipped = first_use.prepare\n"
-    "first_use.prepare = lambda plant_step=True: shipped(plant_step=False)\n"
-    "from sfsmc.cli import console_main\n"
-    "sys.argv = ['sfsmc', *sys.argv[1:]]\n"
-    "console_main()\n"
-)
 
 
-def wall(argv: list[str], cold: bool) -> float:
-    with tempfile.TemporaryDirectory() as folder:
-        env = dict(os.environ)
-        if cold:
-            env.update(SFSMC_CACHE_DIR=f"{folder}/sfsmc", NUMBA_CACHE_DIR=f"{folder}/numba")
-        start = time.perf_counter()
-        done = subprocess.run(
-            [*argv, "--out", str(Path(folder) / "run")], env=env, capture_output=True, text=True
-        )
-        seconds = time.perf_counter() - start
-        if done.returncode != 0:
-            raise SystemExit(f"{' '.join(argv)} exited {done.returncode}: {done.stderr[-400:]}")
-        return seconds
+def timed(argv: list[str], env: dict[str, str], out: Path | None = None) -> float:
+    start = time.perf_counter()
+    extra = ["--out", str(out)] if out is not None else []
+    done = subprocess.run([*argv, *extra], env=env, capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} exited {done.returncode}: {done.stderr[-600:]}")
+    return seconds
+
+
+def cold_env(folder: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # pip writes bytecode at install, as for a user
+    env.update(SFSMC_CACHE_DIR=f"{folder}/sfsmc", NUMBA_CACHE_DIR=f"{folder}/numba")
+    return env
 
 
 def main(argv: list[str]) -> None:
     runs = int(argv[argv.index("--runs") + 1]) if "--runs" in argv else 2
-    shipped = [sys.executable, "-m", "sfsmc.cli", *TRACK]
-    sequential = [sys.executable, "-c", SEQUENTIAL, *TRACK]
-    times: dict[str, list[float]] = {"overlapped": [], "one after the other": [], "warm": []}
-    wall(shipped, cold=False)  # fills the user's caches for the warm runs
-    for _ in range(runs):
-        times["overlapped"].append(wall(shipped, cold=True))
-        times["one after the other"].append(wall(sequential, cold=True))
-        times["warm"].append(wall(shipped, cold=False))
+    times: dict[str, list[float]] = {
+        "pip install .": [],
+        "first track, wheel": [],
+        "first track, checkout": [],
+        "warm": [],
+    }
+    with tempfile.TemporaryDirectory() as work:
+        venv = Path(work) / "venv"
+        env = cold_env(work)
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        pip = [str(venv / "bin" / "pip"), "install", "-q", str(ROOT)]
+        times["pip install ."].append(timed(pip, env))
+        wheel = [str(venv / "bin" / "sfsmc"), *TRACK]
+        checkout = [sys.executable, "-m", "sfsmc.cli", *TRACK]
+        for index in range(runs):
+            for label, command in (
+                ("first track, wheel", wheel),
+                ("first track, checkout", checkout),
+            ):
+                with tempfile.TemporaryDirectory() as folder:
+                    out = Path(folder) / "run"
+                    times[label].append(timed(command, cold_env(folder), out))
+            warm_env = dict(
+                env, SFSMC_CACHE_DIR=f"{work}/warm", NUMBA_CACHE_DIR=f"{work}/numba-warm"
+            )
+            if index == 0:
+                timed(wheel, warm_env, Path(work) / "fill")  # fills the caches
+            times["warm"].append(timed(wheel, warm_env, Path(work) / f"warm-{index}"))
     rows = [
         [label, f"{statistics.median(t):.1f}", f"{min(t):.1f}", f"{max(t):.1f}", str(len(t))]
         for label, t in times.items()
     ]
-    print("sfsmc track ur5 (10 s at 1 kHz), wall seconds on this machine")
-    print(table(["first use", "median s", "min s", "max s", "runs"], rows))
+    print(
+        "The README's install, then sfsmc track ur5 (10 s at 1 kHz), wall seconds on this machine"
+    )
+    print(table(["step", "median s", "min s", "max s", "runs"], rows))
 
 
 if __name__ == "__main__":

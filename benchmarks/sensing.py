@@ -23,7 +23,7 @@ from sfsmc.cases.case import design_case
 from sfsmc.cases.plan import build_plan
 from sfsmc.model.robot import load_robot
 from sfsmc.simulation.batch import simulate_batch
-from sfsmc.simulation.loop import nominal_acceleration, simulate
+from sfsmc.simulation.loop import nominal_acceleration, nominal_plant_step, simulate
 from sfsmc.simulation.sensing import NOISE_BLOCK, VELOCITY_ESTIMATORS, SensingSettings, Sensor
 
 RUNS = 100
@@ -34,10 +34,15 @@ PANDA = load_robot("panda")
 
 def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) -> float:
     """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset; the observer
-    runs Panda's nominal forward dynamics (one ABA per state and call) on a torque."""
+    runs Panda's nominal forward dynamics (one ABA per state and call) on a torque, for one run
+    in the compiled plant step's C call as the loop runs it."""
     runs = None if len(shape) == 1 else shape[0]
-    acceleration = nominal_acceleration(PANDA) if settings.velocity == "observer" else None
-    sensor = Sensor(settings, 1e-3, shape[-1], runs=runs, acceleration=acceleration)
+    observer = settings.velocity == "observer"
+    acceleration = nominal_acceleration(PANDA) if observer else None
+    compiled = nominal_plant_step(PANDA) if observer else None  # one run's sample in C, as shipped
+    sensor = Sensor(
+        settings, 1e-3, shape[-1], runs=runs, acceleration=acceleration, observer_plant=compiled
+    )
     rng = np.random.default_rng(0)
     q = rng.uniform(-1, 1, size=(calls, *shape))
     v = rng.uniform(-1, 1, size=(calls, *shape))

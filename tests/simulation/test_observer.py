@@ -57,3 +57,36 @@ def test_it_is_the_default_estimator_of_a_noisy_or_delayed_setup():
     assert plan.sensing.velocity == "observer"
     clean = sfsmc.build_plan("ur5", duration=0.5, sensing={"seed": 3})
     assert clean.sensing.velocity == "exact"
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_compiled_observer_gives_the_python_observers_numbers(name, monkeypatch):
+    """One run's observer sample in one C call (the nominal model's ABA and the predict-correct
+    arithmetic in C++) against Pinocchio from Python and the numba kernel: the same run, bit
+    for bit, and it is the compiled one that runs."""
+    from sfsmc.simulation import loop
+
+    plan = sfsmc.build_plan(name, duration=0.3, sensing={**NOISY, "velocity": "observer"})
+    case = plan.cases[0]
+    runs, used = {}, []
+    shipped = loop.nominal_plant_step
+    for compiled in (True, False):
+        monkeypatch.setattr(
+            loop,
+            "nominal_plant_step",
+            lambda robot, on=compiled: used.append(on) or (shipped(robot) if on else None),
+        )
+        law = design_case(plan, case).controller()
+        runs[compiled], _ = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
+    assert used == [True, False]
+    for field in ("q", "v", "tau", "v_measured"):
+        assert np.array_equal(getattr(runs[True], field), getattr(runs[False], field)), field
+
+
+def test_a_compiled_observer_refuses_buffers_of_the_wrong_shape():
+    from sfsmc.simulation.plant_step import native_plant
+
+    robot = sfsmc.load_robot("paper_2dof")
+    plant = native_plant(robot.nominal_model, robot.configuration)
+    with pytest.raises(ValueError, match="observer state must be a C-contiguous float64"):
+        plant.bind_observer(np.zeros((3, 3)), np.zeros(2), np.zeros(2), (0.5, 0.3, 0.1), 1e-3)

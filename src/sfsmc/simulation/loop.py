@@ -211,6 +211,16 @@ def plant_acceleration(plant: Robot | Plant, model: pin.Model | None = None) -> 
     return plant.forward_dynamics
 
 
+def nominal_plant_step(plant: Robot | Plant):
+    """The nominal model's compiled plant step (the observer's ABA in C), or None (a
+    closed-form plant, the compiled step off or unavailable)."""
+    from .plant_step import enabled, native_plant
+
+    if not isinstance(plant, Robot) or not enabled():
+        return None
+    return native_plant(plant.nominal_model, plant.configuration)
+
+
 def nominal_acceleration(plant: Robot | Plant, backend: str = "auto") -> Acceleration | None:
     """(q, v, tau) -> q_ddot of the nominal model (the observer's, ``[sensing] velocity =
     "observer"``), for states (n,) or (B, n); None for a closed-form plant (it has no nominal
@@ -579,7 +589,13 @@ def simulate(
     v = state_vector("initial_state.v", np.zeros(n) if v0 is None else v0, n)
     sensor = None
     if sensing is not None and not sensing.is_identity:
-        sensor = Sensor(sensing, dt, n, acceleration=nominal_acceleration(robot))
+        sensor = Sensor(
+            sensing,
+            dt,
+            n,
+            acceleration=nominal_acceleration(robot),
+            observer_plant=nominal_plant_step(robot) if sensing.velocity == "observer" else None,
+        )
         sensor.reset(q, v)
         q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
     limit = effort_box(robot, effort_limits)

@@ -20,7 +20,8 @@ On the nominal model it lags the velocity by nothing (the prediction is exact), 
 measurement chain models it as G = 1 (:mod:`sfsmc.control.measurement`); under model mismatch
 its error dynamics are part of the sampled-loop analysis (:mod:`sfsmc.control.sampled_loop`),
 which models these same three equations. The arithmetic of a sample is one compiled function
-(:func:`observer_step`) around the one ABA call.
+(:func:`observer_step`) around the one ABA call; for one run with the compiled plant step both
+are one C call (``sfsmc_observer_step``, the same arithmetic in the same order).
 """
 
 from __future__ import annotations
@@ -64,6 +65,10 @@ class JointObserver:
         dt: The sampling period h [s].
         acceleration: The nominal model's forward dynamics.
         shape: (n,) or (B, n).
+        compiled: The nominal model's compiled plant (:mod:`sfsmc.simulation.plant_step`), or
+            None: one run's sample is then one C call (its ABA and the arithmetic of
+            :func:`observer_step`, the same numbers) instead of a Pinocchio call from Python
+            and a numba one; a batch keeps the Python path.
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class JointObserver:
         dt: float,
         acceleration: Acceleration,
         shape: tuple[int, ...],
+        compiled=None,
     ) -> None:
         if len(gains) != 3 or not np.all(np.isfinite(gains)):
             raise ScenarioError(f"observer gains = {gains!r} must be three finite numbers")
@@ -79,6 +85,12 @@ class JointObserver:
         self.dt, self.acceleration, self.shape = float(dt), acceleration, shape
         self._state = np.zeros((3, int(np.prod(shape))))
         self._views = tuple(row.reshape(shape) for row in self._state)
+        self._compiled = None
+        if compiled is not None and len(shape) == 1:
+            self._measured, self._applied = np.zeros(shape), np.zeros(shape)
+            self._compiled = compiled.bind_observer(
+                self._state, self._measured, self._applied, self.gains, self.dt
+            )
 
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
         """Start from the first measured position and the initial velocity, d_hat = 0."""
@@ -94,6 +106,10 @@ class JointObserver:
     def update(self, y: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The estimate at this sample from its measured position ``y`` and the torque applied
         over the last sample; returns a new array of v_hat."""
+        if self._compiled is not None:
+            self._measured[...], self._applied[...] = y, tau
+            self._compiled()
+            return self._views[1].copy()
         q_hat, v_hat, _ = self._views
         a = np.asarray(self.acceleration(q_hat, v_hat, tau), dtype=float).reshape(-1)
         observer_step(self._state, a, np.asarray(y, dtype=float).reshape(-1), self.gains, self.dt)

@@ -337,6 +337,8 @@ class Sensor:
             all draw the same noise.
         acceleration: ``observer``: the nominal model's forward dynamics a(q, v, tau)
             (:mod:`sfsmc.simulation.observer`); required by it.
+        observer_plant: ``observer``, one run: the nominal model's compiled plant step, which
+            runs the observer's sample in one C call (None: Python and numba, same numbers).
 
     Call :meth:`reset` with the initial state, then :meth:`measure` at every sample, the first
     one included. ``exact`` with no noise, quantization or delay returns the true arrays
@@ -351,6 +353,7 @@ class Sensor:
         runs: int | None = None,
         first_run: int = 0,
         acceleration: Acceleration | None = None,
+        observer_plant=None,
     ) -> None:
         if not isinstance(settings, SensingSettings):
             raise ScenarioError(f"settings = {settings!r} must be a SensingSettings")
@@ -395,7 +398,9 @@ class Sensor:
                     "(a URDF robot)"
                 )
             gains = settings.setup().estimator(self.dt).gains
-            self._observer = JointObserver(gains, self.dt, acceleration, self.shape)
+            self._observer = JointObserver(
+                gains, self.dt, acceleration, self.shape, compiled=observer_plant
+            )
         self._identity, self._delay = settings.is_identity, settings.delay
         self._std, self._resolution = settings.position_noise, settings.position_resolution
         self._mode = {

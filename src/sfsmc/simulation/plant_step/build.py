@@ -326,4 +326,8 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_step.argtypes = [pointer, ctypes.c_long]
     library.sfsmc_plant_effects.restype = None
     library.sfsmc_plant_effects.argtypes = [pointer] * 5
+    library.sfsmc_observer_bind.restype = None
+    library.sfsmc_observer_bind.argtypes = [pointer] * 5 + [ctypes.c_double]
+    library.sfsmc_observer_step.restype = integer
+    library.sfsmc_observer_step.argtypes = [pointer]
     return library

@@ -129,6 +129,36 @@ class NativePlant:
         """Sample k to k + 1 on the bound buffers (the loop's hot path: one C call)."""
         raise SimulationError("NativePlant.step before bind()")
 
+    def bind_observer(
+        self, state: np.ndarray, measured: np.ndarray, applied: np.ndarray, gains, h: float
+    ):
+        """Bind the velocity observer's buffers (:class:`sfsmc.simulation.observer.
+        JointObserver`, this plant being the nominal model): its state (3, nv), the measured
+        positions and the applied torques (nv, written before each call), its gains (l_q, l_v,
+        l_d) and period h [s]; returns the step, one C call per sample."""
+        _check_buffer("observer state", state, (3, self.nv))
+        _check_buffer("measured", measured, (self.nv,))
+        _check_buffer("applied", applied, (self.nv,))
+        gains = np.ascontiguousarray(gains, dtype=float)
+        _check_buffer("gains", gains, (3,))
+        self._observer = (state, measured, applied, gains)  # kept alive while bound
+        library, handle = self._library, self._handle
+        library.sfsmc_observer_bind(
+            handle,
+            state.ctypes.data,
+            measured.ctypes.data,
+            applied.ctypes.data,
+            gains.ctypes.data,
+            h,
+        )
+        function, failed = library.sfsmc_observer_step, self._failed
+
+        def observe() -> None:
+            if function(handle):
+                failed()
+
+        return observe
+
     def _call(self, function, *args) -> None:
         if function(*args):
             self._failed()

@@ -62,6 +62,13 @@ struct Plant {
   std::vector<int> stuck;           // joints held at rest in this RK4 step
   Vector slip;                      // +-1: the direction a sliding joint's friction opposes
   Vector torque_s;                  // a stage's joint torque
+  // The velocity observer's buffers (sfsmc_observer_bind, owned by the Python caller), when
+  // this model is the law's nominal one (sfsmc.simulation.observer).
+  double* observer = nullptr;        // (3, nv): q_hat, v_hat, d_hat
+  const double* measured = nullptr;  // y, the measured positions (nv)
+  const double* applied = nullptr;   // the torque applied over the last sample (nv)
+  double l_q = 0.0, l_v = 0.0, l_d = 0.0, observer_h = 0.0;
+  Vector no_disturbance;             // zeros (nv): ABA of the applied torque alone
 };
 
 pinocchio::JointModel joint_of(int kind, const Eigen::Vector3d& axis) {
@@ -441,6 +448,54 @@ void sfsmc_plant_effects(void* plant, const double* coulomb, const double* visco
   p.actuator = actuator;
   p.effects = (p.coulomb.array() != 0).any() || (p.viscous.array() != 0).any() ||
               (p.lag.array() != 0).any();
+}
+
+// Bind the observer's buffers: its (3, nv) state (q_hat, v_hat, d_hat), the measured positions
+// and the applied torques (nv each, rewritten by the caller before every step), its gains
+// (l_q, l_v, l_d) and the sampling period h. The caller keeps them alive, unmoved.
+void sfsmc_observer_bind(void* plant, double* state, const double* measured,
+                         const double* applied, const double* gains, double h) {
+  Plant& p = *static_cast<Plant*>(plant);
+  p.observer = state;
+  p.measured = measured;
+  p.applied = applied;
+  p.l_q = gains[0];
+  p.l_v = gains[1];
+  p.l_d = gains[2];
+  p.observer_h = h;
+  p.no_disturbance = Vector::Zero(p.model.nv);
+}
+
+// One predict-correct sample of the observer on the bound buffers: a = ABA(q_hat, v_hat, tau)
+// of this model, then sfsmc.simulation.observer.observer_step's arithmetic, in its order.
+// Returns 0, or 1 if unbound or Pinocchio threw.
+int sfsmc_observer_step(void* plant) {
+  Plant& p = *static_cast<Plant*>(plant);
+  if (p.observer == nullptr) {
+    last_error = "observer step before sfsmc_observer_bind";
+    return 1;
+  }
+  const int nv = p.model.nv;
+  try {
+    double* s = p.observer;
+    p.q1 = Eigen::Map<const Vector>(s, nv);
+    p.v1 = Eigen::Map<const Vector>(s + nv, nv);
+    acceleration(p, p.q1, p.v1, p.applied, p.no_disturbance.data(), p.a1);
+    const double h = p.observer_h;
+    for (int i = 0; i < nv; ++i) {
+      const double a = p.a1[i] + s[2 * nv + i];
+      const double q_pred = s[i] + h * s[nv + i] + 0.5 * h * h * a;
+      const double v_pred = s[nv + i] + h * a;
+      const double r = p.measured[i] - q_pred;
+      s[i] = q_pred + p.l_q * r;
+      s[nv + i] = v_pred + p.l_v / h * r;
+      s[2 * nv + i] = s[2 * nv + i] + p.l_d / (h * h) * r;
+    }
+    return 0;
+  } catch (const std::exception& error) {
+    last_error = error.what();
+    return 1;
+  }
 }
 
 }  // extern "C"
