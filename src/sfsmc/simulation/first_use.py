@@ -1,14 +1,15 @@
 """What a first run compiles: announced as it starts, the two compilers side by side.
 
-A fresh install compiles twice before its first closed loop: numba compiles the law's, the
-sensor's and the loop's arithmetic (``cache=True`` kernels, about 11 s, cached beside the code
-or in numba's user cache), and the C++ compiler builds the plant step
-(:mod:`sfsmc.simulation.plant_step.build`, 88 s measured, cached in ``~/.cache/sfsmc``). One
-after the other, the first ``sfsmc track ur5`` took 121 s; side by side 109 s
-(``benchmarks/first_use.py``). :func:`prepare` has numba's first compile announced (so
-nothing is said by a cached install, or ahead of an input check that fails) and starts the C++
-build in a thread, where it waits on the compiler's process (no GIL held) while numba works in
-the main thread: on two cores the two overlap.
+A wheel install (the README's ``pip install .``) carries the plant step compiled
+(``hatch_build.py``), so its first run compiles only numba's kernels: the law's, the sensor's
+and the loop's arithmetic (``cache=True``, about 11 s, cached beside the code or in
+``$NUMBA_CACHE_DIR``); the first ``sfsmc track ur5`` takes 15 s (``benchmarks/first_use.py``).
+A source checkout (an editable install), or a wheel built without a compiler or against
+another Pinocchio, also builds the C++ plant step (:mod:`sfsmc.simulation.plant_step.build`,
+28 s, cached in ``~/.cache/sfsmc``): 43 s. :func:`prepare` has numba's first compile announced
+(so nothing is said by a cached install, or ahead of an input check that fails) and starts a
+C++ build that is needed in a thread, where it waits on the compiler's process (no GIL held)
+while numba works in the main thread: on two cores the two overlap.
 """
 
 from __future__ import annotations
