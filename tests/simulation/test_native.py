@@ -256,3 +256,29 @@ def test_an_installed_wheel_carries_its_compiled_step():
     else:
         assert build.prebuilt() == build.PREBUILT, "the wheel has no usable prebuilt plant step"
         assert build.load()._name == str(build.PREBUILT)
+
+
+def test_a_non_finite_state_with_a_joint_at_rest_does_not_abort_the_process():
+    """Friction holds a joint at rest (the Minv path) at q = inf: the step returns the NaN or
+    inf for the loop to report, where an assert compiled into the step killed the process
+    with SIGABRT (exit 134) before NDEBUG was defined."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from sfsmc.model.robot import load_robot\n"
+        "from sfsmc.simulation.plant_step import native_plant\n"
+        "robot = load_robot('ur5')\n"
+        "plant = native_plant(robot.model, robot.configuration)\n"
+        "n = robot.nv\n"
+        "plant.set_effects(np.full(n, 5.0), np.full(n, 0.5), np.zeros(n))\n"
+        "state = np.vstack([np.full(n, np.inf), np.zeros(n)])\n"
+        "plant.advance(state, np.zeros(n), np.zeros((5, n)), 2, 5e-4)\n"
+        "print('FINITE', bool(np.isfinite(state).all()))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, (done.returncode, done.stderr[-300:])
+    assert "FINITE False" in done.stdout

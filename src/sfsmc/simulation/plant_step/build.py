@@ -42,13 +42,18 @@ PREBUILT = SOURCE.with_name("plant_step_prebuilt.so")
 
 #: Pinocchio's own compile definitions for its users (pinocchioTargets.cmake): the extern
 #: template declarations that make the step call the library's ABA instead of instantiating
-#: it again (seconds, not minutes, to build), and the Boost MPL limits it was built with.
+#: it again (seconds, not minutes, to build), and the Boost MPL limits it was built with;
+#: then NDEBUG, as the library itself is built: the header code compiled here keeps no
+#: assert(), whose failure on a non-finite state (an `isApprox` check in a joint's se3Action)
+#: killed the process with SIGABRT where the loop raises a SimulationError on the NaN. Asserts
+#: change no arithmetic.
 DEFINITIONS = (
     "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
     "BOOST_MPL_LIMIT_LIST_SIZE=30",
     "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
     "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
     "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+    "NDEBUG",
 )
 
 #: -ffp-contract=off: no fused multiply-adds, so the RK4 arithmetic rounds as numpy's does.
