@@ -282,3 +282,17 @@ def test_a_non_finite_state_with_a_joint_at_rest_does_not_abort_the_process():
     )
     assert done.returncode == 0, (done.returncode, done.stderr[-300:])
     assert "FINITE False" in done.stdout
+
+
+def test_a_compiler_still_running_at_exit_is_killed_and_its_folder_removed(tmp_path, monkeypatch):
+    """A checkout's first run builds the step in a daemon thread; if the process ends first,
+    the compiler must not outlive it, nor its staging folder stay."""
+    import subprocess
+
+    work = tmp_path / "staging"
+    work.mkdir()
+    compiler = subprocess.Popen(["sleep", "60"])
+    monkeypatch.setattr(build, "_running", {compiler: work})
+    build._stop_compilers()
+    assert compiler.poll() is not None  # killed, not left running
+    assert not work.exists()

@@ -9,9 +9,9 @@ install) it is built on first use: the shared library is keyed by the source, th
 Pinocchio version and its prefix, and kept in ``$SFSMC_CACHE_DIR`` (default
 ``~/.cache/sfsmc``) with its sha256 beside it: a library is loaded only when its bytes match
 (a truncated one would kill the process with SIGBUS), and one that does not is built again,
-with a warning. Building takes
-about 30 s on two cores (28 s measured; 88 s before the step ran computeMinverse's passes over
-its own 12 joint kinds); concurrent processes wait on a lock and build it once.
+with a warning. Building takes about 30 s on two cores (28 s measured; 88 s before the step ran
+computeMinverse's passes over its own 12 joint kinds); concurrent processes wait on a lock and
+build it once.
 
 ``SFSMC_NATIVE=0`` turns the compiled step off (the loop then runs the Python integrator,
 same results).
