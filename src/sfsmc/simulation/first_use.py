@@ -39,7 +39,7 @@ class _CompileNotice(event.Listener):
         super().__init__()
         self.announced = False
 
-    def on_start(self, event) -> None:
+    def on_start(self, details) -> None:
         if self.announced:
             return
         self.announced = True
@@ -47,7 +47,7 @@ class _CompileNotice(event.Listener):
         erase = "\r\x1b[K" if sys.stderr.isatty() else ""
         print(erase + NOTICE, file=sys.stderr, flush=True)
 
-    def on_end(self, event) -> None:
+    def on_end(self, details) -> None:
         """Nothing to say when a kernel is done (numba's Listener asks for both ends)."""
 
 

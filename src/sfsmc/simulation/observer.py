@@ -65,10 +65,10 @@ class JointObserver:
         dt: The sampling period h [s].
         acceleration: The nominal model's forward dynamics.
         shape: (n,) or (B, n).
-        compiled: The nominal model's compiled plant (:mod:`sfsmc.simulation.plant_step`), or
-            None: one run's sample is then one C call (its ABA and the arithmetic of
-            :func:`observer_step`, the same numbers) instead of a Pinocchio call from Python
-            and a numba one; a batch keeps the Python path.
+        compiled: The nominal model's compiled plant step (:mod:`sfsmc.simulation.
+            plant_step`): one run's sample is then one C call (its ABA and the arithmetic of
+            :func:`observer_step`, the same numbers). None, or a batch: a Pinocchio call from
+            Python and a numba one.
     """
 
     def __init__(
