@@ -247,3 +247,43 @@ def test_cli_prints_the_report_and_json(tmp_path, capsys):
     assert "diverged 0," in captured.out and "claim is not checked" in captured.err
     with pytest.raises(SfsmcError, match="initial-states"):
         _cli(["certify", "paper_1dof", "--initial-states", "0"])
+
+
+def test_a_first_use_campaign_compiles_before_its_clock_starts(tmp_path):
+    """An empty numba cache (a fresh install): the kernels compile once, announced, in the
+    campaign's own process before the clock starts, and the worker loads them, so neither the
+    throughput nor a chunk's wall time counts the ~10 s compile (issue 22)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "campaign"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    sfsmc_command = str(Path(sys.executable).with_name("sfsmc"))
+    done = subprocess.run(
+        [
+            sfsmc_command,
+            "certify",
+            "paper_2dof",
+            "--initial-states",
+            "4",
+            "--duration",
+            "0.5",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-500:]
+    assert done.stderr.count("compiling the law's") == 1  # it did compile, once
+    throughput = json.loads((out / "summary.json").read_text())["throughput"]
+    chunk_seconds = throughput["runs_this_session"] / throughput["runs_per_second_per_worker"]
+    assert chunk_seconds < 4.0, throughput  # 4 runs of 0.5 s: well under a second, not ~10 s
+    assert throughput["wall_time"] < 8.0, throughput

@@ -310,6 +310,8 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         if options["progress"] is not None:
             options["progress"](counter[0], len(chunks))
 
+    if todo and kind in ("local", "futures") and options["runner"] is run_chunk:
+        compile_before_timing(context, todo[0])
     start = time.perf_counter()
     if todo and options["progress"] is not None:  # the bar from the start, not the first chunk
         options["progress"](len(finished), len(chunks))
@@ -358,6 +360,28 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
     summary = jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return CertifyReport(out=out, summary=summary, runs=runs)
+
+
+def compile_before_timing(context: CampaignContext, chunk: Chunk) -> None:
+    """Run the chunk's first state for two samples here, before the clock starts.
+
+    On a first use numba compiles the loop's kernels in whichever process simulates first
+    (about 11 s); done here, on this machine's cache, the local workers load them instead, and
+    the throughput counts simulating, not compiling (issue 22). Already cached, it costs the
+    closed loop's rebuild and two samples."""
+
+    def first(array):
+        return None if array is None else array[:1]
+
+    one = replace(
+        chunk,
+        runs=chunk.runs[:1],
+        q0=chunk.q0[:1],
+        v0=chunk.v0[:1],
+        reference_start=first(chunk.reference_start),
+        reference_goal=first(chunk.reference_goal),
+    )
+    run_chunk(replace(context, duration=2 * context.dt), one)
 
 
 def run_bound_fields(design, plan, runs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
