@@ -26,9 +26,7 @@ from pathlib import Path
 
 from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 
-PACKAGE_DIR = "sfsmc/simulation/plant_step"
-LIBRARY = "plant_step_prebuilt.so"
-RECORD = "plant_step_prebuilt.json"
+PACKAGE_DIR = "sfsmc/simulation/plant_step"  # where build.PREBUILT lies in the wheel
 
 
 def _load_build_module(src: Path):
@@ -67,7 +65,7 @@ class CustomBuildHook(BuildHookInterface):
             import pinocchio
 
             self._work = Path(tempfile.mkdtemp(prefix="sfsmc-plant-step-"))
-            output = self._work / LIBRARY
+            output = self._work / build.PREBUILT.name
             command = build.build_command(prefix, build.SOURCE, output, cxx)
             lib = prefix / "lib"
             # the build environment's cmeel.prefix is deleted after install: find the installed
@@ -85,7 +83,7 @@ class CustomBuildHook(BuildHookInterface):
                 command, capture_output=True, text=True, timeout=build.BUILD_TIMEOUT
             )
             if done.returncode != 0:
-                raise build.NativeUnavailable(done.stderr.strip().splitlines()[-1:] or "failed")
+                raise build.NativeUnavailable((done.stderr.strip().splitlines() or ["failed"])[-1])
             seconds = time.perf_counter() - start
         except Exception as error:  # no compiler, no headers, a failed compile: a pure wheel
             self.app.display_warning(
@@ -93,18 +91,15 @@ class CustomBuildHook(BuildHookInterface):
             )
             return
         record = {
-            "pinocchio": pinocchio.__version__,
-            "source_sha256": hashlib.sha256(build.SOURCE.read_bytes()).hexdigest(),
-            "flags": list(build.FLAGS),
-            "definitions": list(build.DEFINITIONS),
+            **build.build_identity(),  # what the runtime compares before it loads the library
             "compiler": cxx,
-            "platform": sys.platform,
             "library_sha256": hashlib.sha256(output.read_bytes()).hexdigest(),
             "seconds": round(seconds, 1),
         }
-        (self._work / RECORD).write_text(json.dumps(record, indent=1) + "\n")
-        build_data["force_include"][str(output)] = f"{PACKAGE_DIR}/{LIBRARY}"
-        build_data["force_include"][str(self._work / RECORD)] = f"{PACKAGE_DIR}/{RECORD}"
+        record_file = self._work / build.PREBUILT.with_suffix(".json").name
+        record_file.write_text(json.dumps(record, indent=1) + "\n")
+        for staged in (output, record_file):
+            build_data["force_include"][str(staged)] = f"{PACKAGE_DIR}/{staged.name}"
         # a platform wheel: the library is x86_64 Linux code (not a Python extension module)
         build_data["pure_python"] = False
         build_data["tag"] = f"py3-none-{_platform_tag()}"

@@ -204,15 +204,7 @@ def _wheel_library(tmp_path, monkeypatch, **changes):
 
     library = tmp_path / build.PREBUILT.name
     shutil.copy(build.load()._name, library)
-    record = {
-        "pinocchio": pin.__version__,
-        "source_sha256": build._digest(build.SOURCE),
-        "flags": list(build.FLAGS),
-        "definitions": list(build.DEFINITIONS),
-        "platform": __import__("sys").platform,
-        "library_sha256": build._digest(library),
-        **changes,
-    }
+    record = {**build.build_identity(), "library_sha256": build._digest(library), **changes}
     library.with_suffix(".json").write_text(json.dumps(record))
     monkeypatch.setattr(module, "PREBUILT", library)
     return library

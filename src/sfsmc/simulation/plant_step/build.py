@@ -242,6 +242,20 @@ def verify(library: Path) -> str | None:
     return None if actual == recorded else "its bytes do not match their recorded hash (damaged)"
 
 
+def build_identity() -> dict[str, object]:
+    """What a compiled step is built from, as the wheel's record holds it (``hatch_build.py``
+    writes it, :func:`prebuilt` compares it): this Pinocchio, source, flags and platform."""
+    import pinocchio
+
+    return {
+        "pinocchio": pinocchio.__version__,
+        "source_sha256": _digest(SOURCE),
+        "flags": list(FLAGS),
+        "definitions": list(DEFINITIONS),
+        "platform": sys.platform,
+    }
+
+
 def prebuilt() -> Path | None:
     """The wheel's library when it was built from this source, these flags and this Pinocchio
     (its record says so) and its bytes are the ones recorded; else None."""
@@ -249,16 +263,7 @@ def prebuilt() -> Path | None:
         record = json.loads(PREBUILT.with_suffix(".json").read_text())
     except (OSError, ValueError):
         return None
-    import pinocchio
-
-    wanted = {
-        "pinocchio": pinocchio.__version__,
-        "source_sha256": _digest(SOURCE),
-        "flags": list(FLAGS),
-        "definitions": list(DEFINITIONS),
-        "platform": sys.platform,
-    }
-    if any(record.get(key) != value for key, value in wanted.items()):
+    if any(record.get(key) != value for key, value in build_identity().items()):
         return None
     try:
         return PREBUILT if _digest(PREBUILT) == record.get("library_sha256") else None
