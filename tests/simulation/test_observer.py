@@ -59,14 +59,18 @@ def test_it_is_the_default_estimator_of_a_noisy_or_delayed_setup():
     assert clean.sensing.velocity == "exact"
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda"])
-def test_the_compiled_observer_gives_the_python_observers_numbers(name, monkeypatch):
-    """One run's observer sample in one C call (the nominal model's ABA and the predict-correct
-    arithmetic in C++) against Pinocchio from Python and the numba kernel: the same run, bit
-    for bit, and it is the compiled one that runs."""
+@pytest.mark.parametrize(
+    ("name", "sensing"),
+    [("ur5", NOISY), ("panda", NOISY), ("panda", {"delay": 2}), ("ur5", {"position_noise": 1e-4})],
+)
+def test_the_compiled_observer_gives_the_python_observers_numbers(name, sensing, monkeypatch):
+    """One run's encoder and observer sample in one C call (the rounding, the nominal model's
+    ABA and the predict-correct arithmetic in C++) against numba's encoder, Pinocchio from
+    Python and the numba observer: the same run, bit for bit, over more samples than one block
+    of noise, and it is the compiled one that runs."""
     from sfsmc.simulation import loop
 
-    plan = sfsmc.build_plan(name, duration=0.3, sensing={**NOISY, "velocity": "observer"})
+    plan = sfsmc.build_plan(name, duration=0.6, sensing={**sensing, "velocity": "observer"})
     case = plan.cases[0]
     runs, used = {}, []
     shipped = loop.nominal_plant_step
@@ -79,7 +83,7 @@ def test_the_compiled_observer_gives_the_python_observers_numbers(name, monkeypa
         law = design_case(plan, case).controller()
         runs[compiled], _ = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
     assert used == [True, False]
-    for field in ("q", "v", "tau", "v_measured"):
+    for field in ("q", "v", "tau", "q_measured", "v_measured"):
         assert np.array_equal(getattr(runs[True], field), getattr(runs[False], field)), field
 
 

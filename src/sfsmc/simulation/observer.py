@@ -69,6 +69,9 @@ class JointObserver:
             plant_step`): one run's sample is then one C call (its ABA and the arithmetic of
             :func:`observer_step`, the same numbers). None, or a batch: a Pinocchio call from
             Python and a numba one.
+        encoder: With ``compiled``: (true positions, noise rows, std, resolution), buffers the
+            caller owns and rewrites (:class:`sfsmc.simulation.sensing.Sensor`); the same C
+            call then measures the position too (:meth:`update_from_encoder`).
     """
 
     def __init__(
@@ -78,6 +81,7 @@ class JointObserver:
         acceleration: Acceleration,
         shape: tuple[int, ...],
         compiled=None,
+        encoder: tuple[np.ndarray, np.ndarray, float, float] | None = None,
     ) -> None:
         if len(gains) != 3 or not np.all(np.isfinite(gains)):
             raise ScenarioError(f"observer gains = {gains!r} must be three finite numbers")
@@ -89,8 +93,9 @@ class JointObserver:
         if compiled is not None and len(shape) == 1:
             self._measured, self._applied = np.zeros(shape), np.zeros(shape)
             self._compiled = compiled.bind_observer(
-                self._state, self._measured, self._applied, self.gains, self.dt
+                self._state, self._measured, self._applied, self.gains, self.dt, encoder
             )
+        self.encoded = self._compiled is not None and encoder is not None
 
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
         """Start from the first measured position and the initial velocity, d_hat = 0."""
@@ -106,6 +111,8 @@ class JointObserver:
     def update(self, y: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The estimate at this sample from its measured position ``y`` and the torque applied
         over the last sample; returns a new array of v_hat."""
+        if self.encoded:
+            raise ScenarioError("JointObserver.update: this observer reads its own encoder")
         if self._compiled is not None:
             self._measured[...], self._applied[...] = y, tau
             self._compiled()
@@ -114,3 +121,11 @@ class JointObserver:
         a = np.asarray(self.acceleration(q_hat, v_hat, tau), dtype=float).reshape(-1)
         observer_step(self._state, a, np.asarray(y, dtype=float).reshape(-1), self.gains, self.dt)
         return self._views[1].copy()
+
+    def update_from_encoder(self, tau: np.ndarray, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """The encoder's reading of the bound true positions (noise row ``row``) and the
+        estimate from it and the torque applied over the last sample, in one C call; returns
+        new arrays (y, v_hat). Only with ``encoder`` (one run, compiled)."""
+        self._applied[...] = tau
+        self._compiled(row)
+        return self._measured.copy(), self._views[1].copy()

@@ -391,6 +391,8 @@ class Sensor:
                 )
             self.lipschitz = np.broadcast_to(gain, (n,)).copy()
         self._observer = None
+        # One run's noise rows, refilled in place (the compiled encoder keeps their address)
+        self._block = np.empty((NOISE_BLOCK, n)) if runs is None else None
         if settings.velocity == "observer":
             if acceleration is None:
                 raise ScenarioError(
@@ -398,8 +400,17 @@ class Sensor:
                     "(a URDF robot)"
                 )
             gains = settings.setup().estimator(self.dt).gains
+            encoder = None
+            if observer_plant is not None and runs is None:  # encoder and observer: one C call
+                self._true_position = np.zeros(n)
+                encoder = (
+                    self._true_position,
+                    self._block,
+                    settings.position_noise,
+                    settings.position_resolution,
+                )
             self._observer = JointObserver(
-                gains, self.dt, acceleration, self.shape, compiled=observer_plant
+                gains, self.dt, acceleration, self.shape, compiled=observer_plant, encoder=encoder
             )
         self._identity, self._delay = settings.is_identity, settings.delay
         self._std, self._resolution = settings.position_noise, settings.position_resolution
@@ -412,6 +423,7 @@ class Sensor:
         }[settings.velocity]
         self._estimating = self._mode in (DIFFERENCE, FILTERED)
         self._batch = runs is not None
+        self._encoded = self._observer is not None and self._observer.encoded
         dt, alpha = self.dt, self._alpha
         self._kernel_settings = np.array([self._std, self._resolution, alpha, dt])
         self._started = False
@@ -463,6 +475,8 @@ class Sensor:
             q_true = np.asarray(q_true, dtype=float)
         if q_true.shape != self.shape:
             raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
+        if self._encoded and not self._first:  # one run's observer: encoder and estimate in C
+            return self._delayed(*self._observe_encoded(q_true, tau))
         q = np.empty(self.shape)
         if self._std > 0:  # the next row of every run's noise stream
             if self._row == NOISE_BLOCK:
@@ -510,19 +524,45 @@ class Sensor:
             v = self._observer.update(q, tau)
         elif self._mode == _EXACT:  # a copy when delayed, so that a held value cannot change
             v = np.array(v_true, dtype=float) if self._delay else v_true
+        return self._delayed(q, v)
+
+    def _observe_encoded(
+        self, q_true: np.ndarray, tau: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One run's (q_meas, v_meas) through the compiled encoder and observer: the same
+        noise row, rounding and estimate as :func:`measure_sample` and :class:`JointObserver`
+        compute from Python, in one C call (the observer's share of a step, issue 19)."""
+        if tau is None:
+            raise SimulationError("Sensor.measure: the observer needs the last torque")
+        row = 0
+        if self._std > 0:
+            if self._row == NOISE_BLOCK:
+                self._draw_noise()
+            row = self._row
+            self._row += 1
+        self._true_position[...] = q_true
+        return self._observer.update_from_encoder(tau, row)
+
+    def _delayed(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """This sample's measurement through the delay line: the one ``delay`` samples old
+        (before the start, the first sample's)."""
         if self._delay == 0:
             return q, v
         line = self._delay_line
-        if not line:  # before the start: the first sample's values
+        if not line:
             line.extend([(q, v)] * line.maxlen)
         else:
             line.append((q, v))
         return line[0]
 
     def _draw_noise(self) -> None:
-        """The next NOISE_BLOCK standard-normal samples of every run's stream."""
-        draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
-        self._block = draws[0] if len(self.shape) == 1 else np.stack(draws, axis=1)
+        """The next NOISE_BLOCK standard-normal samples of every run's stream (one run: into
+        the same buffer, which the compiled encoder reads)."""
+        if len(self.shape) == 1:
+            self._generators[0].standard_normal(out=self._block)
+        else:
+            draws = [g.standard_normal((NOISE_BLOCK, self.n)) for g in self._generators]
+            self._block = np.stack(draws, axis=1)
         self._row = 0
 
 

@@ -130,19 +130,41 @@ class NativePlant:
         raise SimulationError("NativePlant.step before bind()")
 
     def bind_observer(
-        self, state: np.ndarray, measured: np.ndarray, applied: np.ndarray, gains, h: float
+        self,
+        state: np.ndarray,
+        measured: np.ndarray,
+        applied: np.ndarray,
+        gains,
+        h: float,
+        encoder: tuple[np.ndarray, np.ndarray, float, float] | None = None,
     ):
         """Bind the velocity observer's buffers (:class:`sfsmc.simulation.observer.
         JointObserver`, this plant being the nominal model): its state (3, nv), the measured
         positions and the applied torques (nv, written before each call), its gains (l_q, l_v,
-        l_d) and period h [s]; returns the step, one C call per sample."""
+        l_d) and period h [s]; returns the step ``observe(row=0)``, one C call per sample.
+
+        ``encoder`` = (true positions (nv), noise (rows, nv), std [rad], resolution [rad]) puts
+        the encoder of :func:`sfsmc.simulation.sensing.measure_sample` in front, in the same
+        call: each step then writes ``measured`` itself, from the true positions and noise row
+        ``row`` (the caller keeps writing the true positions; the noise buffer is refilled in
+        place, never reallocated).
+        """
         _check_buffer("observer state", state, (3, self.nv))
         _check_buffer("measured", measured, (self.nv,))
         _check_buffer("applied", applied, (self.nv,))
         gains = np.ascontiguousarray(gains, dtype=float)
         _check_buffer("gains", gains, (3,))
-        self._observer = (state, measured, applied, gains)  # kept alive while bound
         library, handle = self._library, self._handle
+        if encoder is not None:
+            true_position, noise, std, resolution = encoder
+            _check_buffer("true positions", true_position, (self.nv,))
+            _check_buffer("noise", noise, (len(noise), self.nv))
+            library.sfsmc_observer_bind_encoder(
+                handle, true_position.ctypes.data, noise.ctypes.data, std, resolution
+            )
+        else:
+            library.sfsmc_observer_bind_encoder(handle, None, None, 0.0, 0.0)
+        self._observer = (state, measured, applied, gains, encoder)  # kept alive while bound
         library.sfsmc_observer_bind(
             handle,
             state.ctypes.data,
@@ -153,8 +175,8 @@ class NativePlant:
         )
         function, failed = library.sfsmc_observer_step, self._failed
 
-        def observe() -> None:
-            if function(handle):
+        def observe(row: int = 0) -> None:
+            if function(handle, row):
                 failed()
 
         return observe

@@ -65,9 +65,14 @@ struct Plant {
   // The velocity observer's buffers (sfsmc_observer_bind, owned by the Python caller), when
   // this model is the law's nominal one (sfsmc.simulation.observer).
   double* observer = nullptr;        // (3, nv): q_hat, v_hat, d_hat
-  const double* measured = nullptr;  // y, the measured positions (nv)
+  double* measured = nullptr;        // y, the measured positions (nv)
   const double* applied = nullptr;   // the torque applied over the last sample (nv)
   double l_q = 0.0, l_v = 0.0, l_d = 0.0, observer_h = 0.0;
+  // The encoder in front of it (sfsmc_observer_bind_encoder), or none: y is then written by
+  // the caller. true_position (nv), noise (rows of nv standard normals), std [rad], step [rad].
+  const double* true_position = nullptr;
+  const double* noise = nullptr;
+  double noise_std = 0.0, resolution = 0.0;
   Vector no_disturbance;             // zeros (nv): ABA of the applied torque alone
 };
 
@@ -453,7 +458,7 @@ void sfsmc_plant_effects(void* plant, const double* coulomb, const double* visco
 // Bind the observer's buffers: its (3, nv) state (q_hat, v_hat, d_hat), the measured positions
 // and the applied torques (nv each, rewritten by the caller before every step), its gains
 // (l_q, l_v, l_d) and the sampling period h. The caller keeps them alive, unmoved.
-void sfsmc_observer_bind(void* plant, double* state, const double* measured,
+void sfsmc_observer_bind(void* plant, double* state, double* measured,
                          const double* applied, const double* gains, double h) {
   Plant& p = *static_cast<Plant*>(plant);
   p.observer = state;
@@ -466,16 +471,39 @@ void sfsmc_observer_bind(void* plant, double* state, const double* measured,
   p.no_disturbance = Vector::Zero(p.model.nv);
 }
 
-// One predict-correct sample of the observer on the bound buffers: a = ABA(q_hat, v_hat, tau)
-// of this model, then sfsmc.simulation.observer.observer_step's arithmetic, in its order.
+// Put an encoder in front of the bound observer: each sfsmc_observer_step(row) first writes
+// y = rint((true_position + std noise[row]) / resolution) resolution, the arithmetic of
+// sfsmc.simulation.sensing.measure_sample in its order (std = 0 or resolution = 0 skip the noise
+// or the rounding). The caller keeps the buffers alive, unmoved.
+void sfsmc_observer_bind_encoder(void* plant, const double* true_position, const double* noise,
+                                 double std, double resolution) {
+  Plant& p = *static_cast<Plant*>(plant);
+  p.true_position = true_position;
+  p.noise = noise;
+  p.noise_std = std;
+  p.resolution = resolution;
+}
+
+// One predict-correct sample of the observer on the bound buffers: the encoder's y from noise
+// row ``row`` if one is bound, a = ABA(q_hat, v_hat, tau) of this model, then
+// sfsmc.simulation.observer.observer_step's arithmetic, in its order.
 // Returns 0, or 1 if unbound or Pinocchio threw.
-int sfsmc_observer_step(void* plant) {
+int sfsmc_observer_step(void* plant, long row) {
   Plant& p = *static_cast<Plant*>(plant);
   if (p.observer == nullptr) {
     last_error = "observer step before sfsmc_observer_bind";
     return 1;
   }
   const int nv = p.model.nv;
+  if (p.true_position != nullptr) {
+    const double* w = p.noise + row * nv;
+    for (int i = 0; i < nv; ++i) {
+      double x = p.true_position[i];
+      if (p.noise_std > 0.0) x = x + p.noise_std * w[i];
+      if (p.resolution > 0.0) x = std::nearbyint(x / p.resolution) * p.resolution;
+      p.measured[i] = x;
+    }
+  }
   try {
     double* s = p.observer;
     p.q1 = Eigen::Map<const Vector>(s, nv);
