@@ -17,7 +17,12 @@ Per cell:
   anywhere within the URDF limits, each run's quintic from its own start in the limits);
 - the default case (``sfsmc track ROBOT --sensing ...``, 10 s): its final max |e|, chattering
   (mean |tau_k - tau_k-1| of its noisiest joint) and RMS velocity error (the root mean square
-  over the joints of each joint's RMS of v_measured - v).
+  over the joints of each joint's RMS of v_measured - v), and the estimate's own error, the
+  same against the velocity at the sample it measured (:func:`estimate_error_rms`).
+
+A second table puts each estimator's own error under the noisy encoder against the raw
+difference's, per robot and delay (the issue's goal: the differentiator and the observer at
+most half of it).
 
 Any cell is ``sfsmc certify ROBOT --initial-states 50 --duration 6 --sensing
 velocity=V,delay=D[,position_resolution=5.99e-06,position_noise=5e-05][,filter_cutoff=50]``.
@@ -64,7 +69,18 @@ HEADERS = (
     "default final |e| [rad]",
     "chattering [N m]",
     "v error RMS [rad/s]",
+    "estimate error RMS [rad/s]",
 )
+
+
+def estimate_error_rms(v_measured: np.ndarray, v: np.ndarray, delay: int) -> float:
+    """RMS over the joints of each joint's RMS of v_measured_k - v_(k - delay): the estimator's
+    own error against the velocity at the sample it measured (the delay line hands the
+    first sample's values out before the start), the delay's transport left out; it is the
+    same for every estimator, and grows to dominate the error against today's v."""
+    then = v[np.maximum(np.arange(len(v)) - delay, 0)]
+    per_joint = np.sqrt(np.mean(np.square(v_measured - then), axis=0))
+    return math.sqrt(float(np.mean(np.square(per_joint))))
 
 
 def sensing(estimator: str, delay: int, sensor: str) -> dict:
@@ -83,7 +99,7 @@ def cell(name: str, estimator: str, delay: int, sensor: str, starts: int, durati
             run = track(name, sensing=settings, duration=10.0)
         except SensingError as error:
             radius = re.search(r"spectral radius ([0-9.]+)", str(error))
-            return [*head, f"refused ({radius.group(1) if radius else '?'})", *["-"] * 7]
+            return [*head, f"refused ({radius.group(1) if radius else '?'})", *["-"] * 8]
         case = run.cases[0]
         with tempfile.TemporaryDirectory() as folder:
             report = certify(
@@ -103,6 +119,10 @@ def cell(name: str, estimator: str, delay: int, sensor: str, starts: int, durati
     margin = loop.analysis.margin if loop is not None else float("nan")
     noisiest = int(np.argmax(m.chattering))
     velocity_rms = math.sqrt(float(np.mean(np.square(m.velocity_error_rms or (0.0,)))))
+    result = case.result
+    own_rms = (
+        0.0 if result.v_measured is None else estimate_error_rms(result.v_measured, result.v, delay)
+    )
     return [
         *head,
         f"accepted ({radius:.3f}, x{margin:.3g})",
@@ -113,6 +133,7 @@ def cell(name: str, estimator: str, delay: int, sensor: str, starts: int, durati
         f"{max(m.final_abs_error):.2g}" + (" (failed)" if case.verdict.failures else ""),
         f"{m.chattering[noisiest]:.3g}",
         f"{velocity_rms:.3g}",
+        f"{own_rms:.3g}",
     ]
 
 
@@ -144,6 +165,8 @@ def main(argv: list[str]) -> None:
     print(table(HEADERS, rows))
     print()
     print(summary(rows, delays))
+    print()
+    print(against_difference(rows, delays))
 
 
 def summary(rows: list[list[str]], delays) -> str:
@@ -164,6 +187,29 @@ def summary(rows: list[list[str]], delays) -> str:
     return (
         "velocity = observer (the default under noise or delay): runs not tracked of the "
         "campaign, the default case's final |e| [rad]\n" + table(headers, lines)
+    )
+
+
+def against_difference(rows: list[list[str]], delays) -> str:
+    """The differentiator's and the observer's own velocity error over the raw difference's,
+    noisy encoder, per robot and delay."""
+    by_key = {(r[0], r[1], r[2], r[3]): r for r in rows}
+    lines = []
+    for name in dict.fromkeys(r[0] for r in rows):
+        for estimator in ("differentiator", "observer"):
+            cells = []
+            for delay in delays:
+                mine = by_key.get((name, "noisy", estimator, str(delay)))
+                raw = by_key.get((name, "noisy", "difference", str(delay)))
+                if mine is None or raw is None or "-" in (mine[-1], raw[-1]):
+                    cells.append("-")
+                else:
+                    cells.append(f"{float(mine[-1]) / float(raw[-1]):.2f}")
+            lines.append([name, estimator, *cells])
+    headers = ["robot", "velocity", *[f"delay {d}" for d in delays]]
+    return (
+        "Noisy encoder: the estimate's own velocity error RMS over the raw difference's (goal: "
+        "at most 0.5)\n" + table(headers, lines)
     )
 
 

@@ -154,7 +154,7 @@ class PlantSettings:
         import tomllib
 
         table: dict[str, Any] = {} if base is None else base.to_table()
-        for pair in _pairs(text):
+        for pair in split_pairs(text):
             key, sep, value = pair.partition("=")
             if not sep or not key.strip() or not value.strip():
                 raise ScenarioError(f"--plant: '{pair}' is not KEY=VALUE")
@@ -245,7 +245,7 @@ def _values(value: float | tuple[float, ...]) -> tuple[float, ...]:
     return value if isinstance(value, tuple) else (value,)
 
 
-def _pairs(text: str) -> list[str]:
+def split_pairs(text: str) -> list[str]:
     """``KEY=VALUE`` pairs split at commas outside brackets."""
     pairs, depth, current = [], 0, ""
     for char in text:

@@ -8,7 +8,7 @@ import pytest
 import sfsmc
 from sfsmc.cases.case import design_case, simulate_case
 from sfsmc.control.measurement import observer_gains
-from sfsmc.exceptions import ScenarioError
+from sfsmc.exceptions import ScenarioError, SensingError
 from sfsmc.simulation.observer import JointObserver
 
 ENCODER = 2 * np.pi / 2**20
@@ -50,6 +50,48 @@ def test_under_noise_it_halves_the_backward_difference_s_velocity_error(name):
         finals[velocity] = max(metrics.final_abs_error)
     assert errors["observer"] <= 0.5 * errors["difference"]
     assert finals["observer"] <= 5e-3
+
+
+def test_a_light_wrist_gets_a_faster_observer_and_its_velocity_error_drops():
+    """The automatic rate follows the disturbance through each joint's inertia: xArm7's last
+    joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above the default, the heavy
+    joints keep about it, the sensor's gains differ per joint, and that wrist's velocity error is a
+    fraction of the one the default rate gives (1.1 rad/s RMS at 1e4 when measured)."""
+    from sfsmc.control.measurement import DEFAULT_OBSERVER_RATE
+
+    noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    errors = {}
+    for rate in ("auto", DEFAULT_OBSERVER_RATE):
+        sensing = {**noisy, "velocity": "observer", "observer_rate": rate}
+        plan = sfsmc.build_plan("xarm7", duration=1.0, sensing=sensing)
+        if rate == "auto":
+            rates = plan.sensing.observer_rate
+            print(rates)
+            assert min(rates) == DEFAULT_OBSERVER_RATE and max(rates[:4]) < 2 * min(rates)
+            assert rates[-1] > 30 * DEFAULT_OBSERVER_RATE
+        case = plan.cases[0]
+        law = design_case(plan, case).controller()
+        _result, metrics = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
+        errors[rate] = metrics.velocity_error_rms[-1]
+    assert errors["auto"] < 0.4 * errors[DEFAULT_OBSERVER_RATE]
+
+
+def test_per_joint_gains_reach_the_observer_and_wrong_lengths_are_refused():
+    from sfsmc.simulation.loop import nominal_acceleration
+    from sfsmc.simulation.sensing import SensingSettings, Sensor
+
+    robot = sfsmc.load_robot("ur5")
+    rates = (1e4, 1e4, 1e4, 1e4, 1e5, 1e6)
+    settings = SensingSettings(velocity="observer", position_noise=5e-5, observer_rate=rates)
+    sensor = Sensor(settings, 1e-3, 6, runs=2, acceleration=nominal_acceleration(robot))
+    gains = sensor._observer.gains
+    assert gains.shape == (3, 12)
+    assert np.array_equal(gains[:, :6], gains[:, 6:])  # every run, the same joints' gains
+    assert len({tuple(column) for column in gains[:, :6].T}) == 3
+    with pytest.raises(SensingError, match=r"observer_rate has 6 values, expected 1 or n = 7"):
+        sfsmc.build_plan("panda", duration=0.5, sensing={**NOISY, "observer_rate": list(rates)})
+    with pytest.raises(ScenarioError, match="observer_rate = 'fast' must be 'auto', a number"):
+        SensingSettings(velocity="observer", observer_rate="fast")
 
 
 def test_it_is_the_default_estimator_of_a_noisy_or_delayed_setup():

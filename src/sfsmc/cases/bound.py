@@ -24,6 +24,7 @@ from ..control.fixed_time import (
     settling_bounds,
 )
 from ..control.gains import SFSMCGains
+from ..control.measurement import DEFAULT_OBSERVER_RATE
 from ..control.sampled_loop import GAIN_MARGIN, SEARCH, format_filters
 from ..model.robot import Robot
 from .case import design_case
@@ -317,6 +318,7 @@ class BoundReport:
                 else "N m   (eq 41)"
             ),
             *(_loop_lines(d) if d.loop is not None else []),
+            *_observer_lines(self.plan.sensing),
             "",
             *self._t_max_lines(),
         ]
@@ -353,6 +355,19 @@ def _loop_lines(design: Design) -> list[str]:
         f"(required {GAIN_MARGIN:g})",
         f"  chosen                  tde_filter {format_filters(choice.tde_filter)}, reaching step "
         f"{choice.step:g} ({choice.reason})",
+    ]
+
+
+def _observer_lines(sensing) -> list[str]:
+    """The observer's per-joint rates, when it runs (its gains follow from them)."""
+    if sensing.velocity != "observer":
+        return []
+    rate = sensing.observer_rate
+    rates = rate if isinstance(rate, tuple) else (DEFAULT_OBSERVER_RATE if rate is None else rate,)
+    return [
+        f"  observer rate           [{', '.join(f'{r:.3g}' for r in rates)}] rad/s^3   (how fast "
+        "the acceleration its model misses may change: the disturbance's rate through each "
+        f"joint's inertia, at least {DEFAULT_OBSERVER_RATE:g}, unless given)"
     ]
 
 

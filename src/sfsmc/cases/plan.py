@@ -746,6 +746,14 @@ def _sensing(
             f"{where}: sensing.velocity = 'observer' runs the nominal model of a URDF robot; "
             f"{plant.name} has none (use difference, filtered or differentiator)"
         )
+    if settings.velocity == "observer":
+        rate = settings.observer_rate
+        if isinstance(rate, tuple) and len(rate) != plant.nv:
+            raise SensingError(
+                f"{where}: sensing.observer_rate has {len(rate)} values, expected 1 or "
+                f"n = {plant.nv} (one per joint of {plant.name})"
+            )
+        return settings.resolve_rate(disturbance_rate(plant, disturbance, simulation.duration))
     if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
         return settings
     gains = gains or SFSMCGains()
@@ -858,6 +866,22 @@ def disturbance_acceleration(
     times = np.arange(0.0, min(duration, 10.0), 2.5e-4)  # 40 samples per period at 100 Hz
     peak = np.abs(np.asarray(disturbance(times))).max(axis=0)
     return peak * np.diag(np.linalg.inv(plant.mass_matrix(plant.neutral())))
+
+
+def disturbance_rate(
+    plant: Robot | Plant, disturbance: Disturbance | None, duration: float
+) -> np.ndarray:
+    """How fast the disturbance changes each joint's acceleration [rad/s^3]: max_t |d_i'(t)|
+    over the run (central differences at 40 samples per period of 100 Hz) times (M^-1)_ii at
+    the robot's neutral position, as :func:`disturbance_acceleration` (0 without one): the
+    part of the acceleration the observer's model misses that moves fastest
+    (:meth:`sfsmc.simulation.sensing.SensingSettings.resolve_rate`)."""
+    if disturbance is None or not isinstance(plant, Robot):
+        return np.zeros(plant.nv)
+    step = 2.5e-4
+    times = np.arange(0.0, min(duration, 10.0) + step, step)
+    rate = np.abs(np.gradient(np.asarray(disturbance(times), dtype=float), step, axis=0))
+    return rate.max(axis=0) * np.diag(np.linalg.inv(plant.mass_matrix(plant.neutral())))
 
 
 def reaching_speed(

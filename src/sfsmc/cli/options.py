@@ -74,7 +74,8 @@ def add_sensing_option(parser: argparse.ArgumentParser) -> None:
         help="what the controller measures, over the scenario's [sensing]: e.g. "
         "velocity=difference,delay=1,position_noise=5e-5,position_resolution=5.99e-6 "
         "(keys: position_resolution, position_noise, velocity, filter_cutoff, "
-        "differentiator_order, differentiator_gain, delay, seed, stream)",
+        "differentiator_order, differentiator_gain, observer_rate, delay, seed, stream; a list "
+        "per joint in brackets)",
     )
 
 
@@ -98,11 +99,12 @@ def sensing_overrides(text: str | None) -> dict[str, object] | None:
     import tomllib
 
     from ..exceptions import ScenarioError
+    from ..plant_settings import split_pairs
 
     if text is None:
         return None
     table: dict[str, object] = {}
-    for pair in filter(None, (p.strip() for p in text.split(","))):
+    for pair in split_pairs(text):
         key, sep, value = pair.partition("=")
         key = key.strip()
         if not sep or not key or not value.strip():

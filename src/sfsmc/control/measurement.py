@@ -202,7 +202,8 @@ class MeasurementSetup:
         position_std: Standard deviation of the measured position's error [rad or m]: the
             noise and the quantization step / sqrt(12).
         observer_rate: ``observer``: the standard deviation of the change per second of the
-            acceleration its model misses [rad/s^3] (:func:`observer_gains`).
+            acceleration its model misses [rad/s^3] (:func:`observer_gains`), one for every
+            joint or one per joint.
     """
 
     velocity: str = "exact"
@@ -210,7 +211,7 @@ class MeasurementSetup:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     position_std: float = 0.0
-    observer_rate: float | None = None
+    observer_rate: float | tuple[float, ...] | None = None
 
     @property
     def is_exact(self) -> bool:
@@ -225,7 +226,17 @@ class MeasurementSetup:
             differentiator_order=self.differentiator_order,
         )
 
-    def estimator(self, dt: float) -> EstimatorModel:
+    def estimators(self, dt: float, n: int) -> tuple[EstimatorModel, ...]:
+        """The estimator of each of ``n`` joints (they differ only in an observer's per-joint
+        rates)."""
+        if isinstance(self.observer_rate, tuple) and len(self.observer_rate) != n:
+            raise GainError(
+                f"sensing.observer_rate has {len(self.observer_rate)} values, expected 1 or n = {n}"
+            )
+        return tuple(self.estimator(dt, joint) for joint in range(n))
+
+    def estimator(self, dt: float, joint: int = 0) -> EstimatorModel:
+        """Joint ``joint``'s estimator (the same for every joint but an observer's rate)."""
         if self.velocity == "filtered":
             return EstimatorModel("filtered", alpha=filter_alpha(self.filter_cutoff, dt))
         if self.velocity == "differentiator":
@@ -234,7 +245,11 @@ class MeasurementSetup:
             )
             return EstimatorModel("differentiator", order=order)
         if self.velocity == "observer":
-            rate = DEFAULT_OBSERVER_RATE if self.observer_rate is None else self.observer_rate
+            rate = self.observer_rate
+            if rate is None:
+                rate = DEFAULT_OBSERVER_RATE
+            elif isinstance(rate, tuple):
+                rate = rate[joint]
             return EstimatorModel("observer", gains=observer_gains(dt, self.position_std, rate))
         return EstimatorModel(self.velocity)
 

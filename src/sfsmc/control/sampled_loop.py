@@ -556,6 +556,19 @@ class LoopChoice:
         }
 
 
+def _distinct(
+    filters: Sequence[float], estimators: Sequence[EstimatorModel]
+) -> list[tuple[float, EstimatorModel]]:
+    """The distinct (filter, estimator) pairs of the joints, in a fixed order (one joint's
+    loop each: a joint differs from another only in these)."""
+    if len(filters) == 1 and len(estimators) > 1:
+        filters = tuple(filters) * len(estimators)
+    if len(estimators) == 1 and len(filters) > 1:
+        estimators = tuple(estimators) * len(filters)
+    pairs = dict.fromkeys(zip(filters, estimators, strict=True))
+    return sorted(pairs, key=lambda pair: (pair[0], pair[1].gains))
+
+
 def law_model(tde: int, tde_filter: float, step: float, dt: float) -> LawModel:
     """The law's loop settings: the estimate's order, its filter [s] as a gain, the step."""
     return LawModel(tde=tde, tde_gain=1.0 if tde_filter == 0 else dt / (dt + tde_filter), step=step)
@@ -599,23 +612,23 @@ def noise_filters(
         # torque noise moves a light joint faster than that (UR5's wrist_3 at 0 ms: 255 rad/s^2
         # of noise against L = 72) and it loses its sliding mode: the run diverged
         return (max(float(floor), NOISY_TDE_FILTER),) * n
-    chain, estimator = setup.chain(dt), setup.estimator(dt)
+    chain, estimators = setup.chain(dt), setup.estimators(dt, n)
     top = (rho_range[1], rho_range[1])
     candidates = [float(floor)] + [f for f in FILTERS if f > floor]
-    gains: dict[float, float] = {}
+    gains: dict[tuple[float, EstimatorModel], float] = {}
 
-    def torque_std(f: float, inertia: float) -> float:
-        if f not in gains:
+    def torque_std(f: float, inertia: float, estimator: EstimatorModel) -> float:
+        if (f, estimator) not in gains:
             law = law_model(tde, f, 1.0, dt)
-            gains[f] = noise_gain(chain, estimator, law, lambda_range, top, dt, lag)
-        return inertia * setup.position_std * gains[f] / dt
+            gains[f, estimator] = noise_gain(chain, estimator, law, lambda_range, top, dt, lag)
+        return inertia * setup.position_std * gains[f, estimator] / dt
 
     chosen = []
-    for inertia, limit in zip(joint_inertia, effort, strict=True):
+    for inertia, limit, estimator in zip(joint_inertia, effort, estimators, strict=True):
         if not math.isfinite(limit):
             chosen.append(max(float(floor), NOISY_TDE_FILTER))
             continue
-        fits = (f for f in candidates if torque_std(f, inertia) <= NOISE_SHARE * limit)
+        fits = (f for f in candidates if torque_std(f, inertia, estimator) <= NOISE_SHARE * limit)
         chosen.append(next(fits, candidates[-1]))
     return tuple(chosen)
 
@@ -655,12 +668,19 @@ def choose_loop(
         lag: A first-order actuator's time constant [s] the plant puts behind the command.
         joints: The number of joints (for scalar filters; default: the filters' length or 1).
     """
-    chain, estimator = setup.chain(dt), setup.estimator(dt)
 
     def per_joint(value: float | Sequence[float]) -> tuple[float, ...]:
         if isinstance(value, int | float):
             return (float(value),) * (joints or 1)
         return tuple(float(v) for v in value)
+
+    chain = setup.chain(dt)
+    if isinstance(setup.observer_rate, tuple):  # an observer of per-joint rates
+        estimators = setup.estimators(dt, len(setup.observer_rate))
+    else:
+        estimators = (setup.estimator(dt),) * max(
+            joints or 1, len(per_joint(tde_filter if tde_filter is not None else preferred_filter))
+        )
 
     if tde_filter is not None:
         filter_sets = [per_joint(tde_filter)]
@@ -679,7 +699,7 @@ def choose_loop(
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
             analyses = [
                 analyse(chain, estimator, law_model(tde, f, s, dt), lambda_range, rhos, dt, lag)
-                for f in sorted(set(filters))
+                for f, estimator in _distinct(filters, estimators)
             ]
             tried += 1
             worst = max(analyses, key=lambda a: (not a.accepted, a.radius))

@@ -44,10 +44,10 @@ def observer_step(
     """One predict-correct step of every joint, in place (module docstring).
 
     state: (3, N) rows q_hat, v_hat, d_hat; a: the model's acceleration (N,); y: the measured
-    positions (N,); gains: (l_q, l_v, l_d).
+    positions (N,); gains: (3, N), rows l_q, l_v, l_d of each joint.
     """
-    l_q, l_v, l_d = gains[0], gains[1], gains[2]
     for i in range(state.shape[1]):
+        l_q, l_v, l_d = gains[0, i], gains[1, i], gains[2, i]
         acceleration = a[i] + state[2, i]
         q_pred = state[0, i] + h * state[1, i] + 0.5 * h * h * acceleration
         v_pred = state[1, i] + h * acceleration
@@ -61,7 +61,8 @@ class JointObserver:
     """The observer of the module docstring for one run (n,) or a batch (B, n).
 
     Args:
-        gains: (l_q, l_v, l_d) (:func:`sfsmc.control.measurement.observer_gains`).
+        gains: (l_q, l_v, l_d) (:func:`sfsmc.control.measurement.observer_gains`), the same
+            for every joint, or (3, N) with N = prod(shape): each joint's.
         dt: The sampling period h [s].
         acceleration: The nominal model's forward dynamics.
         shape: (n,) or (B, n).
@@ -83,9 +84,14 @@ class JointObserver:
         compiled=None,
         encoder: tuple[np.ndarray, np.ndarray, float, float] | None = None,
     ) -> None:
-        if len(gains) != 3 or not np.all(np.isfinite(gains)):
-            raise ScenarioError(f"observer gains = {gains!r} must be three finite numbers")
-        self.gains = np.asarray(gains, dtype=float)
+        size = int(np.prod(shape))
+        gains = np.asarray(gains, dtype=float)
+        if gains.shape not in ((3,), (3, size)) or not np.all(np.isfinite(gains)):
+            raise ScenarioError(
+                f"observer gains = {gains.tolist()!r} must be three finite numbers, or three "
+                f"rows of {size}"
+            )
+        self.gains = np.ascontiguousarray(np.broadcast_to(gains.reshape(3, -1), (3, size)))
         self.dt, self.acceleration, self.shape = float(dt), acceleration, shape
         self._state = np.zeros((3, int(np.prod(shape))))
         self._views = tuple(row.reshape(shape) for row in self._state)

@@ -63,7 +63,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
-from ..control.measurement import DEFAULT_ORDER, ESTIMATORS, MeasurementSetup
+from ..control.measurement import (
+    DEFAULT_OBSERVER_RATE,
+    DEFAULT_ORDER,
+    ESTIMATORS,
+    MeasurementSetup,
+)
 from ..exceptions import ScenarioError, SimulationError
 from ..specs import FieldError, fmt, under
 from .differentiator import (
@@ -179,8 +184,10 @@ class SensingSettings:
         differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
         observer_rate: ``observer``: the standard deviation of the change per second of the
-            acceleration its model misses [rad/s^3] (> 0; default
-            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`); refused otherwise.
+            acceleration its model misses [rad/s^3]: None or ``"auto"`` (resolved per joint
+            from the disturbance by :meth:`resolve_rate`; unresolved,
+            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`), a number > 0, or one
+            per joint; refused otherwise.
         delay: Samples between a measurement and the torque it produces, an integer >= 0.
         seed: Seed of the noise, an integer >= 0.
         stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
@@ -193,7 +200,7 @@ class SensingSettings:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     differentiator_gain: float | str | tuple[float, ...] | None = None
-    observer_rate: float | None = None
+    observer_rate: float | tuple[float, ...] | None = None
     delay: int = 0
     seed: int = 0
     stream: int = 0
@@ -226,8 +233,7 @@ class SensingSettings:
             self._put("differentiator_order", _integer("differentiator_order", order, rule, 1, top))
             self._put("differentiator_gain", _gain(self.differentiator_gain))
         if self.observer_rate is not None:
-            rate = _number("observer_rate", self.observer_rate, "[rad/s^3]", positive=True)
-            self._put("observer_rate", rate)
+            self._put("observer_rate", _rate(self.observer_rate))
         self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
         self._put("seed", _integer("seed", self.seed, "an integer >= 0", 0))
         self._put("stream", _integer("stream", self.stream, "an integer >= 0", 0))
@@ -277,6 +283,23 @@ class SensingSettings:
             and self.delay == 0
         )
 
+    def resolve_rate(self, rate: np.ndarray) -> SensingSettings:
+        """These settings with an observer's automatic rate replaced by one per joint:
+        max(:data:`~sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`, rate_i) [rad/s^3], with
+        ``rate`` how fast the acceleration the nominal model misses changes on each joint
+        (:func:`sfsmc.cases.plan.disturbance_rate`). Settings with a rate given, or another
+        estimator, are returned unchanged.
+
+        A light wrist is where it matters: xArm7's last joint (1e-4 kg m^2) under eq 72's
+        100 Hz term, 0.1 N m at its peak there, sees its acceleration change at up to 6e5
+        rad/s^3; at the default's 1e4 the observer's velocity lagged it by 1.1 rad/s RMS, at 1e6
+        by 0.19, while the heavy joints are best at 1e4 (readings item 35).
+        """
+        if self.velocity != "observer" or self.observer_rate is not None:
+            return self
+        rates = np.maximum(DEFAULT_OBSERVER_RATE, np.asarray(rate, dtype=float).reshape(-1))
+        return dataclasses.replace(self, observer_rate=tuple(float(r) for r in rates))
+
     def resolve_gain(self, acceleration: np.ndarray | float, dt: float) -> SensingSettings:
         """These settings with ``differentiator_gain = "auto"`` replaced by one L per joint.
 
@@ -291,6 +314,21 @@ class SensingSettings:
         return dataclasses.replace(
             self, differentiator_gain=tuple(float(x) for x in np.atleast_1d(gain))
         )
+
+
+def _rate(value: Any) -> float | tuple[float, ...] | None:
+    """``observer_rate``: "auto" (None), a number > 0 or one per joint [rad/s^3]."""
+    if value == "auto":
+        return None
+    rule = "must be 'auto', a number > 0 or one per joint [rad/s^3]"
+    try:
+        if isinstance(value, Sequence) and not isinstance(value, str) and len(value) > 0:
+            return tuple(_number("observer_rate", v, "", positive=True) for v in value)
+        if not isinstance(value, str):
+            return _number("observer_rate", value, "", positive=True)
+    except FieldError:
+        pass
+    raise FieldError(_OWNER, "observer_rate", f" = {fmt(value)} {rule}")
 
 
 def _gain(value: Any) -> str | float | tuple[float, ...]:
@@ -399,7 +437,9 @@ class Sensor:
                     "sensing: velocity = 'observer' needs the nominal model's forward dynamics "
                     "(a URDF robot)"
                 )
-            gains = settings.setup().estimator(self.dt).gains
+            estimators = settings.setup().estimators(self.dt, n)  # per joint (their rates)
+            gains = np.array([e.gains for e in estimators]).T  # (3, n)
+            gains = gains if runs is None else np.tile(gains, (1, runs))
             encoder = None
             if observer_plant is not None and runs is None:  # encoder and observer: one C call
                 self._true_position = np.zeros(n)

@@ -140,8 +140,9 @@ class NativePlant:
     ):
         """Bind the velocity observer's buffers (:class:`sfsmc.simulation.observer.
         JointObserver`, this plant being the nominal model): its state (3, nv), the measured
-        positions and the applied torques (nv, written before each call), its gains (l_q, l_v,
-        l_d) and period h [s]; returns the step ``observe(row=0)``, one C call per sample.
+        positions and the applied torques (nv, written before each call), its gains (3, nv:
+        rows l_q, l_v, l_d of each joint) and period h [s]; returns the step
+        ``observe(row=0)``, one C call per sample.
 
         ``encoder`` = (true positions (nv), noise (rows, nv), std [rad], resolution [rad]) puts
         the encoder of :func:`sfsmc.simulation.sensing.measure_sample` in front, in the same
@@ -153,7 +154,7 @@ class NativePlant:
         _check_buffer("measured", measured, (self.nv,))
         _check_buffer("applied", applied, (self.nv,))
         gains = np.ascontiguousarray(gains, dtype=float)
-        _check_buffer("gains", gains, (3,))
+        _check_buffer("gains", gains, (3, self.nv))
         library, handle = self._library, self._handle
         if encoder is not None:
             true_position, noise, std, resolution = encoder

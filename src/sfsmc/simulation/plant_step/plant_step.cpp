@@ -67,7 +67,8 @@ struct Plant {
   double* observer = nullptr;        // (3, nv): q_hat, v_hat, d_hat
   double* measured = nullptr;        // y, the measured positions (nv)
   const double* applied = nullptr;   // the torque applied over the last sample (nv)
-  double l_q = 0.0, l_v = 0.0, l_d = 0.0, observer_h = 0.0;
+  std::vector<double> observer_gains;  // (3, nv): rows l_q, l_v, l_d of each joint
+  double observer_h = 0.0;
   // The encoder in front of it (sfsmc_observer_bind_encoder), or none: y is then written by
   // the caller. true_position (nv), noise (rows of nv standard normals), std [rad], step [rad].
   const double* true_position = nullptr;
@@ -457,16 +458,15 @@ void sfsmc_plant_effects(void* plant, const double* coulomb, const double* visco
 
 // Bind the observer's buffers: its (3, nv) state (q_hat, v_hat, d_hat), the measured positions
 // and the applied torques (nv each, rewritten by the caller before every step), its gains
-// (l_q, l_v, l_d) and the sampling period h. The caller keeps them alive, unmoved.
+// ((3, nv): l_q, l_v, l_d of each joint, copied) and the sampling period h. The caller keeps
+// them alive, unmoved.
 void sfsmc_observer_bind(void* plant, double* state, double* measured,
                          const double* applied, const double* gains, double h) {
   Plant& p = *static_cast<Plant*>(plant);
   p.observer = state;
   p.measured = measured;
   p.applied = applied;
-  p.l_q = gains[0];
-  p.l_v = gains[1];
-  p.l_d = gains[2];
+  p.observer_gains.assign(gains, gains + 3 * p.model.nv);
   p.observer_h = h;
   p.no_disturbance = Vector::Zero(p.model.nv);
 }
@@ -510,14 +510,16 @@ int sfsmc_observer_step(void* plant, long row) {
     p.v1 = Eigen::Map<const Vector>(s + nv, nv);
     acceleration(p, p.q1, p.v1, p.applied, p.no_disturbance.data(), p.a1);
     const double h = p.observer_h;
+    const double* g = p.observer_gains.data();
     for (int i = 0; i < nv; ++i) {
+      const double l_q = g[i], l_v = g[nv + i], l_d = g[2 * nv + i];
       const double a = p.a1[i] + s[2 * nv + i];
       const double q_pred = s[i] + h * s[nv + i] + 0.5 * h * h * a;
       const double v_pred = s[nv + i] + h * a;
       const double r = p.measured[i] - q_pred;
-      s[i] = q_pred + p.l_q * r;
-      s[nv + i] = v_pred + p.l_v / h * r;
-      s[2 * nv + i] = s[2 * nv + i] + p.l_d / (h * h) * r;
+      s[i] = q_pred + l_q * r;
+      s[nv + i] = v_pred + l_v / h * r;
+      s[2 * nv + i] = s[2 * nv + i] + l_d / (h * h) * r;
     }
     return 0;
   } catch (const std::exception& error) {
