@@ -227,6 +227,95 @@ def sfsmc_torque(
                 out[base + j] = math.nan
 
 
+#: Iterations of :func:`_box_projection`'s active-set method before its fallback, and the
+#: fallback's sweeps (projected Gauss-Seidel).
+BOX_ITERATIONS, BOX_SWEEPS = 32, 2000
+
+
+@njit(cache=True)
+def _box_projection(
+    M: np.ndarray,
+    base: np.ndarray,
+    u_free: np.ndarray,
+    effort: np.ndarray,
+    tau: np.ndarray,
+    side: np.ndarray,
+) -> None:
+    """The correction nearest u_free in M's metric whose torque base + M u lies in the box.
+
+    min 1/2 (u - u_free)' M (u - u_free) over |base + M u| <= effort, i.e. in tau = base + M u
+    the projection of tau_free onto the box in M^-1's metric: strictly convex, one solution,
+    whose conditions (KKT) say what the implicit law's per-joint clip says for M = m0 I: a joint
+    inside the box gets its free correction exactly (u_j = u_free_j), a joint at its upper
+    bound a correction short of it (u_j <= u_free_j), at its lower bound beyond it
+    (u_j >= u_free_j). Solved by the primal-dual active-set method (Hintermueller, Ito and
+    Kunisch 2002) from the clipped free torque, with projected Gauss-Seidel on tau as the
+    fallback where it cycles. Writes tau (within the box) and side (+1 at the upper bound, -1
+    at the lower, 0 free); the caller solves the applied correction back from tau.
+    """
+    n = base.shape[0]
+    tau_free = base + M @ u_free
+    for j in range(n):
+        side[j] = 1.0 if tau_free[j] > effort[j] else (-1.0 if tau_free[j] < -effort[j] else 0.0)
+    u = u_free.copy()
+    converged = False
+    for _ in range(BOX_ITERATIONS):
+        bound = np.nonzero(side)[0]
+        free = np.nonzero(side == 0.0)[0]
+        u[:] = u_free
+        if bound.size > 0:  # the bound joints' corrections, the free ones' kept
+            rhs = np.empty(bound.size)
+            block = np.empty((bound.size, bound.size))
+            for a in range(bound.size):
+                j = bound[a]
+                rhs[a] = side[j] * effort[j] - base[j]
+                for f in free:
+                    rhs[a] -= M[j, f] * u_free[f]
+                for b in range(bound.size):
+                    block[a, b] = M[j, bound[b]]
+            solved = np.linalg.solve(block, rhs)
+            for a in range(bound.size):
+                u[bound[a]] = solved[a]
+        moved = False
+        for j in range(n):
+            total = base[j]
+            for k in range(n):
+                total += M[j, k] * u[k]
+            if side[j] != 0.0:
+                total = side[j] * effort[j]
+            tau[j] = total
+            # the active-set test, multiplier -(u_j - u_free_j) scaled by M_jj
+            y = total - M[j, j] * (u[j] - u_free[j])
+            new = 1.0 if y > effort[j] else (-1.0 if y < -effort[j] else 0.0)
+            if new != side[j]:
+                moved = True
+            side[j] = new
+        if not moved:
+            converged = True
+            break
+    if converged:
+        return
+    # fallback: coordinate descent on 1/2 (tau - tau_free)' W (tau - tau_free), W = M^-1
+    W = np.linalg.inv(M)
+    for j in range(n):
+        tau[j] = min(max(tau[j], -effort[j]), effort[j])
+    gradient = W @ (tau - tau_free)
+    for _ in range(BOX_SWEEPS):
+        change = 0.0
+        for j in range(n):
+            new = min(max(tau[j] - gradient[j] / W[j, j], -effort[j]), effort[j])
+            delta = new - tau[j]
+            if delta != 0.0:
+                tau[j] = new
+                for k in range(n):
+                    gradient[k] += W[k, j] * delta
+                change = max(change, abs(delta))
+        if change <= 1e-12 * (1.0 + np.max(np.abs(tau))):
+            break
+    for j in range(n):
+        side[j] = 1.0 if tau[j] >= effort[j] else (-1.0 if tau[j] <= -effort[j] else 0.0)
+
+
 @njit(cache=True)
 def sfsmc_implicit_torque(
     surface_out: np.ndarray,
@@ -254,8 +343,11 @@ def sfsmc_implicit_torque(
     form, 1 for the inertia-shaped one, whose gains are accelerations), moving S_now by at most
     ``params[STEP]`` of itself (the sampled-loop analysis may ask for less than the deadbeat
     step, :mod:`sfsmc.control.sampled_loop`); the correction u = (S+ - S_now)/h - d_hat/h,
-    boxed so that tau = base + M_n u stays within the efforts (exact for M_n = m0 I; one Jacobi
-    pass over M_hat's coupling otherwise); the S expected at the next measurement,
+    boxed so that tau = base + M_n u stays within the efforts (per joint for M_n = m0 I; for
+    M_hat, where the torque box is no box in u, the projection of u_free onto it in M_hat's
+    metric, :func:`_box_projection`: a free command is kept as it is, and a saturated one keeps
+    each joint's torque on the side its free torque asks for); the S expected at the next
+    measurement,
     S + [z^-d B/A h u_applied].
 
     pinocchio_out: C0 v + g0 (paper: base = m0 a_r + it) or rnea_hat(q, v, a_r) (shaped: base);
@@ -343,43 +435,48 @@ def sfsmc_implicit_torque(
             u_free[j] = (s_plus - s_now) / h - shift[j]
             lo[j] = (-effort[j] - base[j]) / diag[j]
             hi[j] = (effort[j] - base[j]) / diag[j]
-        if shaped:  # the other joints' share of tau_j, at the free correction clipped
-            for j in range(n):
-                coupling = 0.0
-                for k in range(n):
-                    if k != j:
-                        a, b = min(j, k), max(j, k)
-                        coupling += Mf[row * n * n + a * n + b] * min(max(u_free[k], lo[k]), hi[k])
-                lo[j] -= coupling / diag[j]
-                hi[j] -= coupling / diag[j]
         clipped = False
-        for j in range(n):
-            u[j] = min(max(u_free[j], lo[j]), hi[j])
-            state[SATURATED, first + j] = 1.0 if u[j] != u_free[j] else 0.0
-        for j in range(n):
-            total = base[j]
-            if shaped:
+        if shaped:  # the torque of the free correction; if it leaves the box, the projection
+            feasible = True
+            for j in range(n):
+                total = base[j]
                 for k in range(n):
                     a, b = min(j, k), max(j, k)
-                    total += Mf[row * n * n + a * n + b] * u[k]
-            else:
-                total += m0 * u[j]
-            if abs(total) > effort[j]:  # left over by the Jacobi pass: clip, and say so
-                total = math.copysign(effort[j], total)
+                    total += Mf[row * n * n + a * n + b] * u_free[k]
+                out[first + j] = total
+                state[SATURATED, first + j] = 0.0
+                if abs(total) > effort[j]:
+                    feasible = False
+            if not feasible:
+                full = np.empty((n, n))
+                for j in range(n):
+                    for k in range(n):
+                        full[j, k] = Mf[row * n * n + min(j, k) * n + max(j, k)]
+                side = np.zeros(n)
+                _box_projection(full, base, u_free, effort, out[first : first + n], side)
+                for j in range(n):
+                    state[SATURATED, first + j] = 1.0 if side[j] != 0.0 else 0.0
+                applied = np.linalg.solve(full, out[first : first + n] - base)
+                for j in range(n):
+                    u[j] = applied[j]
                 clipped = True
-                state[SATURATED, first + j] = 1.0
-            out[first + j] = total
-        if clipped and not shaped:  # the correction actually applied: M_n^-1 (tau - base)
+            else:
+                for j in range(n):
+                    u[j] = u_free[j]
+        else:
             for j in range(n):
-                u[j] = (out[first + j] - base[j]) / m0
-        elif clipped:
-            full = np.empty((n, n))
+                u[j] = min(max(u_free[j], lo[j]), hi[j])
+                state[SATURATED, first + j] = 1.0 if u[j] != u_free[j] else 0.0
             for j in range(n):
-                for k in range(n):
-                    full[j, k] = Mf[row * n * n + min(j, k) * n + max(j, k)]
-            applied = np.linalg.solve(full, out[first : first + n] - base)
-            for j in range(n):
-                u[j] = applied[j]
+                total = base[j] + m0 * u[j]
+                if abs(total) > effort[j]:  # round-off at the bound: clip, and say so
+                    total = math.copysign(effort[j], total)
+                    clipped = True
+                    state[SATURATED, first + j] = 1.0
+                out[first + j] = total
+            if clipped:  # the correction actually applied: M_n^-1 (tau - base)
+                for j in range(n):
+                    u[j] = (out[first + j] - base[j]) / m0
         for j in range(n):
             i = first + j
             for back in range(kept - 1, 0, -1):

@@ -26,7 +26,7 @@ Two discretizations (``discretization``):
   3. S+ solving S+ + h F(S+) = S (:func:`sfsmc.control.discretization.implicit_root`: one root, no
      overshoot, S+ = 0 exactly in the band |S| <= h w for unit switching, whatever the gains);
   4. u = (S+ - S)/h - d_hat/h, saturated so that tau stays within the efforts (exactly for
-     M0 = m0 I; with M_hat, one Jacobi pass over its coupling);
+     M0 = m0 I; with M_hat, the nearest correction in M_hat's metric whose torque is in the box);
   5. tau = m0 (a_r + u) + C0 q_dot + g0 (paper; this is eq 40 with tau0 + tau1 = -F(S+) m0) or
      tau = M_hat (a_r + u) + C_hat q_dot + g_hat (computed torque: the nominal loop is S_dot = u,
      element-wise, readings item 14).
