@@ -288,3 +288,55 @@ def test_a_per_joint_filter_pinned_in_a_scenario_is_the_one_that_runs(tmp_path, 
     err = capsys.readouterr().err
     assert "controller.tde_filter has 2 entries; ur5 has 6 joints" in err
     assert err.count("\n") == 1
+
+
+def test_the_estimate_extrapolated_over_its_age_leaves_no_offset_under_a_ramp():
+    """Readings item 38: behind a delay the held estimate leaves S at h^2 delta' ((d + 1) /
+    (1 - rho) + d (d + 1) / 2) / Lambda under a disturbance ramp; extrapolated by its slope,
+    none (the linearised loop of the kernel's arithmetic, with the true velocity)."""
+    from sfsmc.control.measurement import measurement_chain
+
+    h, rho, lam = 1e-3, 0.75, 0.8
+    for d in (0, 1, 2):
+        chain = measurement_chain("exact", d)
+        assert chain.age == d + 1 and chain.slope_predictor == d * (d + 1) / 2
+        for slope_gain, expected in (
+            (0.0, ((d + 1) / (1 - rho) + d * (d + 1) / 2) / lam),
+            (0.05, 0.0),
+        ):
+            S, x, dh = [0.0], [], []
+            slope = 0.0
+            for k in range(20000):
+                m = S[max(k - d, 0)]
+                e = S[max(k - d - 1, 0)] + (x[k - d - 1] if k - d - 1 >= 0 else 0.0)
+                d_hat = m - e if k else 0.0
+                if slope_gain and k > 1:
+                    slope += slope_gain * ((d_hat - dh[-1]) - slope)
+                dh.append(d_hat)
+                estimate = d_hat + chain.age * slope
+                s_now = m + sum(x[k - j] for j in range(1, d + 1) if k - j >= 0)
+                s_now += d * d_hat + chain.slope_predictor * slope
+                x.append((rho - 1) * s_now - estimate)
+                S.append(S[-1] + lam * x[-1] + h * (k * h))  # delta' = 1 rad/s^3
+            assert S[-1] / h**2 == pytest.approx(expected, abs=1e-3)
+
+
+def test_the_observer_ramp_bias_is_its_velocity_error_under_a_ramp():
+    """observer_ramp_bias: the noisy encoder's observer lags a ramp of the acceleration it
+    misses by 4.5 samples of the estimate's slope (readings item 38); exact sensing, none."""
+    from sfsmc.control.measurement import MeasurementSetup, observer_ramp_bias
+
+    h = 1e-3
+    setup = MeasurementSetup("observer", 2, position_std=5.0e-5)
+    gains = setup.estimator(h).gains
+    l_q, l_v, l_d = gains
+    q = v = q_hat = v_hat = d_hat = 0.0
+    for k in range(20000):  # the true acceleration k h (J = 1), the observer's model a = 0
+        q += h * v + h * h / 2 * (k * h) + h**3 / 6
+        v += h * (k * h) + h * h / 2
+        q_pred, v_pred = q_hat + h * v_hat + h * h / 2 * d_hat, v_hat + h * d_hat
+        r = q - q_pred
+        q_hat, v_hat, d_hat = q_pred + l_q * r, v_pred + l_v / h * r, d_hat + l_d / h**2 * r
+    assert observer_ramp_bias(gains, h) == pytest.approx(-(v_hat - v) / h**2, rel=1e-4)
+    assert setup.chain(h).ramp_bias == pytest.approx(4.51, abs=0.01)
+    assert MeasurementSetup("exact", 0).chain(h).ramp_bias == 0.0

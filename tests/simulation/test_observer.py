@@ -53,13 +53,15 @@ def test_under_noise_it_halves_the_backward_difference_s_velocity_error(name):
 
 
 def test_a_light_wrist_gets_a_faster_observer_and_its_velocity_error_drops():
-    """The automatic rate follows the disturbance through each joint's inertia: xArm7's last
-    joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above the default, the heavy
-    joints keep about it, the sensor's gains differ per joint, and that wrist's velocity error is a
-    fraction of the one the default rate gives (1.1 rad/s RMS at 1e4 when measured)."""
+    """``observer_rate = "auto"`` follows the disturbance through each joint's inertia:
+    xArm7's last joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above the default,
+    the heavy joints keep about it, and that wrist's velocity error is a fraction of the one
+    the default rate gives (1.1 rad/s RMS at 1e4 when measured). The default stays one rate."""
     from sfsmc.control.measurement import DEFAULT_OBSERVER_RATE
 
     noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    default = sfsmc.build_plan("xarm7", duration=1.0, sensing={**noisy, "velocity": "observer"})
+    assert default.sensing.observer_rate is None
     errors = {}
     for rate in ("auto", DEFAULT_OBSERVER_RATE):
         sensing = {**noisy, "velocity": "observer", "observer_rate": rate}

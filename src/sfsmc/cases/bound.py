@@ -355,19 +355,39 @@ def _loop_lines(design: Design) -> list[str]:
         f"(required {GAIN_MARGIN:g})",
         f"  chosen                  tde_filter {format_filters(choice.tde_filter)}, reaching step "
         f"{choice.step:g} ({choice.reason})",
-    ]
+    ] + (
+        [
+            f"  extrapolated            the estimate over its age ({chain.age:.3g} samples) by "
+            f"its slope, low-passed {choice.slope_filter * 1e3:g} ms; S of now by "
+            f"{_slopes(chain, design)} slopes (readings item 38)"
+        ]
+        if choice.slope_filter
+        else []
+    )
+
+
+def _slopes(chain, design: Design) -> str:
+    """The predictor's weight of the slope: one number, or one per joint."""
+    if not isinstance(chain.ramp_bias, tuple):
+        return f"{chain.slope_predictor:.3g}"
+    weights = chain.slope_predictors(len(chain.ramp_bias))
+    return "[" + ", ".join(f"{w:.3g}" for w in weights) + "]"
 
 
 def _observer_lines(sensing) -> list[str]:
-    """The observer's per-joint rates, when it runs (its gains follow from them)."""
+    """The observer's rates, when it runs (its gains follow from them)."""
     if sensing.velocity != "observer":
         return []
     rate = sensing.observer_rate
-    rates = rate if isinstance(rate, tuple) else (DEFAULT_OBSERVER_RATE if rate is None else rate,)
+    if isinstance(rate, tuple):
+        text = f"[{', '.join(f'{r:.3g}' for r in rate)}] rad/s^3 per joint"
+    else:
+        value = DEFAULT_OBSERVER_RATE if rate in (None, "auto") else rate
+        text = f"{value:.3g} rad/s^3 on every joint"
     return [
-        f"  observer rate           [{', '.join(f'{r:.3g}' for r in rates)}] rad/s^3   (how fast "
-        "the acceleration its model misses may change: the disturbance's rate through each "
-        f"joint's inertia, at least {DEFAULT_OBSERVER_RATE:g}, unless given)"
+        f"  observer rate           {text}   (how fast the acceleration its model misses may "
+        f'change; default {DEFAULT_OBSERVER_RATE:g}, "auto": the disturbance\'s rate through '
+        "each joint's inertia)"
     ]
 
 

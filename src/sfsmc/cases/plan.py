@@ -753,7 +753,9 @@ def _sensing(
                 f"{where}: sensing.observer_rate has {len(rate)} values, expected 1 or "
                 f"n = {plant.nv} (one per joint of {plant.name})"
             )
-        return settings.resolve_rate(disturbance_rate(plant, disturbance, simulation.duration))
+        if rate == "auto":
+            return settings.resolve_rate(disturbance_rate(plant, disturbance, simulation.duration))
+        return settings
     if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
         return settings
     gains = gains or SFSMCGains()

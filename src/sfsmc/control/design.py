@@ -58,6 +58,7 @@ from .sampled_loop import (
     law_model,
     noise_filters,
     reaching_ratio_range,
+    slope_filter_for,
 )
 
 #: ``auto`` picks the paper's form while 1/(1 - sigma) stays below this (readings item 14).
@@ -162,6 +163,7 @@ class Design:
     measurement: MeasurementChain = field(default_factory=MeasurementChain)
     step: float = 1.0
     tde_filter: tuple[float, ...] | float = 0.0
+    slope_filter: float = 0.0
     spectrum: tuple[float, float] = (math.nan, math.nan)
     implicit: ImplicitBounds | None = None
     loop: LoopChoice | None = None
@@ -238,6 +240,7 @@ class Design:
             measurement=self.measurement,
             step=self.step,
             tde_filter=self.tde_filter,
+            slope_filter=self.slope_filter,
         )
 
     def law_values(self) -> dict[str, Any]:
@@ -256,6 +259,7 @@ class Design:
             "measurement": self.measurement.to_dict(),
             "step": self.step,
             "tde_filter": _plain_filter(self.tde_filter),
+            "slope_filter": self.slope_filter,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -283,6 +287,7 @@ class Design:
             "measurement": self.measurement.to_dict(),
             "step": self.step,
             "tde_filter": _plain_filter(self.tde_filter),
+            "slope_filter": self.slope_filter,
             "spectrum_Minv_Mn": list(self.spectrum),
             **self.t_max_fields(),
             "implicit": self.implicit.to_dict() if self.implicit else None,
@@ -471,6 +476,9 @@ def design(
             lag=actuator_lag,
             joint_inertia=model_error.joint_inertia_max_nominal,
             effort=np.full(robot.nv, np.inf) if effort is None else np.asarray(effort, float),
+            # behind real measurements the estimate is older than a sample, and a disturbance
+            # that moves leaves S off the surface by its slope times that age (readings item 38)
+            slope=True,
         )
         bounds = implicit_bounds(
             gains,
@@ -504,6 +512,7 @@ def design(
         measurement=measurement.chain(dt) if implicit else MeasurementChain(),
         step=loop.step if loop else 1.0,
         tde_filter=loop.tde_filter if loop else (0.0,) * robot.nv,
+        slope_filter=loop.slope_filter if loop else 0.0,
         loop=loop,
         effort=None if effort is None else tuple(float(x) for x in effort),
         spectrum=spectrum,
@@ -533,6 +542,7 @@ def _choose_loop(
     lag: float = 0.0,
     joint_inertia: Sequence[float] = (),
     effort: Sequence[float] = (),
+    slope: bool = False,
 ) -> LoopChoice:
     """The sampled loop's settings (:func:`choose_loop`), or a one-line refusal naming the
     nearest measurement setup whose loop would be accepted."""
@@ -552,6 +562,11 @@ def _choose_loop(
         scale=scale,
     )
     spectrum = (max(spectrum[0], 1e-9), spectrum[1])
+
+    def slope_filter(candidate: MeasurementSetup) -> float:
+        if not slope:
+            return 0.0
+        return slope_filter_for(candidate, dt, spectrum, rho_range, tde=tde, lag=lag)
 
     def preferred(candidate: MeasurementSetup) -> tuple[float, ...]:
         return noise_filters(
@@ -578,6 +593,7 @@ def _choose_loop(
             step=step,
             lag=lag,
             joints=n,
+            slope_filter=slope_filter(candidate),
         )
 
     chosen = choice(setup)

@@ -34,7 +34,9 @@ measures what it changes.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,12 +57,19 @@ class MeasurementChain:
         delay: Samples between a state and its measurement (``[sensing] delay``).
         numerator, denominator: B and A of G, coefficients of z^0, z^-1, ...; A[0] = 1 and
             B(1) = A(1) (G passes a constant velocity unchanged).
+        ramp_bias: How far the estimate lags S when the acceleration the nominal model misses
+            ramps [samples of the estimate's slope]: the observer's steady velocity error,
+            -c_v dm/dt with dm/dt the ramp (:func:`observer_ramp_bias`), in units of the
+            time-delay estimate's change per sample (h^2 dm/dt): -c_v / h^2; 0 for the
+            estimators whose G is their whole answer (readings item 38). One per joint where
+            the observer's rates differ between the joints.
     """
 
     estimator: str = "exact"
     delay: int = 0
     numerator: tuple[float, ...] = (1.0,)
     denominator: tuple[float, ...] = (1.0,)
+    ramp_bias: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
@@ -102,6 +111,40 @@ class MeasurementChain:
         q = self.predictor_numerator
         return float(q.sum() / np.sum(self.denominator)) if q.size else 0.0
 
+    @property
+    def age(self) -> float:
+        """The estimate's age at zero frequency [samples]: d_hat = m - E, read at sample k,
+        measured the lumped uncertainty of the sample the chain's lag and one more before the
+        one the correction meets (d + 1 for G = 1)."""
+        return self.lag + 1.0
+
+    @property
+    def slope_predictor(self) -> float:
+        """The weight of the estimate's slope in today's S: the predictor sums the lumped
+        uncertainty of the samples z^-1 Q/A reaches over, each ``age - j`` samples of slope
+        younger than the estimate, age lag - F'(1) with F = z^-1 Q/A (as a polynomial in
+        z^-1; d (d + 1) / 2 for G = 1), plus the estimator's :attr:`ramp_bias` (the first
+        joint's, where they differ: :meth:`slope_predictors`)."""
+        bias = self.ramp_bias[0] if isinstance(self.ramp_bias, tuple) else self.ramp_bias
+        return self._slope_weight + bias
+
+    def slope_predictors(self, n: int) -> np.ndarray:
+        """:attr:`slope_predictor` of each of ``n`` joints (they differ in the ramp bias of
+        an observer whose rates differ)."""
+        return self._slope_weight + np.broadcast_to(np.asarray(self.ramp_bias, float), (n,))
+
+    @property
+    def _slope_weight(self) -> float:
+        q = self.predictor_numerator
+        if not q.size:
+            return 0.0
+        a = np.asarray(self.denominator, float)
+        a1, q1 = float(a.sum()), float(q.sum())
+        da = float(np.arange(a.size) @ a)
+        dq = float(np.arange(q.size) @ q)
+        first_moment = q1 / a1 + (dq * a1 - q1 * da) / a1**2  # F'(1)
+        return self.age * self.lag - first_moment
+
     def history_length(self) -> int:
         """Past corrections h u the law keeps: as many as z^-d B and Q reach back."""
         return max(self.expected_numerator.size, self.predictor_numerator.size, 1)
@@ -123,6 +166,9 @@ class MeasurementChain:
             "numerator": list(self.numerator),
             "denominator": list(self.denominator),
             "lag_samples": self.lag,
+            "ramp_bias": list(self.ramp_bias)
+            if isinstance(self.ramp_bias, tuple)
+            else self.ramp_bias,
         }
 
     @classmethod
@@ -132,6 +178,7 @@ class MeasurementChain:
             delay=int(values["delay"]),
             numerator=tuple(float(x) for x in values["numerator"]),
             denominator=tuple(float(x) for x in values["denominator"]),
+            ramp_bias=_bias(values.get("ramp_bias", 0.0)),
         )
 
 
@@ -189,6 +236,39 @@ def observer_gains(
     return float(K[0]), float(K[1] * h), float(K[2] * h * h)
 
 
+def _bias(value) -> float | tuple[float, ...]:
+    if isinstance(value, list | tuple):
+        return tuple(float(x) for x in value)
+    return float(value)
+
+
+def observer_ramp_bias(gains: Sequence[float], dt: float) -> float:
+    """The observer's velocity error under a ramp of the acceleration its model misses, in
+    samples of the time-delay estimate's slope (:attr:`MeasurementChain.ramp_bias`).
+
+    The observer (:func:`observer_gains`) models that acceleration as a random walk: a constant
+    one it follows exactly (G = 1), a ramp of rate J it follows with a constant error
+    v_hat - v = c_v J. The law's estimate d_hat is h times that acceleration (its correction
+    cancels it, so the observer misses what the estimate removes) and changes by h^2 J per
+    sample: the velocity lags by -c_v / h^2 of that change. The steady error of the filter
+    under a constant J: eps = (I - K H) (F eps + b J), b the true state's increment the model
+    lacks over a sample (q: h^3/6, v: h^2/2, d: h).
+    """
+    h = float(dt)
+    l_q, l_v, l_d = (float(g) for g in gains)
+    K = np.array([l_q, l_v / h, l_d / (h * h)])
+    F = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+    H = np.array([[1.0, 0.0, 0.0]])
+    correct = np.eye(3) - np.outer(K, H)
+    # estimate error eps = estimate - truth; the truth moves by F x + b J, the model by F x
+    b = -np.array([h**3 / 6, h * h / 2, h])
+    try:
+        eps = np.linalg.solve(np.eye(3) - correct @ F, correct @ b)
+    except np.linalg.LinAlgError:
+        return 0.0
+    return float(-eps[1] / (h * h))
+
+
 @dataclass(frozen=True)
 class MeasurementSetup:
     """A ``[sensing]`` setup as the design sees it: plain numbers, from which the law's chain
@@ -211,20 +291,36 @@ class MeasurementSetup:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     position_std: float = 0.0
-    observer_rate: float | tuple[float, ...] | None = None
+    observer_rate: float | str | tuple[float, ...] | None = None
 
     @property
     def is_exact(self) -> bool:
         return self.velocity == "exact" and self.delay == 0
 
     def chain(self, dt: float) -> MeasurementChain:
-        return measurement_chain(
+        chain = measurement_chain(
             self.velocity,
             self.delay,
             dt=dt,
             filter_cutoff=self.filter_cutoff,
             differentiator_order=self.differentiator_order,
         )
+        if self.velocity == "observer":
+            if isinstance(self.observer_rate, tuple):  # each joint's observer, its own bias
+                estimators = self.estimators(dt, len(self.observer_rate))
+                bias = tuple(observer_ramp_bias(e.gains, dt) for e in estimators)
+                bias = bias[0] if len(set(bias)) == 1 else bias
+            else:
+                bias = observer_ramp_bias(self.estimator(dt).gains, dt)
+            chain = dataclasses.replace(chain, ramp_bias=bias)
+        return chain
+
+    def chain_for(self, dt: float, estimator: EstimatorModel) -> MeasurementChain:
+        """The chain as one joint whose estimator is ``estimator`` sees it (its ramp bias)."""
+        chain = self.chain(dt)
+        if estimator.kind != "observer" or not isinstance(chain.ramp_bias, tuple):
+            return chain
+        return dataclasses.replace(chain, ramp_bias=observer_ramp_bias(estimator.gains, dt))
 
     def estimators(self, dt: float, n: int) -> tuple[EstimatorModel, ...]:
         """The estimator of each of ``n`` joints (they differ only in an observer's per-joint
@@ -246,7 +342,7 @@ class MeasurementSetup:
             return EstimatorModel("differentiator", order=order)
         if self.velocity == "observer":
             rate = self.observer_rate
-            if rate is None:
+            if rate is None or rate == "auto":  # "auto" unresolved: the default
                 rate = DEFAULT_OBSERVER_RATE
             elif isinstance(rate, tuple):
                 rate = rate[joint]

@@ -77,11 +77,14 @@ class LawModel:
         tde: Order of the time-delay estimate (0, 1, 2).
         tde_gain: Its low-pass gain dt / (dt + tde_filter) (1: none).
         step: The largest share of S one reaching step removes, in (0, 1].
+        slope_gain: The low-pass gain dt / (dt + slope_filter) of the estimate's slope, by
+            which it is extrapolated over its age (0: none).
     """
 
     tde: int = 1
     tde_gain: float = 1.0
     step: float = 1.0
+    slope_gain: float = 0.0
 
 
 class _Layout:
@@ -164,7 +167,7 @@ def _system_at(
             ("applied", 1),  # x of the last sample (the observer's known input)
             ("actuator", 1 if lag > 0 else 0),  # the correction the lagged actuator applies now
             ("line", chain.delay),  # the delay line of measured velocities, newest first
-            ("law", 2),  # E (expected measurement), D (the estimate's state)
+            ("law", 3),  # E (expected measurement), D (the estimate's state), its slope
             ("corrections", kept),
             ("expected", na),
             ("predicted", na),
@@ -212,14 +215,22 @@ def _system_at(
         else:
             seen = measured
         # the law (sfsmc_implicit_torque), one joint
-        expected, d_state = s["law"]
+        expected, d_state, slope = s["law"]
+        slope = slope if law.slope_gain else 0.0  # without one, not a state (no eigenvalue 1)
         estimate = 0.0
         if law.tde:
             d_hat = seen - expected
             d_hat = d_state + law.tde_gain * (d_hat - d_state)
             estimate = d_hat if law.tde == 1 else 2.0 * d_hat - d_state
+            if law.slope_gain:
+                slope = slope + law.slope_gain * ((d_hat - d_state) - slope)
+                estimate = d_hat + chain.age * slope
             d_state = d_hat
-        s_now = seen + (s["predicted"][0] + chain.lag * estimate if q_coef.size else 0.0)
+        if law.tde and law.slope_gain:
+            s_now = seen + (s["predicted"][0] + chain.lag * d_state if q_coef.size else 0.0)
+            s_now += chain.slope_predictor * slope
+        else:
+            s_now = seen + (s["predicted"][0] + chain.lag * estimate if q_coef.size else 0.0)
         correction = (rho - 1.0) * s_now - estimate  # h u = S+ - s_now - d_hat
         corrections = _push(s["corrections"], correction)
         y_expected = float(b @ corrections[: b.size]) - float(a[1:] @ s["expected"][: na - 1])
@@ -228,7 +239,7 @@ def _system_at(
             if q_coef.size
             else 0.0
         )
-        s["law"] = np.array([seen + y_expected, d_state])
+        s["law"] = np.array([seen + y_expected, d_state, slope])
         s["corrections"] = corrections
         s["expected"] = _push(s["expected"], y_expected) if na > 1 else np.array([y_expected])
         s["predicted"] = _push(s["predicted"], y_predicted) if na > 1 else np.array([y_predicted])
@@ -405,6 +416,7 @@ class LoopAnalysis:
             "tde": self.law.tde,
             "tde_gain": self.law.tde_gain,
             "step": self.law.step,
+            "slope_gain": self.law.slope_gain,
             "estimator": self.estimator.kind,
             "chain": self.chain.to_dict(),
         }
@@ -510,6 +522,63 @@ def noise_gain(
 
 #: Time constants [s] the design tries for the estimate's low-pass, beyond the preferred one.
 FILTERS = (0.002, 0.005, 0.01, 0.02, 0.05)
+#: Time constants [s] of the low-pass on the estimate's slope the design tries, shortest first
+#: (readings item 38): the slope's own lag T leaves S off by about age h T times the
+#: disturbance's curvature, the noise it passes grows as T shrinks.
+SLOPE_FILTERS = (0.01, 0.02, 0.05)
+#: Under position noise the slope's filter is the shortest that raises the loop's noise gain
+#: (:func:`noise_gain`, the raw estimate's) by at most this share.
+SLOPE_NOISE_SHARE = 0.05
+
+
+def slope_filter_for(
+    setup: MeasurementSetup,
+    dt: float,
+    lambda_range: tuple[float, float],
+    rho_range: tuple[float, float],
+    *,
+    tde: int = 1,
+    lag: float = 0.0,
+) -> float:
+    """The low-pass time constant [s] of the estimate's slope by which the implicit law
+    extrapolates its estimate over its age (readings item 38); 0 (none) for exact
+    measurements or another order than tde = 1.
+
+    Behind real measurements the estimate d_hat is the lumped uncertainty of ``age`` = lag + 1
+    samples ago; held, a disturbance of rate delta' leaves S about h^2 delta' (age / (1 - rho)
+    + lag age / 2) off the surface (a light wrist under eq 72: 4000 rad/s^2 at 1 rad/s). The
+    slope removes that, at the cost of the noise it passes: without position noise the
+    shortest of :data:`SLOPE_FILTERS`, with it the shortest that raises the noise gain of the
+    raw estimate's loop (at the top of the rho range, as :func:`noise_filters`) by at most
+    :data:`SLOPE_NOISE_SHARE`.
+    """
+    if setup.is_exact or tde != 1:
+        return 0.0
+    if setup.position_std <= 0:
+        return SLOPE_FILTERS[0]
+    top = (rho_range[1], rho_range[1])
+    rates = setup.observer_rate
+    estimators = (
+        set(setup.estimators(dt, len(rates))) if isinstance(rates, tuple) else {setup.estimator(dt)}
+    )
+
+    def shortest(estimator: EstimatorModel) -> float:
+        chain = setup.chain_for(dt, estimator)
+        raw = law_model(tde, 0.0, 1.0, dt)
+        plain = noise_gain(chain, estimator, raw, lambda_range, top, dt, lag)
+        for f in SLOPE_FILTERS:
+            slope = law_model(tde, 0.0, 1.0, dt, f)
+            if (
+                noise_gain(chain, estimator, slope, lambda_range, top, dt, lag)
+                <= (1.0 + SLOPE_NOISE_SHARE) * plain
+            ):
+                return f
+        return SLOPE_FILTERS[-1]
+
+    # one filter for every joint: the longest any joint's estimator needs
+    return max(shortest(e) for e in sorted(estimators, key=lambda e: e.gains))
+
+
 #: Reaching steps the design tries, largest first.
 STEPS = (1.0, 0.5, 0.25)
 #: Under noisy or quantized positions each joint's estimate filter is the shortest whose torque
@@ -539,6 +608,7 @@ class LoopChoice:
         step: The reaching step's largest share of S.
         reason: One line: what was chosen and why.
         tried: How many settings were analysed.
+        slope_filter: The estimate's slope filter [s] (0: the estimate held, not extrapolated).
     """
 
     analysis: LoopAnalysis
@@ -546,11 +616,13 @@ class LoopChoice:
     step: float
     reason: str
     tried: int
+    slope_filter: float = 0.0
 
     def to_dict(self) -> dict:
         return {
             **self.analysis.to_dict(),
             "tde_filter": list(self.tde_filter),
+            "slope_filter": self.slope_filter,
             "reason": self.reason,
             "tried": self.tried,
         }
@@ -569,9 +641,17 @@ def _distinct(
     return sorted(pairs, key=lambda pair: (pair[0], pair[1].gains))
 
 
-def law_model(tde: int, tde_filter: float, step: float, dt: float) -> LawModel:
-    """The law's loop settings: the estimate's order, its filter [s] as a gain, the step."""
-    return LawModel(tde=tde, tde_gain=1.0 if tde_filter == 0 else dt / (dt + tde_filter), step=step)
+def law_model(
+    tde: int, tde_filter: float, step: float, dt: float, slope_filter: float = 0.0
+) -> LawModel:
+    """The law's loop settings: the estimate's order, its filter [s] as a gain, the step, the
+    slope's filter [s] as a gain (0: no extrapolation)."""
+    return LawModel(
+        tde=tde,
+        tde_gain=1.0 if tde_filter == 0 else dt / (dt + tde_filter),
+        step=step,
+        slope_gain=0.0 if slope_filter == 0 else dt / (dt + slope_filter),
+    )
 
 
 def noise_filters(
@@ -645,6 +725,7 @@ def choose_loop(
     step: float | None = None,
     lag: float = 0.0,
     joints: int | None = None,
+    slope_filter: float = 0.0,
 ) -> LoopChoice | None:
     """The first settings, in order of preference, whose loop is :attr:`LoopAnalysis.accepted`:
     the preferred (or pinned) estimate filters with the full reaching step, then smaller steps,
@@ -674,7 +755,6 @@ def choose_loop(
             return (float(value),) * (joints or 1)
         return tuple(float(v) for v in value)
 
-    chain = setup.chain(dt)
     if isinstance(setup.observer_rate, tuple):  # an observer of per-joint rates
         estimators = setup.estimators(dt, len(setup.observer_rate))
     else:
@@ -692,13 +772,22 @@ def choose_loop(
             if raised != filter_sets[-1]:
                 filter_sets.append(raised)
     steps = [step] if step is not None else list(STEPS)
+    slopes = [slope_filter, 0.0] if slope_filter > 0 and tde == 1 else [0.0]
     tried = 0
     first: LoopAnalysis | None = None
     for filters in filter_sets:
-        for s in steps:
+        for s, slope in ((s, slope) for s in steps for slope in slopes):
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
             analyses = [
-                analyse(chain, estimator, law_model(tde, f, s, dt), lambda_range, rhos, dt, lag)
+                analyse(
+                    setup.chain_for(dt, estimator),
+                    estimator,
+                    law_model(tde, f, s, dt, slope),
+                    lambda_range,
+                    rhos,
+                    dt,
+                    lag,
+                )
                 for f, estimator in _distinct(filters, estimators)
             ]
             tried += 1
@@ -718,5 +807,5 @@ def choose_loop(
                         f"; filters per joint from the position noise, torque noise <= "
                         f"{NOISE_SHARE:g} of each effort limit"
                     )
-                return LoopChoice(worst, filters, s, why, tried)
+                return LoopChoice(worst, filters, s, why, tried, slope)
     return None

@@ -42,19 +42,24 @@ def _sig(x: float, r: float) -> float:
 #: Indices of the scalars of :func:`sfsmc_torque`'s and :func:`sfsmc_implicit_torque`'s
 #: ``params``: the paper's (eqs 41-44), the form, and the implicit law's (sampling period h,
 #: order of the time-delay estimate, whether a previous sample exists, how w is found, the
-#: largest share of S the reaching law may remove in one sample, the estimate's low-pass gain).
+#: largest share of S the reaching law may remove in one sample), then the extrapolation of the
+#: estimate over its age (the samples from the disturbance it measured to the one the
+#: correction meets; the predictor's weight of the slope is per joint, ``joint[5]``,
+#: :meth:`MeasurementChain.slope_predictors`).
 NU1, NU2, A0, A1, SIGMA, M0, SWITCHING, FORM, H, TDE, STARTED, W_MODE, STEP = range(13)
-PARAMS = 13
+AGE = 13
+PARAMS = 14
 #: ``W_MODE``: w of eq 44 (divided by m0: the paper's form), or the measured residual of the
 #: time-delay estimate (:func:`sfsmc_implicit_torque`).
 W_EQ44, W_RESIDUAL = 0, 1
 #: Rows of the implicit law's state: the S expected at this sample, the last estimate of the
 #: lumped uncertainty, the robust gain, the estimate the last command used, whether the last
-#: command was saturated, then the measurement chain's histories (:func:`chain_rows`): the
-#: corrections h u sent, newest first, and the last outputs of the expected-measurement and
-#: predictor filters (:mod:`sfsmc.control.measurement`).
-EXPECTED, ESTIMATE, GAIN, USED, SATURATED, HISTORY = range(6)
-STATE_ROWS = 5  # before the chain's rows
+#: command was saturated, the estimate's low-passed change per sample (its slope) and whether
+#: one estimate came before (the slope needs two), then the measurement chain's histories
+#: (:func:`chain_rows`): the corrections h u sent, newest first, and the last outputs of the
+#: expected-measurement and predictor filters (:mod:`sfsmc.control.measurement`).
+EXPECTED, ESTIMATE, GAIN, USED, SATURATED, SLOPE, PRIMED, HISTORY = range(8)
+STATE_ROWS = 7  # before the chain's rows
 
 #: Positions in the packed chain array (:meth:`MeasurementChain.packed`).
 CHAIN_NB, CHAIN_NA, CHAIN_NQ, CHAIN_LAG, CHAIN_COEFFICIENTS = range(5)
@@ -334,11 +339,14 @@ def sfsmc_implicit_torque(
     pass over ``state[SATURATED]``).
 
     Per joint: the lumped uncertainty of the last sample, d_hat = S - S_expected (time-delay
-    estimate, order ``params[TDE]``); the robust gain w, eq 44's (paper form, divided by m0) or
-    the peak-held residual |d_hat - d_used| / h; the S of now predicted from the measured one
-    through the measurement chain (:mod:`sfsmc.control.measurement`: s_now = S + [z^-1 Q/A h u]
-    + lag d_hat, a Smith predictor that also knows the velocity estimator's lag; S itself with
-    no lag); the implicit root S+ of S+ + h F(S+) = S_now with F = (K1 sig^nu1 + K2 sig^nu2 +
+    estimate, order ``params[TDE]``), extrapolated over its age (``params[AGE]`` samples) by
+    its low-passed slope where ``joint[4]`` (the slope's low-pass gain) is > 0, the predictor
+    then adding ``joint[5]`` slopes (readings item 38); the robust gain w,
+    eq 44's (paper form, divided by m0) or the peak-held residual |d_hat - d_used| / h; the S
+    of now predicted from the measured one through the measurement chain
+    (:mod:`sfsmc.control.measurement`: s_now = S + [z^-1 Q/A h u] + lag d_hat, a Smith
+    predictor that also knows the velocity estimator's lag; S itself with no lag); the
+    implicit root S+ of S+ + h F(S+) = S_now with F = (K1 sig^nu1 + K2 sig^nu2 +
     w psi) / m_n (:func:`sfsmc.control.discretization.implicit_root`; m_n = m0 for the paper's
     form, 1 for the inertia-shaped one, whose gains are accelerations), moving S_now by at most
     ``params[STEP]`` of itself (the sampled-loop analysis may ask for less than the deadbeat
@@ -363,6 +371,7 @@ def sfsmc_implicit_torque(
     shaped = params[FORM] == SHAPED
     tanh = params[SWITCHING] == TANH
     order = int(params[TDE])
+    age = params[AGE]
     step = params[STEP]  # 1: the implicit root itself
     started = params[STARTED] > 0
     residual = params[W_MODE] == W_RESIDUAL
@@ -404,6 +413,13 @@ def sfsmc_implicit_torque(
                 if smoothing < 1.0:
                     d_hat = state[ESTIMATE, i] + smoothing * (d_hat - state[ESTIMATE, i])
                 estimate = d_hat if order == 1 else 2.0 * d_hat - state[ESTIMATE, i]
+                slope_gain = joint[4, j]  # 0: none; > 0: the slope's low-pass gain
+                if slope_gain > 0.0:
+                    if state[PRIMED, i] > 0:
+                        change = d_hat - state[ESTIMATE, i]
+                        state[SLOPE, i] += slope_gain * (change - state[SLOPE, i])
+                    state[PRIMED, i] = 1.0
+                    estimate = d_hat + age * state[SLOPE, i]
                 state[ESTIMATE, i] = d_hat
             if residual:
                 change = abs(state[ESTIMATE, i] - state[USED, i]) / h if started else 0.0
@@ -417,7 +433,11 @@ def sfsmc_implicit_torque(
             # yet and the lumped uncertainty over the chain's lag (a Smith predictor; without
             # the estimate it settles at S = h d / Lambda, off the surface)
             s_now = S[i]
-            if nq > 0:
+            if joint[4, j] > 0.0:  # the uncertainty of the lag's samples, extrapolated
+                if nq > 0:
+                    s_now += state[predictor_rows, i] + lag * state[ESTIMATE, i]
+                s_now += joint[5, j] * state[SLOPE, i]  # the joint's slope predictor
+            elif nq > 0:
                 s_now += state[predictor_rows, i] + lag * estimate
             s_plus = implicit_root(
                 s_now,

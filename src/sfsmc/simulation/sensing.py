@@ -48,7 +48,7 @@ TOML (a ``[sensing]`` table; every key optional)::
     seed = 0
     stream = 0                      # which of the seed's noise streams a single run draws
     # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
-    # observer_rate = 1e4           # [rad/s^3], velocity = "observer" only (default 1e4)
+    # observer_rate = 1e4           # [rad/s^3] or "auto" (per joint), velocity = "observer" only
 """
 
 from __future__ import annotations
@@ -184,10 +184,10 @@ class SensingSettings:
         differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
         observer_rate: ``observer``: the standard deviation of the change per second of the
-            acceleration its model misses [rad/s^3]: None or ``"auto"`` (resolved per joint
-            from the disturbance by :meth:`resolve_rate`; unresolved,
-            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`), a number > 0, or one
-            per joint; refused otherwise.
+            acceleration its model misses [rad/s^3]: None (default,
+            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE` on every joint), ``"auto"``
+            (one per joint from the disturbance, :meth:`resolve_rate`; unresolved, the
+            default), a number > 0, or one per joint; refused otherwise.
         delay: Samples between a measurement and the torque it produces, an integer >= 0.
         seed: Seed of the noise, an integer >= 0.
         stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
@@ -200,7 +200,7 @@ class SensingSettings:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     differentiator_gain: float | str | tuple[float, ...] | None = None
-    observer_rate: float | tuple[float, ...] | None = None
+    observer_rate: float | str | tuple[float, ...] | None = None
     delay: int = 0
     seed: int = 0
     stream: int = 0
@@ -284,7 +284,7 @@ class SensingSettings:
         )
 
     def resolve_rate(self, rate: np.ndarray) -> SensingSettings:
-        """These settings with an observer's automatic rate replaced by one per joint:
+        """These settings with an observer's ``"auto"`` rate replaced by one per joint:
         max(:data:`~sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`, rate_i) [rad/s^3], with
         ``rate`` how fast the acceleration the nominal model misses changes on each joint
         (:func:`sfsmc.cases.plan.disturbance_rate`). Settings with a rate given, or another
@@ -293,9 +293,12 @@ class SensingSettings:
         A light wrist is where it matters: xArm7's last joint (1e-4 kg m^2) under eq 72's
         100 Hz term, 0.1 N m at its peak there, sees its acceleration change at up to 6e5
         rad/s^3; at the default's 1e4 the observer's velocity lagged it by 1.1 rad/s RMS, at 1e6
-        by 0.19, while the heavy joints are best at 1e4 (readings item 35).
+        by 0.19, while the heavy joints are best at 1e4. It is not the default: behind a delay
+        the faster wrist observer passes the 100 Hz term into the loop, and xArm7's default
+        case then ended 9e-3 rad off at one sample of delay against 1.4e-3 at 1e4 (readings
+        item 35).
         """
-        if self.velocity != "observer" or self.observer_rate is not None:
+        if self.velocity != "observer" or self.observer_rate != "auto":
             return self
         rates = np.maximum(DEFAULT_OBSERVER_RATE, np.asarray(rate, dtype=float).reshape(-1))
         return dataclasses.replace(self, observer_rate=tuple(float(r) for r in rates))
@@ -317,9 +320,9 @@ class SensingSettings:
 
 
 def _rate(value: Any) -> float | tuple[float, ...] | None:
-    """``observer_rate``: "auto" (None), a number > 0 or one per joint [rad/s^3]."""
+    """``observer_rate``: "auto", a number > 0 or one per joint [rad/s^3]."""
     if value == "auto":
-        return None
+        return "auto"
     rule = "must be 'auto', a number > 0 or one per joint [rad/s^3]"
     try:
         if isinstance(value, Sequence) and not isinstance(value, str) and len(value) > 0:

@@ -102,6 +102,10 @@ class SFSMC(Controller):
         tde_filter: Implicit law: time constant [s] of a first-order low-pass on the
             time-delay estimate (0: none), one or per joint, against measurement noise
             (readings items 27, 35).
+        slope_filter: Implicit law, tde = 1: time constant [s] of a first-order low-pass on
+            the estimate's change per sample, by which the estimate is extrapolated over its
+            age (the chain's lag + 1 samples) in the correction and in the predictor of today's
+            S (0: none, the estimate held), one or per joint (readings item 38).
     """
 
     def __init__(
@@ -121,6 +125,7 @@ class SFSMC(Controller):
         measurement: MeasurementChain | None = None,
         step: float = 1.0,
         tde_filter: float | Sequence[float] = 0.0,
+        slope_filter: float | Sequence[float] = 0.0,
     ) -> None:
         if form not in FORMS:
             raise GainError(f"controller.form = {form!r} is not one of {', '.join(FORMS)}")
@@ -190,14 +195,34 @@ class SFSMC(Controller):
             )
         self.tde_filter = tuple(float(f) for f in filters)
         smoothing = np.where(filters == 0, 1.0, dt / (dt + filters))
+        try:
+            slopes = np.array(np.broadcast_to(np.asarray(slope_filter, dtype=float), (n,)))
+        except (TypeError, ValueError):
+            slopes = np.full(n, np.nan)
+        if not (np.isfinite(slopes).all() and (slopes >= 0).all()):
+            raise GainError(
+                f"slope_filter = {slope_filter!r} must be a time constant >= 0 [s], one or {n}"
+            )
+        if (slopes > 0).any() and tde != 1:
+            raise GainError(f"slope_filter extrapolates the tde = 1 estimate; tde = {tde}")
+        self.slope_filter = tuple(float(f) for f in slopes)
+        slope_gain = np.where(slopes == 0, 0.0, dt / (dt + slopes))
         self._joint = np.array(
-            [gains.vector("k1", n), gains.vector("k2", n), gains.vector("rho_w", n), smoothing]
+            [
+                gains.vector("k1", n),
+                gains.vector("k2", n),
+                gains.vector("rho_w", n),
+                smoothing,
+                slope_gain,
+                measurement.slope_predictors(n),
+            ]
         )
         params = np.zeros(sfsmc_step.PARAMS)
         params[sfsmc_step.NU1], params[sfsmc_step.NU2] = gains.nu1, gains.nu2
         params[sfsmc_step.A0], params[sfsmc_step.A1] = gains.a0, gains.a1
         params[sfsmc_step.SIGMA], params[sfsmc_step.H], params[sfsmc_step.TDE] = sigma, dt, tde
         params[sfsmc_step.STEP] = step
+        params[sfsmc_step.AGE] = measurement.age
         params[sfsmc_step.M0] = m0 if form == "paper" else 0.0
         tanh = gains.switching == "tanh"
         params[sfsmc_step.SWITCHING] = sfsmc_step.TANH if tanh else sfsmc_step.UNIT
