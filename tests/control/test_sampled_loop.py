@@ -181,11 +181,34 @@ def test_without_noise_or_effort_limits_the_filters_are_the_floor_or_the_default
         0.003,
     )
     assert noise_filters(setup, 1e-3, *ranges, [1.0], [np.inf]) == (NOISY_TDE_FILTER,)
-    # Levant's differentiator keeps one filter: the raw estimate's noise outruns its gain L
+    # Levant's differentiator without its gain L known keeps one filter on every joint
     levant = dataclasses.replace(setup, velocity="differentiator")
     assert (
         noise_filters(levant, 1e-3, *ranges, [1.0, 1e-4], [10.0, 10.0]) == (NOISY_TDE_FILTER,) * 2
     )
+
+
+def test_levant_s_filters_keep_the_acceleration_noise_within_its_gain():
+    """Per joint, the differentiator's filter is the shortest that also keeps 3 sigma of the
+    acceleration noise within its L: a joint whose L is the disturbance a light wrist must
+    follow gets none, the same joint with a small L a filter, and a larger L never asks for
+    a longer one; xArm7 under the noisy encoder, which one 20 ms filter left 0.3 rad off,
+    tracks."""
+    base = MeasurementSetup(velocity="differentiator", delay=1, position_std=5e-5)
+    ranges = ((0.7, 0.9), (0.0, 0.99))
+    filters = {}
+    for L in (30.0, 300.0, 3000.0, 3e5):
+        setup = dataclasses.replace(base, differentiator_gain=(L, L))
+        filters[L] = noise_filters(setup, 1e-3, *ranges, [1.0, 1e-4], [1e6, 1e6])
+    assert filters[3e5] == (0.0, 0.0)
+    assert filters[30.0][0] > 0
+    longest = [max(f) for f in filters.values()]
+    assert longest == sorted(longest, reverse=True)
+    sensing = {**NOISY, "velocity": "differentiator", "delay": 0}
+    run = sfsmc.track("xarm7", sensing=sensing, duration=6.0).cases[0]
+    assert run.design.tde_filter[-1] == 0
+    assert max(run.metrics.final_abs_error) < 5e-3
+    assert not run.verdict.failures
 
 
 def test_the_noise_gain_falls_with_the_filter_and_is_zero_for_the_true_velocity():

@@ -284,6 +284,8 @@ class MeasurementSetup:
         observer_rate: ``observer``: the standard deviation of the change per second of the
             acceleration its model misses [rad/s^3] (:func:`observer_gains`), one for every
             joint or one per joint.
+        differentiator_gain: ``differentiator``: its gain L, one or per joint [rad/s^2 for
+            order 1], once resolved (None: not known to the design).
     """
 
     velocity: str = "exact"
@@ -292,6 +294,7 @@ class MeasurementSetup:
     differentiator_order: int | None = None
     position_std: float = 0.0
     observer_rate: float | str | tuple[float, ...] | None = None
+    differentiator_gain: float | tuple[float, ...] | None = None
 
     @property
     def is_exact(self) -> bool:

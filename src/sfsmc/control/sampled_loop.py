@@ -670,8 +670,13 @@ def noise_filters(
     ``floor`` and :data:`FILTERS` above it whose torque noise, M_hat_ii,max sigma_q g / h with
     g the loop's :func:`noise_gain`, is at most :data:`NOISE_SHARE` of the joint's effort limit
     (the slowest when none is; :data:`NOISY_TDE_FILTER` without a limit); ``floor`` for
-    every joint without noise, :data:`NOISY_TDE_FILTER` on every joint for Levant's
-    differentiator (the comment in the code says why).
+    every joint without noise. For Levant's differentiator also 3 sigma of the acceleration
+    noise the estimate puts on the joint, sigma_q g / h, within its gain L (it follows
+    accelerations up to L only, and a joint moved faster loses its sliding mode: UR5's wrist_3
+    at 0 ms had 255 rad/s^2 of noise against L = 72 and diverged); without a resolved L,
+    :data:`NOISY_TDE_FILTER` on every joint. The one 20 ms filter this replaced left xArm7's
+    1e-4 kg m^2 wrist, whose L (5000 rad/s^2, the disturbance it must follow) allows none,
+    0.3 rad off its reference.
 
     g is taken at the top of the reaching step's rho range, where the loop spends its time
     while tracking (at rho = 0, deadbeat, it is 4 to 20 times larger; the budget is calibrated
@@ -687,11 +692,14 @@ def noise_filters(
     n = len(joint_inertia)
     if setup.position_std <= 0:
         return (float(floor),) * n
-    if setup.velocity == "differentiator":
+    gain = setup.differentiator_gain if setup.velocity == "differentiator" else None
+    if setup.velocity == "differentiator" and gain is None:
         # Levant's differentiator follows accelerations up to its gain L only; the raw estimate's
         # torque noise moves a light joint faster than that (UR5's wrist_3 at 0 ms: 255 rad/s^2
-        # of noise against L = 72) and it loses its sliding mode: the run diverged
+        # of noise against L = 72) and it loses its sliding mode: the run diverged. Without L,
+        # one filter long enough for every joint
         return (max(float(floor), NOISY_TDE_FILTER),) * n
+    lipschitz = np.broadcast_to(np.asarray(gain if gain is not None else np.inf, float), (n,))
     chain, estimators = setup.chain(dt), setup.estimators(dt, n)
     top = (rho_range[1], rho_range[1])
     candidates = [float(floor)] + [f for f in FILTERS if f > floor]
@@ -703,13 +711,22 @@ def noise_filters(
             gains[f, estimator] = noise_gain(chain, estimator, law, lambda_range, top, dt, lag)
         return inertia * setup.position_std * gains[f, estimator] / dt
 
+    def fits(f: float, inertia: float, limit: float, estimator: EstimatorModel, L: float) -> bool:
+        torque = torque_std(f, inertia, estimator)
+        # Levant's differentiator: the acceleration noise the estimate puts on the joint
+        # (torque noise over its inertia, sigma_q g / h) within a third of its gain L, so
+        # that 3 sigma of it stays on the differentiator's sliding set
+        return torque <= NOISE_SHARE * limit and 3.0 * torque / inertia <= L
+
     chosen = []
-    for inertia, limit, estimator in zip(joint_inertia, effort, estimators, strict=True):
+    for inertia, limit, estimator, L in zip(
+        joint_inertia, effort, estimators, lipschitz, strict=True
+    ):
         if not math.isfinite(limit):
             chosen.append(max(float(floor), NOISY_TDE_FILTER))
             continue
-        fits = (f for f in candidates if torque_std(f, inertia, estimator) <= NOISE_SHARE * limit)
-        chosen.append(next(fits, candidates[-1]))
+        fitting = (f for f in candidates if fits(f, inertia, limit, estimator, L))
+        chosen.append(next(fitting, candidates[-1]))
     return tuple(chosen)
 
 
@@ -807,5 +824,7 @@ def choose_loop(
                         f"; filters per joint from the position noise, torque noise <= "
                         f"{NOISE_SHARE:g} of each effort limit"
                     )
+                    if setup.velocity == "differentiator":
+                        why += " and 3 sigma of acceleration noise <= the differentiator's L"
                 return LoopChoice(worst, filters, s, why, tried, slope)
     return None

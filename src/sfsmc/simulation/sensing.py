@@ -271,6 +271,9 @@ class SensingSettings:
             differentiator_order=self.differentiator_order,
             position_std=self.position_std,
             observer_rate=self.observer_rate,
+            differentiator_gain=None
+            if self.differentiator_gain in (None, "auto")
+            else self.differentiator_gain,
         )
 
     @property
