@@ -5,7 +5,9 @@ realistic sensor (2^20 counts per turn, 5e-5 rad noise, one sample of delay), fo
 7) and a batch of 100 runs (100, 7); beside them, the closed-loop step of the same shape (the
 default case's implicit SFSMC and RK4 substeps on ABA, :func:`sfsmc.simulation.loop.simulate` and
 :func:`sfsmc.simulation.batch.simulate_batch`), measured in the same process so that the ratio holds
-on a loaded machine. The issue's budget: sensing at most 10 % of a step.
+on a loaded machine: each share is taken within one round of the step and every estimator, and
+the median over 7 rounds is printed (medians of the costs beside). The issue's budget: sensing
+at most 10 % of a step.
 
 Run: ``python benchmarks/sensing.py`` (``--quick`` for fewer calls).
 """
@@ -57,9 +59,9 @@ def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) ->
     return best / calls * 1e6
 
 
-def step_us(batch: bool, duration: float) -> float:
-    """The default case's closed-loop step (the implicit law as ``sfsmc track panda`` runs
-    it, with the true state) [us]."""
+def step_timer(batch: bool, duration: float):
+    """A function timing the default case's closed-loop step (the implicit law as ``sfsmc track
+    panda`` runs it, with the true state) [us], best of 3; the plan and the law built once."""
     plan = build_plan("panda", samples=512, duration=duration)
     robot, case = plan.robot, plan.cases[0]
     controller = design_case(plan, case).controller()
@@ -81,22 +83,33 @@ def step_us(batch: bool, duration: float) -> float:
         def run():
             simulate(robot, controller, plan.reference, plan.disturbance, case.q0, **options)
 
-    return best_of(run, repeat=3) / steps * 1e6
+    return lambda: best_of(run, repeat=3) / steps * 1e6
 
 
 def cost_table(quick: bool) -> str:
+    """Per shape, ``rounds`` rounds of the step and then every estimator, each share taken
+    within its round and the median over the rounds printed: on a machine whose speed drifts
+    (this 2-core one's did by 2x within minutes) a share of two timings far apart in time is
+    not a share."""
     calls = NOISE_BLOCK if quick else 4 * NOISE_BLOCK  # whole noise blocks: refills amortized
     duration = 0.2 if quick else 0.5
+    rounds = 3 if quick else 7
+    kinds = [SensingSettings()] + [  # the true state (today's path), then each estimator
+        SensingSettings(velocity=v, **REALISTIC, **EXTRA.get(v, {})) for v in VELOCITY_ESTIMATORS
+    ]
     rows = []
     for shape, batch in (((7,), False), ((RUNS, 7), True)):
-        first = step_us(batch, duration)
-        costs = [measure_us(SensingSettings(), shape, calls)]  # the true state, today's path
-        for velocity in VELOCITY_ESTIMATORS:
-            settings = SensingSettings(velocity=velocity, **REALISTIC, **EXTRA.get(velocity, {}))
-            costs.append(measure_us(settings, shape, calls))
-        step = min(first, step_us(batch, duration))  # again: the load may have changed
-        cells = [f"{c:.2f} ({100 * c / step:.1f} %)" for c in costs]
-        rows.append([f"{shape}", f"{step:.0f}", *cells])
+        timer = step_timer(batch, duration)
+        steps, costs = [], [[] for _ in kinds]
+        for _ in range(rounds):
+            steps.append(timer())
+            for cost, settings in zip(costs, kinds, strict=True):
+                cost.append(measure_us(settings, shape, calls))
+        cells = []
+        for cost in costs:
+            share = float(np.median(np.divide(cost, steps)))
+            cells.append(f"{np.median(cost):.2f} ({100 * share:.1f} %)")
+        rows.append([f"{shape}", f"{np.median(steps):.0f}", *cells])
     headers = ["shape", "step us", "true state us", *[f"{v} us" for v in VELOCITY_ESTIMATORS]]
     return table(headers, rows)
 
@@ -111,7 +124,7 @@ if __name__ == "__main__":
     quick = "--quick" in sys.argv
     print(
         "Sensor.measure per call, microseconds (share of a closed-loop step); realistic sensor:"
-        " 2^20 counts/turn, 5e-5 rad noise, 1 sample delay; Panda, best of 5"
+        " 2^20 counts/turn, 5e-5 rad noise, 1 sample delay; Panda, best of 5, median of 7 rounds"
     )
     print(cost_table(quick))
     print(f"(load gauge: a numpy add of 7 floats took {numpy_add_us():.2f} us)")
