@@ -322,7 +322,7 @@ class SensingSettings:
         )
 
 
-def _rate(value: Any) -> float | tuple[float, ...] | None:
+def _rate(value: Any) -> float | str | tuple[float, ...]:
     """``observer_rate``: "auto", a number > 0 or one per joint [rad/s^3]."""
     if value == "auto":
         return "auto"
