@@ -110,3 +110,23 @@ def test_a_sensing_key_given_twice_is_refused(capsys):
     status = main(["track", "paper_2dof", "--duration", "0.1", "--sensing", "delay=1,delay=2"])
     assert status == 2
     assert "--sensing: 'delay' is given twice" in capsys.readouterr().err
+
+
+def test_a_per_joint_sensing_list_is_read_in_brackets_and_its_length_checked(capsys, tmp_path):
+    """``--sensing observer_rate=[...]``: commas inside brackets belong to the list, and a list
+    of the wrong length is one line naming the key and the joints, status 2, before any work."""
+    from sfsmc.cli import main
+    from sfsmc.cli.options import sensing_overrides
+
+    table = sensing_overrides("velocity=observer,observer_rate=[1e4,2e4],delay=1")
+    assert table == {"velocity": "observer", "observer_rate": [1e4, 2e4], "delay": 1}
+    out = tmp_path / "run"
+    sensing = "velocity=observer,observer_rate=[1e4,2e4]"
+    status = main(["track", "ur5", "--sensing", sensing, "--out", str(out)])
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "sfsmc: error: ur5: sensing.observer_rate has 2 values, expected 1 or n = 6 (one per "
+        "joint of ur5)"
+    ]
+    assert not out.exists()
