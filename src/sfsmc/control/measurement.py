@@ -35,6 +35,7 @@ measures what it changes.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -128,6 +129,13 @@ class MeasurementChain:
         bias = self.ramp_bias[0] if isinstance(self.ramp_bias, tuple) else self.ramp_bias
         return self._slope_weight + bias
 
+    def for_estimator(self, estimator: EstimatorModel, dt: float) -> MeasurementChain:
+        """This chain as the one joint whose estimator is ``estimator`` sees it: its own ramp
+        bias where the joints' differ, else this chain."""
+        if estimator.kind != "observer" or not isinstance(self.ramp_bias, tuple):
+            return self
+        return dataclasses.replace(self, ramp_bias=observer_ramp_bias(estimator.gains, dt))
+
     def slope_predictors(self, n: int) -> np.ndarray:
         """:attr:`slope_predictor` of each of ``n`` joints (they differ in the ramp bias of
         an observer whose rates differ)."""
@@ -204,6 +212,7 @@ class EstimatorModel:
 TRACKING_INDEX_MAX = 10.0
 
 
+@functools.lru_cache(maxsize=256)  # a Riccati solve, asked again per joint and per analysis
 def observer_gains(
     dt: float, measurement_std: float, acceleration_rate: float
 ) -> tuple[float, ...]:
@@ -318,12 +327,12 @@ class MeasurementSetup:
             chain = dataclasses.replace(chain, ramp_bias=bias)
         return chain
 
-    def chain_for(self, dt: float, estimator: EstimatorModel) -> MeasurementChain:
-        """The chain as one joint whose estimator is ``estimator`` sees it (its ramp bias)."""
-        chain = self.chain(dt)
-        if estimator.kind != "observer" or not isinstance(chain.ramp_bias, tuple):
-            return chain
-        return dataclasses.replace(chain, ramp_bias=observer_ramp_bias(estimator.gains, dt))
+    def joint_estimators(self, dt: float) -> tuple[EstimatorModel, ...]:
+        """One estimator for every joint, or one per joint where an observer's rates are
+        given per joint."""
+        if isinstance(self.observer_rate, tuple):
+            return self.estimators(dt, len(self.observer_rate))
+        return (self.estimator(dt),)
 
     def estimators(self, dt: float, n: int) -> tuple[EstimatorModel, ...]:
         """The estimator of each of ``n`` joints (they differ only in an observer's per-joint

@@ -557,13 +557,10 @@ def slope_filter_for(
     if setup.position_std <= 0:
         return SLOPE_FILTERS[0]
     top = (rho_range[1], rho_range[1])
-    rates = setup.observer_rate
-    estimators = (
-        set(setup.estimators(dt, len(rates))) if isinstance(rates, tuple) else {setup.estimator(dt)}
-    )
+    estimators, base = set(setup.joint_estimators(dt)), setup.chain(dt)
 
     def shortest(estimator: EstimatorModel) -> float:
-        chain = setup.chain_for(dt, estimator)
+        chain = base.for_estimator(estimator, dt)
         raw = law_model(tde, 0.0, 1.0, dt)
         plain = noise_gain(chain, estimator, raw, lambda_range, top, dt, lag)
         for f in SLOPE_FILTERS:
@@ -772,12 +769,9 @@ def choose_loop(
             return (float(value),) * (joints or 1)
         return tuple(float(v) for v in value)
 
-    if isinstance(setup.observer_rate, tuple):  # an observer of per-joint rates
-        estimators = setup.estimators(dt, len(setup.observer_rate))
-    else:
-        estimators = (setup.estimator(dt),) * max(
-            joints or 1, len(per_joint(tde_filter if tde_filter is not None else preferred_filter))
-        )
+    estimators = setup.joint_estimators(dt)  # one, or per joint (broadcast by _distinct)
+    chain = setup.chain(dt)
+    chains = {e: chain.for_estimator(e, dt) for e in estimators}  # each joint's ramp bias
 
     if tde_filter is not None:
         filter_sets = [per_joint(tde_filter)]
@@ -797,7 +791,7 @@ def choose_loop(
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
             analyses = [
                 analyse(
-                    setup.chain_for(dt, estimator),
+                    chains[estimator],
                     estimator,
                     law_model(tde, f, s, dt, slope),
                     lambda_range,
