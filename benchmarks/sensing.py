@@ -19,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+import pinocchio as pin
 from _common import best_of, table
 
 from sfsmc.cases.case import design_case
@@ -37,7 +38,8 @@ PANDA = load_robot("panda")
 def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) -> float:
     """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset; the observer
     runs Panda's nominal forward dynamics (one ABA per state and call) on a torque, for one run
-    in the compiled plant step's C call as the loop runs it."""
+    as the loop runs it: the first sample measured, then the encoder, observer and delay line
+    of every later one in one C call on the loop's arrays (``Sensor.bind_run``)."""
     runs = None if len(shape) == 1 else shape[0]
     observer = settings.velocity == "observer"
     acceleration = nominal_acceleration(PANDA) if observer else None
@@ -52,11 +54,29 @@ def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) ->
     best = math.inf
     for _ in range(5):
         sensor.reset(q[0], v[0])  # builds the generators: once per run, not per sample
+        sample = None
+        if observer and runs is None:  # the loop's path: row 0 measured, then bound
+            true, torques = q[0].copy(), np.tile(tau, (calls + 1, 1))
+            seen = np.zeros((calls + 1, *shape)), np.zeros((calls + 1, *shape))
+            seen[0][0], seen[1][0] = sensor.measure(true, v[0])
+            sample = sensor.bind_run(true, torques, *seen)
         start = time.perf_counter()
-        for k in range(calls):
-            sensor.measure(q[k], v[k], tau)
+        if sample is not None:
+            for k in range(1, calls + 1):
+                sample(k)
+        else:
+            for k in range(calls):
+                sensor.measure(q[k], v[k], tau)
         best = min(best, time.perf_counter() - start)
     return best / calls * 1e6
+
+
+def aba_us(calls: int) -> float:
+    """The floor of a model-based estimate: one Pinocchio ABA of Panda's nominal model from
+    Python [us], best of 5."""
+    model = PANDA.nominal_model
+    data, q, v, tau = model.createData(), pin.neutral(model), np.zeros(model.nv), np.ones(model.nv)
+    return best_of(lambda: [pin.aba(model, data, q, v, tau) for _ in range(calls)], 5) / calls * 1e6
 
 
 def step_timer(batch: bool, duration: float):
@@ -100,17 +120,24 @@ def cost_table(quick: bool) -> str:
     rows = []
     for shape, batch in (((7,), False), ((RUNS, 7), True)):
         timer = step_timer(batch, duration)
-        steps, costs = [], [[] for _ in kinds]
+        steps, costs, floors = [], [[] for _ in kinds], []
         for _ in range(rounds):
             steps.append(timer())
             for cost, settings in zip(costs, kinds, strict=True):
                 cost.append(measure_us(settings, shape, calls))
+            floors.append(aba_us(calls) * (RUNS if batch else 1))
         cells = []
-        for cost in costs:
+        for cost in [*costs, floors]:
             share = float(np.median(np.divide(cost, steps)))
             cells.append(f"{np.median(cost):.2f} ({100 * share:.1f} %)")
         rows.append([f"{shape}", f"{np.median(steps):.0f}", *cells])
-    headers = ["shape", "step us", "true state us", *[f"{v} us" for v in VELOCITY_ESTIMATORS]]
+    headers = [
+        "shape",
+        "step us",
+        "true state us",
+        *[f"{v} us" for v in VELOCITY_ESTIMATORS],
+        "floor: Pinocchio ABA us",
+    ]
     return table(headers, rows)
 
 

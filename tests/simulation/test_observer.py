@@ -8,7 +8,7 @@ import pytest
 import sfsmc
 from sfsmc.cases.case import design_case, simulate_case
 from sfsmc.control.measurement import observer_gains
-from sfsmc.exceptions import ScenarioError, SensingError
+from sfsmc.exceptions import ScenarioError, SensingError, SimulationError
 from sfsmc.simulation.observer import JointObserver
 
 ENCODER = 2 * np.pi / 2**20
@@ -105,19 +105,33 @@ def test_it_is_the_default_estimator_of_a_noisy_or_delayed_setup():
 
 @pytest.mark.parametrize(
     ("name", "sensing"),
-    [("ur5", NOISY), ("panda", NOISY), ("panda", {"delay": 2}), ("ur5", {"position_noise": 1e-4})],
+    [
+        ("ur5", NOISY),
+        ("panda", NOISY),
+        ("panda", {"delay": 2}),
+        ("ur5", {"position_noise": 1e-4}),
+        ("ur5", {**NOISY, "delay": 0}),
+        ("z1", {**NOISY, "delay": 5}),
+        ("paper_2dof", {"position_resolution": 1e-3, "delay": 3}),
+    ],
 )
 def test_the_compiled_observer_gives_the_python_observers_numbers(name, sensing, monkeypatch):
-    """One run's encoder and observer sample in one C call (the rounding, the nominal model's
-    ABA and the predict-correct arithmetic in C++) against numba's encoder, Pinocchio from
-    Python and the numba observer: the same run, bit for bit, over more samples than one block
-    of noise, and it is the compiled one that runs."""
+    """One run's encoder, observer and delay line sample in one C call (the rounding, the
+    nominal model's ABA, the predict-correct arithmetic and the delayed rows in C++) against
+    numba's encoder, Pinocchio from Python, the numba observer and the Python delay line: the
+    same run, bit for bit, over more samples than one block of noise (the C path's noise drawn
+    in one piece), and it is the compiled one that runs."""
     from sfsmc.simulation import loop
 
     plan = sfsmc.build_plan(name, duration=0.6, sensing={**sensing, "velocity": "observer"})
     case = plan.cases[0]
-    runs, used = {}, []
-    shipped = loop.nominal_plant_step
+    from sfsmc.simulation.sensing import Sensor
+
+    runs, used, bound = {}, [], []
+    shipped, bind_run = loop.nominal_plant_step, Sensor.bind_run
+    monkeypatch.setattr(
+        Sensor, "bind_run", lambda self, *a: bound.append(bind_run(self, *a)) or bound[-1]
+    )
     for compiled in (True, False):
         monkeypatch.setattr(
             loop,
@@ -127,6 +141,7 @@ def test_the_compiled_observer_gives_the_python_observers_numbers(name, sensing,
         law = design_case(plan, case).controller()
         runs[compiled], _ = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
     assert used == [True, False]
+    assert bound[0] is not None and bound[1] is None  # the C sample ran, then measure()
     for field in ("q", "v", "tau", "q_measured", "v_measured"):
         assert np.array_equal(getattr(runs[True], field), getattr(runs[False], field)), field
 
@@ -138,3 +153,19 @@ def test_a_compiled_observer_refuses_buffers_of_the_wrong_shape():
     plant = native_plant(robot.nominal_model, robot.configuration)
     with pytest.raises(ValueError, match="observer state must be a C-contiguous float64"):
         plant.bind_observer(np.zeros((3, 3)), np.zeros(2), np.zeros(2), (0.5, 0.3, 0.1), 1e-3)
+    state, measured, applied = np.zeros((3, 2)), np.zeros(2), np.zeros(2)
+    gains = np.tile([[0.5], [0.3], [0.1]], (1, 2))
+    true, torques = np.zeros(2), np.zeros((4, 2))
+    seen = (np.zeros((4, 2)), np.zeros((4, 2)))
+    with pytest.raises(SimulationError, match="bind_run before bind_observer"):
+        plant.bind_run(true, None, 0.0, 0.0, torques, seen, 0)
+    plant.bind_observer(state, measured, applied, gains, 1e-3)
+    with pytest.raises(ValueError, match=r"q_seen must be a C-contiguous float64 array of shape"):
+        plant.bind_run(true, None, 0.0, 0.0, torques, (np.zeros((3, 2)), seen[1]), 0)
+    with pytest.raises(ValueError, match=r"noise must be a C-contiguous float64 array"):
+        plant.bind_run(true, np.zeros((2, 2)), 1e-4, 0.0, torques, seen, 0)
+    sample = plant.bind_run(true, None, 0.0, 0.0, torques, seen, 1)
+    sample(3)  # the last row: its estimate would go to row 4, past the run: not written
+    for outside in (0, 4):
+        with pytest.raises(SimulationError, match="outside its bound run"):
+            sample(outside)

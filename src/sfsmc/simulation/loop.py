@@ -635,13 +635,19 @@ def simulate(
             v_measured=None if sensor is None else v_seen[part],
         )
 
+    sample = None  # one run's compiled observer: its encoder, estimate and delay in one C call
     controller.reset()
     for k in range(steps + 1):
         time = grid.t[k]
         if sensor is None:
             command = np.asarray(controller(time, q, v, references[k]), dtype=float)
         else:  # the controller sees the measurements only
-            q_seen[k], v_seen[k] = sensor.measure(q, v, taus[k - 1] if k else None)
+            if sample is not None:
+                sample(k)  # writes rows k of q_seen and v_seen
+            else:
+                q_seen[k], v_seen[k] = sensor.measure(q, v, taus[k - 1] if k else None)
+                if k == 0:
+                    sample = sensor.bind_run(q, taus, q_seen, v_seen)
             command = controller(time, q_seen[k], v_seen[k], references[k])
             command = np.asarray(command, dtype=float)
         tau = taus[k]  # the applied torque, recorded where it is made (limit inf: a copy)

@@ -21,7 +21,9 @@ measurement chain models it as G = 1 (:mod:`sfsmc.control.measurement`); under m
 its error dynamics are part of the sampled-loop analysis (:mod:`sfsmc.control.sampled_loop`),
 which models these same three equations. The arithmetic of a sample is one compiled function
 (:func:`observer_step`) around the one ABA call; for one run with the compiled plant step both
-are one C call (``sfsmc_observer_step``, the same arithmetic in the same order).
+are one C call (``sfsmc_observer_step``, the same arithmetic in the same order), and in the
+loop the encoder and the delay line join them (:meth:`JointObserver.bind_run`,
+``sfsmc_observer_sample``).
 """
 
 from __future__ import annotations
@@ -68,11 +70,9 @@ class JointObserver:
         shape: (n,) or (B, n).
         compiled: The nominal model's compiled plant step (:mod:`sfsmc.simulation.
             plant_step`): one run's sample is then one C call (its ABA and the arithmetic of
-            :func:`observer_step`, the same numbers). None, or a batch: a Pinocchio call from
+            :func:`observer_step`, the same numbers), and :meth:`bind_run` puts the encoder
+            and the delay line in that call too. None, or a batch: a Pinocchio call from
             Python and a numba one.
-        encoder: With ``compiled``: (true positions, noise rows, std, resolution), buffers the
-            caller owns and rewrites (:class:`sfsmc.simulation.sensing.Sensor`); the same C
-            call then measures the position too (:meth:`update_from_encoder`).
     """
 
     def __init__(
@@ -82,7 +82,6 @@ class JointObserver:
         acceleration: Acceleration,
         shape: tuple[int, ...],
         compiled=None,
-        encoder: tuple[np.ndarray, np.ndarray, float, float] | None = None,
     ) -> None:
         size = int(np.prod(shape))
         gains = np.asarray(gains, dtype=float)
@@ -95,13 +94,13 @@ class JointObserver:
         self.dt, self.acceleration, self.shape = float(dt), acceleration, shape
         self._state = np.zeros((3, int(np.prod(shape))))
         self._views = tuple(row.reshape(shape) for row in self._state)
-        self._compiled = None
+        self._compiled = self._plant = None
         if compiled is not None and len(shape) == 1:
             self._measured, self._applied = np.zeros(shape), np.zeros(shape)
+            self._plant = compiled
             self._compiled = compiled.bind_observer(
-                self._state, self._measured, self._applied, self.gains, self.dt, encoder
+                self._state, self._measured, self._applied, self.gains, self.dt
             )
-        self.encoded = self._compiled is not None and encoder is not None
 
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
         """Start from the first measured position and the initial velocity, d_hat = 0."""
@@ -117,8 +116,6 @@ class JointObserver:
     def update(self, y: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The estimate at this sample from its measured position ``y`` and the torque applied
         over the last sample; returns a new array of v_hat."""
-        if self.encoded:
-            raise ScenarioError("JointObserver.update: this observer reads its own encoder")
         if self._compiled is not None:
             self._measured[...], self._applied[...] = y, tau
             self._compiled()
@@ -128,10 +125,11 @@ class JointObserver:
         observer_step(self._state, a, np.asarray(y, dtype=float).reshape(-1), self.gains, self.dt)
         return self._views[1].copy()
 
-    def update_from_encoder(self, tau: np.ndarray, row: int) -> tuple[np.ndarray, np.ndarray]:
-        """The encoder's reading of the bound true positions (noise row ``row``) and the
-        estimate from it and the torque applied over the last sample, in one C call; returns
-        new arrays (y, v_hat). Only with ``encoder`` (one run, compiled)."""
-        self._applied[...] = tau
-        self._compiled(row)
-        return self._measured.copy(), self._views[1].copy()
+    def bind_run(self, true_position, noise, std, resolution, torques, seen, delay):
+        """One run's encoder, this observer and the delay line in one C call per sample
+        (:meth:`sfsmc.simulation.plant_step.plant.NativePlant.bind_run`, its arguments);
+        returns ``sample(k)``, or None without a compiled plant step. Call it after the first
+        sample's :meth:`reset`."""
+        if self._plant is None:
+            return None
+        return self._plant.bind_run(true_position, noise, std, resolution, torques, seen, delay)

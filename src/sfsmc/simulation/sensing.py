@@ -56,7 +56,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -435,7 +435,7 @@ class Sensor:
                 )
             self.lipschitz = np.broadcast_to(gain, (n,)).copy()
         self._observer = None
-        # One run's noise rows, refilled in place (the compiled encoder keeps their address)
+        # One run's noise rows, refilled in place
         self._block = np.empty((NOISE_BLOCK, n)) if runs is None else None
         if settings.velocity == "observer":
             if acceleration is None:
@@ -446,17 +446,8 @@ class Sensor:
             estimators = settings.setup().estimators(self.dt, n)  # per joint (their rates)
             gains = np.array([e.gains for e in estimators]).T  # (3, n)
             gains = gains if runs is None else np.tile(gains, (1, runs))
-            encoder = None
-            if observer_plant is not None and runs is None:  # encoder and observer: one C call
-                self._true_position = np.zeros(n)
-                encoder = (
-                    self._true_position,
-                    self._block,
-                    settings.position_noise,
-                    settings.position_resolution,
-                )
             self._observer = JointObserver(
-                gains, self.dt, acceleration, self.shape, compiled=observer_plant, encoder=encoder
+                gains, self.dt, acceleration, self.shape, compiled=observer_plant
             )
         self._identity, self._delay = settings.is_identity, settings.delay
         self._std, self._resolution = settings.position_noise, settings.position_resolution
@@ -469,7 +460,6 @@ class Sensor:
         }[settings.velocity]
         self._estimating = self._mode in (DIFFERENCE, FILTERED)
         self._batch = runs is not None
-        self._encoded = self._observer is not None and self._observer.encoded
         dt, alpha = self.dt, self._alpha
         self._kernel_settings = np.array([self._std, self._resolution, alpha, dt])
         self._started = False
@@ -521,8 +511,6 @@ class Sensor:
             q_true = np.asarray(q_true, dtype=float)
         if q_true.shape != self.shape:
             raise ScenarioError(f"sensing: q has shape {q_true.shape}, expected {self.shape}")
-        if self._encoded and not self._first:  # one run's observer: encoder and estimate in C
-            return self._delayed(*self._observe_encoded(q_true, tau))
         q = np.empty(self.shape)
         if self._std > 0:  # the next row of every run's noise stream
             if self._row == NOISE_BLOCK:
@@ -572,22 +560,35 @@ class Sensor:
             v = np.array(v_true, dtype=float) if self._delay else v_true
         return self._delayed(q, v)
 
-    def _observe_encoded(
-        self, q_true: np.ndarray, tau: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """One run's (q_meas, v_meas) through the compiled encoder and observer: the same
-        noise row, rounding and estimate as :func:`measure_sample` and :class:`JointObserver`
-        compute from Python, in one C call (the observer's share of a step, issue 19)."""
-        if tau is None:
-            raise SimulationError("Sensor.measure: the observer needs the last torque")
-        row = 0
+    def bind_run(
+        self,
+        q_true: np.ndarray,
+        torques: np.ndarray,
+        q_seen: np.ndarray,
+        v_seen: np.ndarray,
+    ) -> Callable[[int], None] | None:
+        """One run's encoder, observer and delay line bound to its loop's arrays, so that each
+        later sample is one C call (the observer's share of a step, issue 19): call it after
+        the first sample's :meth:`measure`, whose values the caller wrote to row 0 of
+        ``q_seen`` and ``v_seen``. ``q_true`` is the true position the plant advances in
+        place, ``torques`` the applied torques (row k - 1 read at sample k).
+
+        Returns ``sample(k)`` for k >= 1, which writes rows k of ``q_seen`` and ``v_seen``
+        (the same numbers as :meth:`measure`: the run's noise is drawn here in one piece from
+        a fresh generator of the same stream, which yields the same rows as the blocks;
+        tested), or None when this sensor has no compiled observer (use :meth:`measure`).
+        """
+        if self._observer is None or self._batch or self._first:
+            return None
+        settings = self.settings
+        noise = None
         if self._std > 0:
-            if self._row == NOISE_BLOCK:
-                self._draw_noise()
-            row = self._row
-            self._row += 1
-        self._true_position[...] = q_true
-        return self._observer.update_from_encoder(tau, row)
+            noise = noise_generator(settings.seed, self.runs[0]).standard_normal(
+                (len(torques), self.n)
+            )
+        return self._observer.bind_run(
+            q_true, noise, self._std, self._resolution, torques, (q_seen, v_seen), self._delay
+        )
 
     def _delayed(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """This sample's measurement through the delay line: the one ``delay`` samples old
@@ -603,7 +604,7 @@ class Sensor:
 
     def _draw_noise(self) -> None:
         """The next NOISE_BLOCK standard-normal samples of every run's stream (one run: into
-        the same buffer, which the compiled encoder reads)."""
+        the same buffer)."""
         if len(self.shape) == 1:
             self._generators[0].standard_normal(out=self._block)
         else:

@@ -338,8 +338,12 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_effects.argtypes = [pointer] * 5
     library.sfsmc_observer_bind.restype = None
     library.sfsmc_observer_bind.argtypes = [pointer] * 5 + [ctypes.c_double]
-    library.sfsmc_observer_bind_encoder.restype = None
-    library.sfsmc_observer_bind_encoder.argtypes = [pointer] * 3 + [ctypes.c_double] * 2
+    library.sfsmc_observer_bind_run.restype = None
+    library.sfsmc_observer_bind_run.argtypes = (
+        [pointer] * 3 + [ctypes.c_double] * 2 + [pointer] * 3 + [ctypes.c_long] * 2
+    )
     library.sfsmc_observer_step.restype = integer
-    library.sfsmc_observer_step.argtypes = [pointer, ctypes.c_long]
+    library.sfsmc_observer_step.argtypes = [pointer]
+    library.sfsmc_observer_sample.restype = integer
+    library.sfsmc_observer_sample.argtypes = [pointer, ctypes.c_long]
     return library

@@ -136,19 +136,12 @@ class NativePlant:
         applied: np.ndarray,
         gains,
         h: float,
-        encoder: tuple[np.ndarray, np.ndarray, float, float] | None = None,
     ):
         """Bind the velocity observer's buffers (:class:`sfsmc.simulation.observer.
         JointObserver`, this plant being the nominal model): its state (3, nv), the measured
         positions and the applied torques (nv, written before each call), its gains (3, nv:
-        rows l_q, l_v, l_d of each joint) and period h [s]; returns the step
-        ``observe(row=0)``, one C call per sample.
-
-        ``encoder`` = (true positions (nv), noise (rows, nv), std [rad], resolution [rad]) puts
-        the encoder of :func:`sfsmc.simulation.sensing.measure_sample` in front, in the same
-        call: each step then writes ``measured`` itself, from the true positions and noise row
-        ``row`` (the caller keeps writing the true positions; the noise buffer is refilled in
-        place, never reallocated).
+        rows l_q, l_v, l_d of each joint) and period h [s]; returns the step ``observe()``, one
+        C call per sample.
         """
         _check_buffer("observer state", state, (3, self.nv))
         _check_buffer("measured", measured, (self.nv,))
@@ -156,16 +149,7 @@ class NativePlant:
         gains = np.ascontiguousarray(gains, dtype=float)
         _check_buffer("gains", gains, (3, self.nv))
         library, handle = self._library, self._handle
-        if encoder is not None:
-            true_position, noise, std, resolution = encoder
-            _check_buffer("true positions", true_position, (self.nv,))
-            _check_buffer("noise", noise, (len(noise), self.nv))
-            library.sfsmc_observer_bind_encoder(
-                handle, true_position.ctypes.data, noise.ctypes.data, std, resolution
-            )
-        else:
-            library.sfsmc_observer_bind_encoder(handle, None, None, 0.0, 0.0)
-        self._observer = (state, measured, applied, gains, encoder)  # kept alive while bound
+        self._observer = (state, measured, applied, gains)  # kept alive while bound
         library.sfsmc_observer_bind(
             handle,
             state.ctypes.data,
@@ -176,11 +160,62 @@ class NativePlant:
         )
         function, failed = library.sfsmc_observer_step, self._failed
 
-        def observe(row: int = 0) -> None:
-            if function(handle, row):
+        def observe() -> None:
+            if function(handle):
                 failed()
 
         return observe
+
+    def bind_run(
+        self,
+        true_position: np.ndarray,
+        noise: np.ndarray | None,
+        std: float,
+        resolution: float,
+        torques: np.ndarray,
+        seen: tuple[np.ndarray, np.ndarray],
+        delay: int,
+    ):
+        """Bind one run's loop arrays to the bound observer (after :meth:`bind_observer`):
+        the true positions (nv, the plant's state, advanced in place), the run's noise (rows,
+        nv standard normals; None if std = 0), the encoder's std and step [rad], the applied
+        torques (rows, nv) and what the law sees, (q_seen, v_seen) (rows, nv, row 0 written by
+        the caller); returns ``sample(k)``: sample k >= 1's encoder, observer and delay line in
+        one C call (``sfsmc_observer_sample``), row k of q_seen and v_seen then final.
+        """
+        if getattr(self, "_observer", None) is None:
+            raise SimulationError("NativePlant.bind_run before bind_observer()")
+        rows = len(torques)
+        _check_buffer("true positions", true_position, (self.nv,))
+        _check_buffer("torques", torques, (rows, self.nv))
+        for name, array in zip(("q_seen", "v_seen"), seen, strict=True):
+            _check_buffer(name, array, (rows, self.nv))
+        if std > 0:
+            _check_buffer("noise", noise, (rows, self.nv))
+        if delay < 0:
+            raise ValueError(f"delay = {delay} must be >= 0 samples")
+        noise_address = noise.ctypes.data if std > 0 else None
+        library, handle = self._library, self._handle
+        self._run = (true_position, noise, torques, seen)  # kept alive while bound
+        library.sfsmc_observer_bind_run(
+            handle,
+            true_position.ctypes.data,
+            noise_address,
+            std,
+            resolution,
+            torques.ctypes.data,
+            seen[0].ctypes.data,
+            seen[1].ctypes.data,
+            rows,
+            delay,
+        )
+        function, failed = library.sfsmc_observer_sample, self._failed
+
+        def sample(k: int) -> None:  # one Python frame around the C call: the hot path
+            if function(handle, k):
+                failed()
+
+        return sample
 
     def _call(self, function, *args) -> None:
         if function(*args):

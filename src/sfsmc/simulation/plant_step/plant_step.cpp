@@ -21,6 +21,7 @@
 #endif
 #include <pinocchio/algorithm/aba.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
 #include <stdexcept>
@@ -69,10 +70,18 @@ struct Plant {
   const double* applied = nullptr;   // the torque applied over the last sample (nv)
   std::vector<double> observer_gains;  // (3, nv): rows l_q, l_v, l_d of each joint
   double observer_h = 0.0;
-  // The encoder in front of it (sfsmc_observer_bind_encoder), or none: y is then written by
-  // the caller. true_position (nv), noise (rows of nv standard normals), std [rad], step [rad].
+  // One run's loop arrays (sfsmc_observer_bind_run), or none: y and the applied torque are
+  // then written by the caller before each sfsmc_observer_step. true_position (nv, the plant's
+  // state, advanced in place), noise (rows, nv: the run's standard normals, row k read at
+  // sample k), torques (rows, nv: row k - 1 applied over the last sample), seen_q and seen_v
+  // (rows, nv: what the law sees, the estimate of sample k written to row k + delay), the
+  // encoder's std [rad] and step [rad] (0: none).
   const double* true_position = nullptr;
   const double* noise = nullptr;
+  const double* torques = nullptr;
+  double* seen_q = nullptr;
+  double* seen_v = nullptr;
+  long rows = 0, delay = 0;
   double noise_std = 0.0, resolution = 0.0;
   Vector no_disturbance;             // zeros (nv): ABA of the applied torque alone
 };
@@ -471,44 +480,39 @@ void sfsmc_observer_bind(void* plant, double* state, double* measured,
   p.no_disturbance = Vector::Zero(p.model.nv);
 }
 
-// Put an encoder in front of the bound observer: each sfsmc_observer_step(row) first writes
-// y = rint((true_position + std noise[row]) / resolution) resolution, the arithmetic of
-// sfsmc.simulation.sensing.measure_sample in its order (std = 0 or resolution = 0 skip the noise
-// or the rounding). The caller keeps the buffers alive, unmoved.
-void sfsmc_observer_bind_encoder(void* plant, const double* true_position, const double* noise,
-                                 double std, double resolution) {
+// One run's loop arrays bound to the bound observer (the Plant fields above): each
+// sfsmc_observer_sample(k) then reads the encoder, runs the observer and the delay line of
+// sfsmc.simulation.sensing.Sensor for sample k >= 1, with no call from Python in between. The
+// caller writes rows 0 of seen_q, seen_v (the first sample) and keeps the buffers alive, unmoved.
+void sfsmc_observer_bind_run(void* plant, const double* true_position, const double* noise,
+                             double std, double resolution, const double* torques, double* seen_q,
+                             double* seen_v, long rows, long delay) {
   Plant& p = *static_cast<Plant*>(plant);
   p.true_position = true_position;
   p.noise = noise;
   p.noise_std = std;
   p.resolution = resolution;
+  p.torques = torques;
+  p.seen_q = seen_q;
+  p.seen_v = seen_v;
+  p.rows = rows;
+  p.delay = delay;
 }
 
-// One predict-correct sample of the observer on the bound buffers: the encoder's y from noise
-// row ``row`` if one is bound, a = ABA(q_hat, v_hat, tau) of this model, then
-// sfsmc.simulation.observer.observer_step's arithmetic, in its order.
-// Returns 0, or 1 if unbound or Pinocchio threw.
-int sfsmc_observer_step(void* plant, long row) {
-  Plant& p = *static_cast<Plant*>(plant);
-  if (p.observer == nullptr) {
-    last_error = "observer step before sfsmc_observer_bind";
-    return 1;
-  }
+}  // extern "C"
+
+namespace {
+
+// The observer's predict-correct sample on the bound state from p.measured and the torque
+// applied over the last sample: a = ABA(q_hat, v_hat, tau) of this model, then sfsmc.simulation.observer.observer_step's
+// arithmetic, in its order. Returns 0, or 1 if Pinocchio threw.
+int observe(Plant& p, const double* applied) {
   const int nv = p.model.nv;
-  if (p.true_position != nullptr) {
-    const double* w = p.noise + row * nv;
-    for (int i = 0; i < nv; ++i) {
-      double x = p.true_position[i];
-      if (p.noise_std > 0.0) x = x + p.noise_std * w[i];
-      if (p.resolution > 0.0) x = std::nearbyint(x / p.resolution) * p.resolution;
-      p.measured[i] = x;
-    }
-  }
   try {
     double* s = p.observer;
     p.q1 = Eigen::Map<const Vector>(s, nv);
     p.v1 = Eigen::Map<const Vector>(s + nv, nv);
-    acceleration(p, p.q1, p.v1, p.applied, p.no_disturbance.data(), p.a1);
+    acceleration(p, p.q1, p.v1, applied, p.no_disturbance.data(), p.a1);
     const double h = p.observer_h;
     const double* g = p.observer_gains.data();
     for (int i = 0; i < nv; ++i) {
@@ -526,6 +530,54 @@ int sfsmc_observer_step(void* plant, long row) {
     last_error = error.what();
     return 1;
   }
+}
+
+}  // namespace
+
+extern "C" {
+
+// One predict-correct sample of the observer on the bound buffers (y and the applied torque
+// written by the caller). Returns 0, or 1 if unbound or Pinocchio threw.
+int sfsmc_observer_step(void* plant) {
+  Plant& p = *static_cast<Plant*>(plant);
+  if (p.observer == nullptr) {
+    last_error = "observer step before sfsmc_observer_bind";
+    return 1;
+  }
+  return observe(p, p.applied);
+}
+
+// Sample k >= 1 of one run on its bound loop arrays: the encoder's y = rint((true_position +
+// std noise[k]) / resolution) resolution (sfsmc.simulation.sensing.measure_sample's arithmetic
+// in its order; std = 0 or resolution = 0 skip the noise or the rounding), the observer on the
+// torque of row k - 1, and the delay line: rows k <= delay of seen_q, seen_v take row 0's (the
+// first sample's), the estimate goes to row k + delay (if the run has it). Returns 0, or 1 if
+// unbound, k is outside [1, rows) or Pinocchio threw.
+int sfsmc_observer_sample(void* plant, long k) {
+  Plant& p = *static_cast<Plant*>(plant);
+  if (p.observer == nullptr || p.seen_q == nullptr || k < 1 || k >= p.rows) {
+    last_error = "observer sample outside its bound run (sfsmc_observer_bind_run)";
+    return 1;
+  }
+  const int nv = p.model.nv;
+  const double* w = p.noise_std > 0.0 ? p.noise + k * nv : nullptr;
+  for (int i = 0; i < nv; ++i) {
+    double x = p.true_position[i];
+    if (w != nullptr) x = x + p.noise_std * w[i];
+    if (p.resolution > 0.0) x = std::nearbyint(x / p.resolution) * p.resolution;
+    p.measured[i] = x;
+  }
+  if (observe(p, p.torques + (k - 1) * nv)) return 1;
+  if (k <= p.delay) {
+    std::copy(p.seen_q, p.seen_q + nv, p.seen_q + k * nv);
+    std::copy(p.seen_v, p.seen_v + nv, p.seen_v + k * nv);
+  }
+  const long ahead = k + p.delay;
+  if (ahead < p.rows) {
+    std::copy(p.measured, p.measured + nv, p.seen_q + ahead * nv);
+    std::copy(p.observer + nv, p.observer + 2 * nv, p.seen_v + ahead * nv);
+  }
+  return 0;
 }
 
 }  // extern "C"
