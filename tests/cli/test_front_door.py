@@ -249,6 +249,29 @@ def test_sigint_during_start_up_prints_no_traceback(tmp_path):
     assert "Traceback" not in err and "interrupted" in err
 
 
+def test_a_ctrl_c_that_cython_prints_instead_of_raising_is_not_a_traceback(capsys):
+    """Cython reports an exception it cannot raise (scipy's Sobol set-up, hit by a Ctrl-C
+    during ``bound``'s start-up once under load) with PyErr_PrintEx, which goes through
+    sys.excepthook: during a command that hook drops a KeyboardInterrupt and passes the rest."""
+    import ctypes
+
+    from sfsmc.cli import _quiet_excepthook
+
+    def print_from_c(kind: str) -> None:  # an exception printed by C, as Cython prints one
+        ctypes.pythonapi.PyRun_SimpleString(f"raise {kind}".encode())
+
+    previous = sys.excepthook
+    seen: list[type] = []
+    sys.excepthook = _quiet_excepthook(lambda kind, value, tb: seen.append(kind))
+    try:
+        print_from_c("KeyboardInterrupt")
+        print_from_c("ValueError('a real bug')")
+    finally:
+        sys.excepthook = previous
+    assert seen == [ValueError]
+    assert "Traceback" not in capsys.readouterr().err
+
+
 # -- certify --resume ------------------------------------------------------------------------------
 CERTIFY = [
     *("certify", "paper_1dof", "--initial-states", "4", "--duration", "0.1"),

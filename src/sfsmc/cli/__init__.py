@@ -83,6 +83,20 @@ def _quiet_unraisable(previous):
     return hook
 
 
+def _quiet_excepthook(previous):
+    """An excepthook that drops a KeyboardInterrupt or SIGTERM and passes anything else on:
+    Cython prints an exception it cannot raise (one inside a ``noexcept`` function, such as
+    scipy's Sobol set-up) through ``sys.excepthook`` before the unraisablehook, so a Ctrl-C
+    landing there printed a traceback; it is raised again where the run can stop."""
+
+    def hook(kind, value, traceback) -> None:
+        if isinstance(value, KeyboardInterrupt | _Terminated):
+            return
+        previous(kind, value, traceback)
+
+    return hook
+
+
 def console_main() -> None:
     """The ``sfsmc`` console script (and ``python -m sfsmc.cli``): :func:`main`, then the exit.
 
@@ -112,9 +126,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     previous_int = signal.signal(signal.SIGINT, _on_sigint)
     previous_hook, sys.unraisablehook = sys.unraisablehook, _quiet_unraisable(sys.unraisablehook)
+    previous_except, sys.excepthook = sys.excepthook, _quiet_excepthook(sys.excepthook)
     try:
         return _run(args)
     finally:
+        sys.excepthook = previous_except
         sys.unraisablehook = previous_hook
         signal.signal(signal.SIGINT, previous_int)
         signal.signal(signal.SIGTERM, previous)
