@@ -115,26 +115,26 @@ def _root(c: float, gains: np.ndarray, k: int) -> float:
 
 @njit(cache=True)
 def differentiator_step(
-    f: np.ndarray,
-    state: np.ndarray,
-    per_element: np.ndarray,
-    coefficients: np.ndarray,
-    h: float,
-    matrices: np.ndarray,
-    estimates: np.ndarray,
+    f: np.ndarray, state: np.ndarray, constants: np.ndarray, estimates: np.ndarray
 ) -> None:
     """One implicit Euler step of every element (module docstring of
     sfsmc.simulation.differentiator).
 
-    Arguments packed so that the call stays cheap (numba's dispatch cost grows with them):
-    f: measurements (N,); state (k+3, N), updated in place: the implicit states z_0..z_k, then
-    the prediction sum_j h^j z_j of the next step, then excess = |b| / (L h^(k+1)) - lt_k of
-    this one (<= 0 on the sliding set); per_element (2, N): L and 1 / (L h^(k+1));
-    coefficients (2k+1,): lt_0..lt_k, then lt_i h^(k+1-i) for i < k; matrices (2, k+1, k+1):
-    psi = (I - h N)^-1 and W psi (the estimates of the new state from u = z - injection);
-    estimates (k+1, N): written.
+    Arguments packed so that the call stays cheap (numba's dispatch cost grows with them, by
+    about 0.15 us an array): f: measurements (N,); state (k+3, N), updated in place: the
+    implicit states z_0..z_k, then the prediction sum_j h^j z_j of the next step, then excess
+    = |b| / (L h^(k+1)) - lt_k of this one (<= 0 on the sliding set); constants (made by
+    ``Differentiator._set_step``): one flat array of what a step h keeps, per element (2, N) L
+    and 1 / (L h^(k+1)), the coefficients (2k+1,) lt_0..lt_k then lt_i h^(k+1-i) for i < k, h,
+    and the matrices (2, k+1, k+1) psi = (I - h N)^-1 and W psi (the estimates of the new
+    state from u = z - injection); estimates (k+1, N): written.
     """
-    k = (coefficients.shape[0] - 1) // 2
+    k = state.shape[0] - 3
+    size = f.shape[0]
+    per_element = constants[: 2 * size].reshape((2, size))
+    coefficients = constants[2 * size : 2 * size + 2 * k + 1]
+    h = constants[2 * size + 2 * k + 1]
+    matrices = constants[2 * size + 2 * k + 2 :].reshape((2, k + 1, k + 1))
     gains = coefficients[: k + 1]
     lt_k = gains[k]
     u = np.empty(k + 1)
@@ -303,11 +303,12 @@ class Differentiator:
         powers = h ** np.arange(k + 1, dtype=float)
         psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: h^(j-i), j >= i
         self._output = output_map(k, h)
-        self._matrices = np.stack([psi, self._output @ psi])
+        matrices = np.stack([psi, self._output @ psi])
         scale = 1.0 / (self._lipschitz * h ** (k + 1))  # 1 / (L h^(k+1))
-        self._per_element = np.stack([self._lipschitz, scale])
         row_gains = self.gains[:k] * h ** (k + 1 - np.arange(k))  # lt_i h^(k+1-i)
-        self._coefficients = np.concatenate([self.gains, row_gains])
+        self._constants = np.concatenate(
+            [self._lipschitz, scale, self.gains, row_gains, [h], matrices.ravel()]
+        )
         z = np.linalg.solve(self._output, self._estimates)
         self._state = np.concatenate([z, (powers @ z)[None], np.ones((1, self._size))])
         self._h = h
@@ -332,10 +333,7 @@ class Differentiator:
         differentiator_step(
             f.reshape(self._size) if len(self.shape) != 1 else f,
             self._state,
-            self._per_element,
-            self._coefficients,
-            self._h,
-            self._matrices,
+            self._constants,
             estimates,
         )
         self._estimates = estimates
