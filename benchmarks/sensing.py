@@ -125,9 +125,13 @@ def cost_table(quick: bool) -> str:
             steps.append(timer())
             for cost, settings in zip(costs, kinds, strict=True):
                 cost.append(measure_us(settings, shape, calls))
-            floors.append(aba_us(calls) * (RUNS if batch else 1))
+            if not batch:  # a batch's observer is one abaInParallel: no per-run Python floor
+                floors.append(aba_us(calls))
         cells = []
         for cost in [*costs, floors]:
+            if not cost:
+                cells.append("-")
+                continue
             share = float(np.median(np.divide(cost, steps)))
             cells.append(f"{np.median(cost):.2f} ({100 * share:.1f} %)")
         rows.append([f"{shape}", f"{np.median(steps):.0f}", *cells])

@@ -1,0 +1,88 @@
+"""Why Z1 and xArm7 miss issue 19's velocity-error goal: each estimate's own velocity error per
+joint under the noisy encoder, the last (lightest) joint apart (docs/measurements.md).
+
+For Z1 and xArm7, behind 0, 1 and 2 samples: the default case (``sfsmc track ROBOT --sensing
+...``, 10 s) with the raw difference, Levant's differentiator, the observer at its default rate
+and the observer with only the last joint's ``observer_rate`` raised to 3e5 rad/s^3 (the
+measured sample-to-sample change of what its model misses there). Per row: the RMS over the
+joints of each joint's own error (:func:`envelope.estimate_error_rms`), its ratio to the
+difference's, the last joint's and the largest other joint's, the final max |e| and the
+largest |e| over the last 2 s (how much of "final" is the sample).
+
+Run: ``python benchmarks/last_joint.py`` (about 4 minutes on 2 cores).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from _common import table
+from envelope import NOISY
+
+from sfsmc.cases.track import track
+
+ROBOTS = {"xarm7": 7, "z1": 6}
+FAST_LAST = 3e5  # [rad/s^3]
+
+
+def per_joint_error(v_measured: np.ndarray, v: np.ndarray, delay: int) -> np.ndarray:
+    """Each joint's RMS of v_measured_k - v_(k - delay) [rad/s]."""
+    then = v[np.maximum(np.arange(len(v)) - delay, 0)]
+    return np.sqrt(np.mean(np.square(v_measured - then), axis=0))
+
+
+def rows_of(robot: str, n: int) -> list[list[str]]:
+    setups = {
+        "difference": {"velocity": "difference"},
+        "differentiator": {"velocity": "differentiator"},
+        "observer": {"velocity": "observer"},
+        "observer, last 3e5": {"velocity": "observer", "observer_rate": [1e4] * (n - 1) + [3e5]},
+    }
+    rows = []
+    for delay in (0, 1, 2):
+        base = None
+        for label, setting in setups.items():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                run = track(robot, sensing={**setting, "delay": delay, **NOISY}, duration=10.0)
+            result = run.cases[0].result
+            joints = per_joint_error(result.v_measured, result.v, delay)
+            total = math.sqrt(float(np.mean(np.square(joints))))
+            base = total if base is None else base
+            error = np.abs(result.e)
+            tail = round(2.0 / result.dt)
+            rows.append(
+                [
+                    robot,
+                    str(delay),
+                    label,
+                    f"{total:.3g}",
+                    f"{total / base:.2f}",
+                    f"{joints[-1]:.3g}",
+                    f"{joints[:-1].max():.3g}",
+                    f"{error[-1].max():.2g}",
+                    f"{error[-tail:].max():.2g}",
+                ]
+            )
+    return rows
+
+
+if __name__ == "__main__":
+    headers = (
+        "robot",
+        "delay",
+        "velocity",
+        "total [rad/s]",
+        "/ diff.",
+        "last joint",
+        "other joints <=",
+        "final |e| [rad]",
+        "last 2 s",
+    )
+    print(
+        "Noisy encoder (2^20 counts, 5e-5 rad): each estimate's own velocity error RMS, the "
+        "last joint apart; the default case, 10 s"
+    )
+    print(table(headers, [row for robot, n in ROBOTS.items() for row in rows_of(robot, n)]))
