@@ -576,9 +576,14 @@ class Sensor:
         Returns ``sample(k)`` for k >= 1, which writes rows k of ``q_seen`` and ``v_seen``
         (the same numbers as :meth:`measure`: the run's noise is drawn here in one piece from
         a fresh generator of the same stream, which yields the same rows as the blocks;
-        tested), or None when this sensor has no compiled observer (use :meth:`measure`).
+        tested), or None when this sensor has no compiled observer or the arrays are not
+        C-contiguous float64 ones the C call can read in place (use :meth:`measure`). Once
+        bound, the run's later samples are ``sample``'s: :meth:`measure` would not see them.
         """
         if self._observer is None or self._batch or self._first:
+            return None
+        arrays = (q_true, torques, q_seen, v_seen)
+        if not all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays):
             return None
         settings = self.settings
         noise = None
