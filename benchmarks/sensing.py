@@ -36,10 +36,11 @@ PANDA = load_robot("panda")
 
 
 def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) -> float:
-    """Best of 5 mean cost of ``calls`` measure calls after an (untimed) reset; the observer
-    runs Panda's nominal forward dynamics (one ABA per state and call) on a torque, for one run
-    as the loop runs it: the first sample measured, then the encoder, observer and delay line
-    of every later one in one C call on the loop's arrays (``Sensor.bind_run``)."""
+    """Best of 5 mean cost of ``calls`` samples after an (untimed) reset, as the loop runs
+    them: a batch's through ``Sensor.measure``; one run's first sample measured, then every
+    later one's encoder, estimate and delay line in one compiled call on the loop's arrays
+    (``Sensor.bind_run``: numba's ``sample_run``, the observer's C call). The observer runs
+    Panda's nominal forward dynamics (one ABA per state and sample) on a torque."""
     runs = None if len(shape) == 1 else shape[0]
     observer = settings.velocity == "observer"
     acceleration = nominal_acceleration(PANDA) if observer else None
@@ -55,11 +56,11 @@ def measure_us(settings: SensingSettings, shape: tuple[int, ...], calls: int) ->
     for _ in range(5):
         sensor.reset(q[0], v[0])  # builds the generators: once per run, not per sample
         sample = None
-        if observer and runs is None:  # the loop's path: row 0 measured, then bound
-            true, torques = q[0].copy(), np.tile(tau, (calls + 1, 1))
-            seen = np.zeros((calls + 1, *shape)), np.zeros((calls + 1, *shape))
-            seen[0][0], seen[1][0] = sensor.measure(true, v[0])
-            sample = sensor.bind_run(true, torques, *seen)
+        if runs is None and not settings.is_identity:  # the loop's path: row 0, then bound
+            true, speed, torques = q[0].copy(), v[0].copy(), np.tile(tau, (calls + 1, 1))
+            seen = np.zeros((2, calls + 1, *shape))
+            seen[0, 0], seen[1, 0] = sensor.measure(true, speed)
+            sample = sensor.bind_run(true, speed, torques, seen)
         start = time.perf_counter()
         if sample is not None:
             for k in range(1, calls + 1):

@@ -425,3 +425,39 @@ def test_in_the_loop_exact_sensing_reproduces_todays_run_bit_for_bit(paper_arm):
     )
     assert not np.array_equal(noisy.tau, today.tau)
     assert np.all(np.isfinite(noisy.q))
+
+
+@pytest.mark.parametrize("velocity", VELOCITY_ESTIMATORS)
+@pytest.mark.parametrize(
+    "sensing",
+    [
+        {"position_noise": 5e-5, "position_resolution": ENCODER, "delay": 2},
+        {"position_noise": 1e-4},
+        {"position_resolution": 1e-3, "delay": 5},
+    ],
+)
+def test_a_bound_run_gives_the_numbers_of_measure(velocity, sensing, monkeypatch):
+    """One run's measurement after its first sample as the loop runs it, one compiled call a
+    sample on the loop's arrays (Sensor.bind_run: numba's sample_run, the observer's C call),
+    against Sensor.measure sample by sample: the same run, bit for bit, over more samples
+    than one block of noise, and it is the bound path that ran."""
+    import sfsmc
+    from sfsmc.cases.case import design_case, simulate_case
+
+    extra = ESTIMATOR_SETTINGS.get(velocity, {})
+    plan = sfsmc.build_plan(
+        "panda", duration=0.6, sensing={**sensing, **extra, "velocity": velocity}
+    )
+    case = plan.cases[0]
+    runs, bound, bind_run = {}, [], Sensor.bind_run
+    for on in (True, False):
+        monkeypatch.setattr(
+            Sensor,
+            "bind_run",
+            lambda self, *a, on=on: bound.append(bind_run(self, *a) if on else None) or bound[-1],
+        )
+        law = design_case(plan, case).controller()
+        runs[on], _ = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
+    assert bound[0] is not None and bound[1] is None
+    for field in ("q", "v", "tau", "q_measured", "v_measured"):
+        assert np.array_equal(getattr(runs[True], field), getattr(runs[False], field)), field

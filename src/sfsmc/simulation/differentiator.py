@@ -314,6 +314,14 @@ class Differentiator:
         self._h = h
         self._fresh = False
 
+    def step_arrays(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """The implicit state (k + 3, N) and the step constants of :func:`differentiator_step`
+        for a step ``h`` [s] (copies), for a caller that runs the step itself from here on
+        (:meth:`sfsmc.simulation.sensing.Sensor.bind_run`)."""
+        if h != self._h or self._fresh:
+            self._set_step(h)
+        return self._state.copy(), self._constants.copy()
+
     def update(self, measurement: float | np.ndarray, h: float) -> np.ndarray:
         """Advance one sample of step ``h`` [s] with the new ``measurement``; the estimates.
 

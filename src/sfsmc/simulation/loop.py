@@ -597,7 +597,8 @@ def simulate(
             observer_plant=nominal_plant_step(robot) if sensing.velocity == "observer" else None,
         )
         sensor.reset(q, v)
-        q_seen, v_seen = np.empty((steps + 1, n)), np.empty((steps + 1, n))
+        seen = np.empty((2, steps + 1, n))
+        q_seen, v_seen = seen  # what the controller reads: views, filled row by row
     limit = effort_box(robot, effort_limits)
     warn_if_the_law_ignores_the_box(controller, limit)
     effects = resolve_plant(robot, plant)
@@ -635,7 +636,7 @@ def simulate(
             v_measured=None if sensor is None else v_seen[part],
         )
 
-    sample = None  # one run's compiled observer: its encoder, estimate and delay in one C call
+    sample = None  # one run's measurement after the first sample: one compiled call
     controller.reset()
     for k in range(steps + 1):
         time = grid.t[k]
@@ -647,7 +648,7 @@ def simulate(
             else:
                 q_seen[k], v_seen[k] = sensor.measure(q, v, taus[k - 1] if k else None)
                 if k == 0:
-                    sample = sensor.bind_run(q, taus, q_seen, v_seen)
+                    sample = sensor.bind_run(q, v, taus, seen)
             command = controller(time, q_seen[k], v_seen[k], references[k])
             command = np.asarray(command, dtype=float)
         tau = taus[k]  # the applied torque, recorded where it is made (limit inf: a copy)

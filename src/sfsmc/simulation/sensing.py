@@ -74,6 +74,7 @@ from ..specs import FieldError, fmt, under
 from .differentiator import (
     LEVANT_2003_LAMBDAS,
     Differentiator,
+    differentiator_step,
     lipschitz_constant,
 )
 from .observer import Acceleration, JointObserver
@@ -130,6 +131,62 @@ def measure_sample(
                 v_out[i] = difference
 
 
+#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator, observer).
+_EXACT, _DIFFERENTIATOR, _OBSERVER = -1, -2, -3
+
+#: Header of :func:`sample_run`'s work array: std, resolution, alpha, dt, mode, delay, order.
+_HEADER = 7
+
+
+@njit(cache=True)
+def sample_run(
+    k: int,
+    q_true: np.ndarray,
+    v_true: np.ndarray,
+    noise: np.ndarray,
+    seen: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """Sample k >= 1 of one run's measurement on its loop's arrays (:meth:`Sensor.bind_run`):
+    :func:`measure_sample`'s encoder on noise row k, the velocity of the mode (the exact one,
+    the difference or filtered difference, or Levant's differentiator through
+    :func:`differentiator_step`), then the delay line: rows k <= delay of ``seen`` (2, rows,
+    n: q_seen, v_seen) take row 0's, this sample's estimate goes to row k + delay. The same
+    calls, in the same order, as :meth:`Sensor.measure`; six arguments so that numba's
+    dispatch stays cheap (about 0.13 us an array).
+
+    work: header (std, resolution, alpha, dt, mode, delay, order), then measure_sample's
+    state (2, n), the sample's q and v (n each), and, for the differentiator, its implicit
+    state (order + 3, n), its step constants and its estimates (order + 1, n).
+    """
+    n = q_true.shape[0]
+    mode, delay, order = int(work[4]), int(work[5]), int(work[6])
+    at = _HEADER
+    state = work[at : at + 2 * n].reshape((2, n))
+    q = work[at + 2 * n : at + 3 * n]
+    v = work[at + 3 * n : at + 4 * n]
+    at += 4 * n
+    row = noise[k] if work[0] > 0.0 else q  # q: not read when std = 0
+    kernel_mode = mode if mode in (DIFFERENCE, FILTERED) else POSITION_ONLY
+    measure_sample(q_true, row, work[:4], kernel_mode, state, q, v)
+    if mode == _EXACT:
+        v[:] = v_true
+    elif mode == _DIFFERENTIATOR:
+        size = (order + 3) * n
+        implicit = work[at : at + size].reshape((order + 3, n))
+        at += size
+        size = 2 * n + 2 * order + 2 + 2 * (order + 1) ** 2
+        constants = work[at : at + size]
+        estimates = work[at + size : at + size + (order + 1) * n].reshape((order + 1, n))
+        differentiator_step(q, implicit, constants, estimates)
+        v[:] = estimates[1]
+    if k <= delay:
+        seen[:, k] = seen[:, 0]
+    if k + delay < seen.shape[1]:
+        seen[0, k + delay] = q
+        seen[1, k + delay] = v
+
+
 #: The accepted values of ``SensingSettings.velocity``.
 VELOCITY_ESTIMATORS = ESTIMATORS  # exact, difference, filtered, differentiator, observer
 
@@ -141,8 +198,6 @@ NOISE_BLOCK = 512
 
 _OWNER = "sensing"
 
-#: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator, observer).
-_EXACT, _DIFFERENTIATOR, _OBSERVER = -1, -2, -3
 
 #: Settings that only one estimator uses: key -> that estimator.
 _ESTIMATOR_KEYS = {
@@ -561,39 +616,60 @@ class Sensor:
         return self._delayed(q, v)
 
     def bind_run(
-        self,
-        q_true: np.ndarray,
-        torques: np.ndarray,
-        q_seen: np.ndarray,
-        v_seen: np.ndarray,
+        self, q_true: np.ndarray, v_true: np.ndarray, torques: np.ndarray, seen: np.ndarray
     ) -> Callable[[int], None] | None:
-        """One run's encoder, observer and delay line bound to its loop's arrays, so that each
-        later sample is one C call (the observer's share of a step, issue 19): call it after
-        the first sample's :meth:`measure`, whose values the caller wrote to row 0 of
-        ``q_seen`` and ``v_seen``. ``q_true`` is the true position the plant advances in
-        place, ``torques`` the applied torques (row k - 1 read at sample k).
+        """One run's measurement bound to its loop's arrays, so that each later sample is one
+        compiled call (the sensing share of a step, issue 19): the observer's in C
+        (:meth:`JointObserver.bind_run`), the other estimators' in numba (:func:`sample_run`).
 
-        Returns ``sample(k)`` for k >= 1, which writes rows k of ``q_seen`` and ``v_seen``
-        (the same numbers as :meth:`measure`: the run's noise is drawn here in one piece from
-        a fresh generator of the same stream, which yields the same rows as the blocks;
-        tested), or None when this sensor has no compiled observer or the arrays are not
-        C-contiguous float64 ones the C call can read in place (use :meth:`measure`). Once
-        bound, the run's later samples are ``sample``'s: :meth:`measure` would not see them.
+        Call it after the first sample's :meth:`measure`, whose values the caller wrote to
+        row 0 of ``seen`` (2, rows, n: q_seen and v_seen, what the law reads). ``q_true`` and
+        ``v_true`` are the true state the plant advances in place, ``torques`` the applied
+        torques (rows, n; row k - 1 read at sample k).
+
+        Returns ``sample(k)`` for k >= 1, which writes row k of ``seen`` (and, ahead, row k +
+        delay): the same numbers as :meth:`measure` (the run's noise is drawn here in one
+        piece from a fresh generator of the same stream, which yields the same rows as the
+        blocks; tested). None for a batch, before the first sample, for an observer with no
+        compiled plant step, or for arrays that are not C-contiguous float64 (then use
+        :meth:`measure`). Once bound, the run's later samples are ``sample``'s:
+        :meth:`measure` would not see them.
         """
-        if self._observer is None or self._batch or self._first:
+        if self._batch or self._first:
             return None
-        arrays = (q_true, torques, q_seen, v_seen)
-        if not all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays):
+        rows, n = len(torques), self.n
+        arrays = (q_true, v_true, torques, seen)
+        shapes = ((n,), (n,), (rows, n), (2, rows, n))
+        if any(
+            a.dtype != np.float64 or not a.flags.c_contiguous or a.shape != shape
+            for a, shape in zip(arrays, shapes, strict=True)
+        ):
             return None
-        settings = self.settings
         noise = None
         if self._std > 0:
-            noise = noise_generator(settings.seed, self.runs[0]).standard_normal(
-                (len(torques), self.n)
+            noise = noise_generator(self.settings.seed, self.runs[0]).standard_normal((rows, n))
+        if self._mode == _OBSERVER:
+            return self._observer.bind_run(
+                q_true, noise, self._std, self._resolution, torques, tuple(seen), self._delay
             )
-        return self._observer.bind_run(
-            q_true, noise, self._std, self._resolution, torques, (q_seen, v_seen), self._delay
-        )
+        return self._bind_kernel(q_true, v_true, np.zeros((1, n)) if noise is None else noise, seen)
+
+    def _bind_kernel(self, q_true, v_true, noise, seen) -> Callable[[int], None]:
+        """:func:`sample_run` on this sensor's state, copied into its work array."""
+        order = 0
+        parts = [self._kernel_settings, [self._mode, self._delay, 0], self._state.ravel()]
+        parts.append(np.zeros(2 * self.n))  # the sample's q and v
+        if self._mode == _DIFFERENTIATOR:
+            implicit, constants = self._differentiator.step_arrays(self.dt)
+            order = implicit.shape[0] - 3
+            parts += [implicit.ravel(), constants, np.zeros((order + 1) * self.n)]
+        work = np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
+        work[6] = order
+
+        def sample(k: int) -> None:  # one Python frame around the numba call: the hot path
+            sample_run(k, q_true, v_true, noise, seen, work)
+
+        return sample
 
     def _delayed(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """This sample's measurement through the delay line: the one ``delay`` samples old
