@@ -1,13 +1,15 @@
-"""Why Z1 and xArm7 miss issue 19's velocity-error goal: each estimate's own velocity error per
-joint under the noisy encoder, the last (lightest) joint apart (docs/measurements.md).
+"""Issue 19's velocity-error goal on Z1 and xArm7: each estimate's own velocity error per joint
+under the noisy encoder, the last (lightest) joint apart (docs/measurements.md).
 
 For Z1 and xArm7, behind 0, 1 and 2 samples: the default case (``sfsmc track ROBOT --sensing
-...``, 10 s) with the raw difference, Levant's differentiator, the observer at its default rate
-and the observer with only the last joint's ``observer_rate`` raised to 3e5 rad/s^3 (the
-measured sample-to-sample change of what its model misses there). Per row: the RMS over the
-joints of each joint's own error (:func:`envelope.estimate_error_rms`), its ratio to the
-difference's, the last joint's and the largest other joint's, the final max |e| and the
-largest |e| over the last 2 s (how much of "final" is the sample).
+...``, 10 s) with the raw difference, Levant's differentiator, the observer as shipped
+(``observer_rate = "auto"``: a rate per joint from the disturbance, on the light last joints 30
+to 50 times 1e4) and the observer at 1e4 rad/s^3 on every joint (the default before). Per row:
+the RMS over the joints of each joint's own error (:func:`envelope.estimate_error_rms`), its
+ratio to the difference run's (the envelope's measure), and to the raw difference of the same
+run's own measured positions (the same record of noise), the last joint's error and the largest
+other joint's, the final max |e| and the largest |e| over the last 2 s (how much of "final" is
+the sample).
 
 Run: ``python benchmarks/last_joint.py`` (about 4 minutes on 2 cores).
 """
@@ -23,8 +25,7 @@ from envelope import NOISY
 
 from sfsmc.cases.track import track
 
-ROBOTS = {"xarm7": 7, "z1": 6}
-FAST_LAST = 3e5  # [rad/s^3]
+ROBOTS = ("xarm7", "z1")
 
 
 def per_joint_error(v_measured: np.ndarray, v: np.ndarray, delay: int) -> np.ndarray:
@@ -33,12 +34,12 @@ def per_joint_error(v_measured: np.ndarray, v: np.ndarray, delay: int) -> np.nda
     return np.sqrt(np.mean(np.square(v_measured - then), axis=0))
 
 
-def rows_of(robot: str, n: int) -> list[list[str]]:
+def rows_of(robot: str) -> list[list[str]]:
     setups = {
         "difference": {"velocity": "difference"},
         "differentiator": {"velocity": "differentiator"},
         "observer": {"velocity": "observer"},
-        "observer, last 3e5": {"velocity": "observer", "observer_rate": [1e4] * (n - 1) + [3e5]},
+        "observer, rate 1e4": {"velocity": "observer", "observer_rate": 1e4},
     }
     rows = []
     for delay in (0, 1, 2):
@@ -51,6 +52,8 @@ def rows_of(robot: str, n: int) -> list[list[str]]:
             joints = per_joint_error(result.v_measured, result.v, delay)
             total = math.sqrt(float(np.mean(np.square(joints))))
             base = total if base is None else base
+            raw = np.vstack([result.v_measured[:1], np.diff(result.q_measured, axis=0) / result.dt])
+            same = math.sqrt(float(np.mean(np.square(per_joint_error(raw, result.v, delay)))))
             error = np.abs(result.e)
             tail = round(2.0 / result.dt)
             rows.append(
@@ -60,6 +63,7 @@ def rows_of(robot: str, n: int) -> list[list[str]]:
                     label,
                     f"{total:.3g}",
                     f"{total / base:.2f}",
+                    f"{total / same:.2f}",
                     f"{joints[-1]:.3g}",
                     f"{joints[:-1].max():.3g}",
                     f"{error[-1].max():.2g}",
@@ -75,7 +79,8 @@ if __name__ == "__main__":
         "delay",
         "velocity",
         "total [rad/s]",
-        "/ diff.",
+        "/ diff. run",
+        "/ same record",
         "last joint",
         "other joints <=",
         "final |e| [rad]",
@@ -85,4 +90,4 @@ if __name__ == "__main__":
         "Noisy encoder (2^20 counts, 5e-5 rad): each estimate's own velocity error RMS, the "
         "last joint apart; the default case, 10 s"
     )
-    print(table(headers, [row for robot, n in ROBOTS.items() for row in rows_of(robot, n)]))
+    print(table(headers, [row for robot in ROBOTS for row in rows_of(robot)]))

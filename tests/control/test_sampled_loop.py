@@ -303,9 +303,10 @@ def test_a_per_joint_filter_pinned_in_a_scenario_is_the_one_that_runs(tmp_path, 
     assert design.tde_filter == (0.01, 0.01, 0.0, 0.0, 0.0, 0.0)
     assert design.controller().tde_filter == design.tde_filter
     assert main(["bound", "--scenario", str(scenario), "--no-progress"]) == 0
-    assert "tde_filter [10, 10, 0, 0, 0, 0] ms, reaching step 1 (as designed)" in (
-        capsys.readouterr().out
-    )
+    out = capsys.readouterr().out
+    # under noise: the accepted step with the smallest noise gain, each step's gain printed
+    assert "tde_filter [10, 10, 0, 0, 0, 0] ms, reaching step 0.25 (the accepted reaching" in out
+    assert "smallest noise gain" in out and "(1: " in out and "0.25: " in out
     scenario.write_text('robot = "ur5"\n[controller]\ntde_filter = [0.01, 0.01]\n')
     assert main(["bound", "--scenario", str(scenario), "--no-progress"]) == 2
     err = capsys.readouterr().err

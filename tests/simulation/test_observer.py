@@ -38,37 +38,43 @@ def test_an_observer_needs_a_nominal_model():
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_under_noise_it_halves_the_backward_difference_s_velocity_error(name):
-    """2^20 counts, 5e-5 rad noise, one sample late: the observer's velocity error is at most
-    half the raw difference's, and the law tracks with it (the issue's goals)."""
+    """2^20 counts, 5e-5 rad noise, one sample late: the observer's own velocity error (against
+    the velocity at the sample it measured, as benchmarks/envelope.py takes it: the delay's
+    transport is every estimator's) is at most half the raw difference's, and the law tracks
+    with it (the issue's goals)."""
     errors, finals = {}, {}
     for velocity in ("difference", "observer"):
         plan = sfsmc.build_plan(name, duration=2.0, sensing={**NOISY, "velocity": velocity})
         case = plan.cases[0]
         law = design_case(plan, case).controller()
-        _result, metrics = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
-        errors[velocity] = np.sqrt(np.mean(np.square(metrics.velocity_error_rms)))
+        result, metrics = simulate_case(plan, law, case.q0, case.v0, delta=0.3)
+        then = result.v[np.maximum(np.arange(len(result.v)) - plan.sensing.delay, 0)]
+        errors[velocity] = np.sqrt(np.mean(np.square(result.v_measured - then)))
         finals[velocity] = max(metrics.final_abs_error)
     assert errors["observer"] <= 0.5 * errors["difference"]
     assert finals["observer"] <= 5e-3
 
 
 def test_a_light_wrist_gets_a_faster_observer_and_its_velocity_error_drops():
-    """``observer_rate = "auto"`` follows the disturbance through each joint's inertia:
-    xArm7's last joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above the default,
+    """``observer_rate = "auto"`` (the default) follows the disturbance through each joint's
+    inertia: xArm7's last joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above 1e4,
     the heavy joints keep about it, and that wrist's velocity error is a fraction of the one
-    the default rate gives (1.1 rad/s RMS at 1e4 when measured). The default stays one rate."""
+    1e4 on every joint gives (1.1 rad/s RMS at 1e4 when measured)."""
     from sfsmc.control.measurement import DEFAULT_OBSERVER_RATE
 
     noisy = {k: v for k, v in NOISY.items() if k != "delay"}
     default = sfsmc.build_plan("xarm7", duration=1.0, sensing={**noisy, "velocity": "observer"})
-    assert default.sensing.observer_rate is None
+    auto = {**noisy, "velocity": "observer", "observer_rate": "auto"}
+    assert (
+        default.sensing.observer_rate
+        == sfsmc.build_plan("xarm7", sensing=auto).sensing.observer_rate
+    )
     errors = {}
     for rate in ("auto", DEFAULT_OBSERVER_RATE):
         sensing = {**noisy, "velocity": "observer", "observer_rate": rate}
         plan = sfsmc.build_plan("xarm7", duration=1.0, sensing=sensing)
         if rate == "auto":
             rates = plan.sensing.observer_rate
-            print(rates)
             assert min(rates) == DEFAULT_OBSERVER_RATE and max(rates[:4]) < 2 * min(rates)
             assert rates[-1] > 30 * DEFAULT_OBSERVER_RATE
         case = plan.cases[0]

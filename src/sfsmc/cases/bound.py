@@ -379,15 +379,16 @@ def _observer_lines(sensing) -> list[str]:
     if sensing.velocity != "observer":
         return []
     rate = sensing.observer_rate
-    if isinstance(rate, tuple):
+    if isinstance(rate, tuple) and len(set(rate)) > 1:
         text = f"[{', '.join(f'{r:.3g}' for r in rate)}] rad/s^3 per joint"
     else:
-        value = DEFAULT_OBSERVER_RATE if rate in (None, "auto") else rate
+        value = rate[0] if isinstance(rate, tuple) else rate
+        value = DEFAULT_OBSERVER_RATE if value in (None, "auto") else value
         text = f"{value:.3g} rad/s^3 on every joint"
     return [
         f"  observer rate           {text}   (how fast the acceleration its model misses may "
-        f'change; default {DEFAULT_OBSERVER_RATE:g}, "auto": the disturbance\'s rate through '
-        "each joint's inertia)"
+        f'change; default "auto": each joint\'s max({DEFAULT_OBSERVER_RATE:g}, the '
+        "disturbance's rate through its inertia))"
     ]
 
 

@@ -753,8 +753,9 @@ def _sensing(
                 f"{where}: sensing.observer_rate has {len(rate)} values, expected 1 or "
                 f"n = {plant.nv} (one per joint of {plant.name})"
             )
-        if rate == "auto":
-            return settings.resolve_rate(disturbance_rate(plant, disturbance, simulation.duration))
+        if rate is None or rate == "auto":  # the default: each joint's, from the disturbance
+            auto = dataclasses.replace(settings, observer_rate="auto")
+            return auto.resolve_rate(disturbance_rate(plant, disturbance, simulation.duration))
         return settings
     if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
         return settings

@@ -741,10 +741,16 @@ def choose_loop(
     joints: int | None = None,
     slope_filter: float = 0.0,
 ) -> LoopChoice | None:
-    """The first settings, in order of preference, whose loop is :attr:`LoopAnalysis.accepted`:
-    the preferred (or pinned) estimate filters with the full reaching step, then smaller steps,
-    then every joint's filter raised to at least each of :data:`FILTERS` in turn
-    (:data:`STEPS`); None when none is.
+    """The first filters, in order of preference, under which a loop is
+    :attr:`LoopAnalysis.accepted`: the preferred (or pinned) estimate filters, then every
+    joint's filter raised to at least each of :data:`FILTERS` in turn; None when none is. With
+    them, exact positions take the first accepted reaching step of :data:`STEPS` (the full
+    one if it is); under position noise (or quantization), the accepted step with the
+    smallest :func:`noise_gain`, the largest on a tie. A smaller step passes less of the
+    encoder's noise into the command (its correction takes at most that share of S a sample),
+    and on the light wrists less of a fast disturbance the estimate follows a sample late:
+    measured, it lowers the default cases' tracking error, chattering and velocity error on
+    UR5, Panda, Z1 and xArm7 at every delay, with T_max unchanged (readings item 35).
 
     The linearised loop is one joint's (module docstring); with filters that differ between the
     joints, every distinct filter's loop must be accepted over the whole lambda range, and the
@@ -784,41 +790,57 @@ def choose_loop(
                 filter_sets.append(raised)
     steps = [step] if step is not None else list(STEPS)
     slopes = [slope_filter, 0.0] if slope_filter > 0 and tde == 1 else [0.0]
+    noisy = setup.position_std > 0.0
     tried = 0
     first: LoopAnalysis | None = None
     for filters in filter_sets:
-        for s, slope in ((s, slope) for s in steps for slope in slopes):
+        pairs = _distinct(filters, estimators)
+        accepted = []  # (noise gain, step, slope, worst analysis), in order of preference
+        for s in steps:
             rhos = (max(rho_range[0], 1.0 - s), rho_range[1])
-            analyses = [
-                analyse(
-                    chains[estimator],
-                    estimator,
-                    law_model(tde, f, s, dt, slope),
-                    lambda_range,
-                    rhos,
-                    dt,
-                    lag,
-                )
-                for f, estimator in _distinct(filters, estimators)
-            ]
-            tried += 1
-            worst = max(analyses, key=lambda a: (not a.accepted, a.radius))
-            first = first or worst
-            if all(a.accepted for a in analyses):
-                if tried == 1:
-                    why = "as designed"
-                else:
-                    why = (
-                        f"the first of {tried} settings tried whose loop contracts with margin "
-                        f">= {GAIN_MARGIN:g} (the default's: radius {first.radius:.4f}, margin "
-                        f"{first.margin:.3g})"
-                    )
-                if tde_filter is None and len(set(filters)) > 1:
-                    why += (
-                        f"; filters per joint from the position noise, torque noise <= "
-                        f"{NOISE_SHARE:g} of each effort limit"
-                    )
-                    if setup.velocity == "differentiator":
-                        why += " and 3 sigma of acceleration noise <= the differentiator's L"
-                return LoopChoice(worst, filters, s, why, tried, slope)
+            for slope in slopes:
+                laws = [law_model(tde, f, s, dt, slope) for f, _ in pairs]
+                analyses = [
+                    analyse(chains[e], e, law, lambda_range, rhos, dt, lag)
+                    for (_, e), law in zip(pairs, laws, strict=True)
+                ]
+                tried += 1
+                worst = max(analyses, key=lambda a: (not a.accepted, a.radius))
+                first = first or worst
+                if all(a.accepted for a in analyses):
+                    gain = 0.0
+                    if noisy:
+                        gain = max(
+                            noise_gain(chains[e], e, law, lambda_range, rhos, dt, lag)
+                            for (_, e), law in zip(pairs, laws, strict=True)
+                        )
+                    accepted.append((gain, s, slope, worst))
+                    break  # this step's first accepted slope
+            if accepted and not noisy:
+                break  # exact positions: the first accepted setting, the largest step
+        if not accepted:
+            continue
+        gain, s, slope, worst = min(accepted, key=lambda a: a[0]) if noisy else accepted[0]
+        if tried == 1:
+            why = "as designed"
+        elif noisy and len(accepted) > 1:
+            gains = ", ".join(f"{a[1]:g}: {a[0]:.3g}" for a in accepted)
+            why = (
+                f"the accepted reaching step with the smallest noise gain, rad/s of correction "
+                f"per rad of encoder noise ({gains})"
+            )
+        else:
+            why = (
+                f"the first of {tried} settings tried whose loop contracts with margin "
+                f">= {GAIN_MARGIN:g} (the default's: radius {first.radius:.4f}, margin "
+                f"{first.margin:.3g})"
+            )
+        if tde_filter is None and len(set(filters)) > 1:
+            why += (
+                f"; filters per joint from the position noise, torque noise <= "
+                f"{NOISE_SHARE:g} of each effort limit"
+            )
+            if setup.velocity == "differentiator":
+                why += " and 3 sigma of acceleration noise <= the differentiator's L"
+        return LoopChoice(worst, filters, s, why, tried, slope)
     return None

@@ -48,7 +48,7 @@ TOML (a ``[sensing]`` table; every key optional)::
     seed = 0
     stream = 0                      # which of the seed's noise streams a single run draws
     # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
-    # observer_rate = 1e4           # [rad/s^3] or "auto" (per joint), velocity = "observer" only
+    # observer_rate = "auto"        # default; or [rad/s^3], one or per joint (observer only)
 """
 
 from __future__ import annotations
@@ -239,10 +239,10 @@ class SensingSettings:
         differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
         observer_rate: ``observer``: the standard deviation of the change per second of the
-            acceleration its model misses [rad/s^3]: None (default,
-            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE` on every joint), ``"auto"``
-            (one per joint from the disturbance, :meth:`resolve_rate`; unresolved, the
-            default), a number > 0, or one per joint; refused otherwise.
+            acceleration its model misses [rad/s^3]: None (default) or ``"auto"``, one per
+            joint from the disturbance (:meth:`resolve_rate`, done by the plan; unresolved,
+            :data:`sfsmc.control.measurement.DEFAULT_OBSERVER_RATE` on every joint), a
+            number > 0, or one per joint; refused otherwise.
         delay: Samples between a measurement and the torque it produces, an integer >= 0.
         seed: Seed of the noise, an integer >= 0.
         stream: Which of the seed's noise streams a single run draws (:func:`noise_generator`;
@@ -350,11 +350,12 @@ class SensingSettings:
 
         A light wrist is where it matters: xArm7's last joint (1e-4 kg m^2) under eq 72's
         100 Hz term, 0.1 N m at its peak there, sees its acceleration change at up to 6e5
-        rad/s^3; at the default's 1e4 the observer's velocity lagged it by 1.1 rad/s RMS, at 1e6
-        by 0.19, while the heavy joints are best at 1e4. It is not the default: behind a delay
-        the faster wrist observer passes the 100 Hz term into the loop, and xArm7's default
-        case then ended 9e-3 rad off at one sample of delay against 1.4e-3 at 1e4 (readings
-        item 35).
+        rad/s^3; at 1e4 the observer's velocity lagged it by 1.1 rad/s RMS, at its own rate
+        (4.6e5) by 0.19, while the heavy joints are best at 1e4. It is the default since the
+        design takes, under position noise, the reaching step with the smallest noise gain
+        (:func:`sfsmc.control.sampled_loop.choose_loop`): with the full step behind one sample
+        the faster wrist observer handed the 100 Hz term to a law acting on it a sample late,
+        and xArm7's default case swung to 1.1e-2 rad (readings item 35).
         """
         if self.velocity != "observer" or self.observer_rate != "auto":
             return self
