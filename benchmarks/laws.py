@@ -121,7 +121,7 @@ def main(argv: list[str]) -> None:
         print(
             "SFSMC under 2^20 counts/turn, 5e-5 rad noise, 1 sample of delay; bare robot names, "
             "6 s at 1 kHz (filtered: 50 Hz; differentiator: Levant, order 1, L auto; observer: "
-            "rate 1e4)"
+            "rate auto)"
         )
         print(sensing_table())
         return
