@@ -175,3 +175,29 @@ def test_a_compiled_observer_refuses_buffers_of_the_wrong_shape():
     for outside in (0, 4):
         with pytest.raises(SimulationError, match="outside its bound run"):
             sample(outside)
+
+
+def test_the_auto_rate_leaves_a_term_that_would_act_in_antiphase_alone():
+    """The default rate follows eq 72's 100 Hz term (omega = 622 rad/s as sampled, 2 pi 100
+    for a pure sinusoid) on xArm7's wrist only while (delay + 3/2) h omega < pi: behind three
+    samples (2.8 rad) it does, behind four (3.4 rad) the wrist keeps 1e4 like every joint."""
+    from sfsmc.cases.plan import disturbance_frequency
+    from sfsmc.control.measurement import DEFAULT_OBSERVER_RATE
+
+    class Sinusoid:
+        def __call__(self, t):
+            t = np.asarray(t, dtype=float)
+            return np.stack([0.1 * np.sin(2 * np.pi * 100.0 * t), 0.0 * t], axis=-1)
+
+    robot = sfsmc.load_robot("paper_2dof")
+    omega = disturbance_frequency(robot, Sinusoid(), 1.0)
+    assert omega[0] == pytest.approx(2 * np.pi * 100.0, rel=2e-2) and omega[1] == 0.0
+    noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    rates = {
+        delay: sfsmc.build_plan(
+            "xarm7", duration=1.0, sensing={**noisy, "velocity": "observer", "delay": delay}
+        ).sensing.observer_rate
+        for delay in (3, 4)
+    }
+    assert rates[3][-1] > 30 * DEFAULT_OBSERVER_RATE
+    assert set(rates[4]) == {DEFAULT_OBSERVER_RATE}
