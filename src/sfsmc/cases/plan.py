@@ -898,17 +898,18 @@ def disturbance_frequency(
     plant: Robot | Plant, disturbance: Disturbance | None, duration: float
 ) -> np.ndarray:
     """The angular frequency of each joint's fastest disturbance term [rad/s]: max_t |d_i''|
-    / max_t |d_i'| over the run, sampled as :func:`disturbance_rate` (exact for one
-    sinusoid: 628 for eq 72's 100 Hz term); 0 where d_i does not move.
+    / max_t |d_i'| over the run, sampled as :func:`disturbance_rate` (for one sinusoid its
+    angular frequency, within 1 % at 40 samples a period; 622 rad/s for eq 72's 100 Hz term); 0
+    where d_i does not move.
 
     The observer's ``"auto"`` rate follows the disturbance only on the joints where (delay +
     3/2) h omega < pi, as the plan resolves ``[sensing]``: the torque made from an estimate
     acts that long after the measurement (the delay, the sample, half a sample of the held
     torque), and a term it lands on half a period late is made worse, not cancelled. Measured
     on xArm7's and Z1's light wrists under eq 72 (omega = 622 rad/s): following it behind 0 to
-    3 samples lowered the tracking error over the last 2 s (xArm7 4.2e-3 -> 1.5e-3 rad behind
-    none, 8.7e-3 -> 5.6e-3 behind three; the limit there is at 3.55 samples), behind 4 and 5
-    it raised it (1.1e-2 -> 2.6e-2, 1.4e-2 -> 3.0e-2)."""
+    3 samples lowered the largest tracking error over the last 2 s (xArm7, quarter reaching
+    step: 3.6e-3 -> 2.0e-3 rad behind none, 8.7e-3 -> 5.6e-3 behind three; the limit there is
+    at 3.55 samples), behind 4 and 5 it raised it (1.1e-2 -> 2.6e-2, 1.4e-2 -> 3.0e-2)."""
     if disturbance is None or not isinstance(plant, Robot):
         return np.zeros(plant.nv)
     step = 2.5e-4
