@@ -9,6 +9,7 @@ the law on nominal models just inside and just beyond it.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -364,3 +365,24 @@ def test_the_observer_ramp_bias_is_its_velocity_error_under_a_ramp():
     assert observer_ramp_bias(gains, h) == pytest.approx(-(v_hat - v) / h**2, rel=1e-4)
     assert setup.chain(h).ramp_bias == pytest.approx(4.51, abs=0.01)
     assert MeasurementSetup("exact", 0).chain(h).ramp_bias == 0.0
+
+
+def test_under_noise_the_step_with_the_smallest_noise_gain_is_taken():
+    """With position noise the design takes the accepted reaching step that passes the least
+    encoder noise into the correction (the quarter step for the raw difference behind one
+    sample, each smaller step's gain lower); an exact velocity passes none, and on that tie it
+    keeps the full step, as without noise."""
+    import re
+
+    noise = {"position_noise": 5e-5, "position_resolution": 2 * math.pi / 2**20}
+    chosen = {}
+    for velocity, extra in (("difference", noise), ("exact", noise), ("exact", {})):
+        sensing = {**extra, "velocity": velocity, "delay": 1}
+        plan = sfsmc.build_plan("ur5", duration=0.1, sensing=sensing)
+        chosen[velocity, bool(extra)] = design_case(plan, plan.cases[0]).loop
+    difference = chosen["difference", True]
+    assert difference.step == 0.25 and "smallest noise gain" in difference.reason
+    gains = [float(g) for g in re.findall(r"\d: ([0-9.e+]+)", difference.reason)]
+    assert len(gains) == 3 and gains[0] > gains[1] > gains[2]
+    assert chosen["exact", True].step == chosen["exact", False].step
+    assert "smallest noise gain" not in chosen["exact", True].reason

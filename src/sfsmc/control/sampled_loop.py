@@ -750,7 +750,7 @@ def choose_loop(
     encoder's noise into the command (its correction takes at most that share of S a sample),
     and on the light wrists less of a fast disturbance the estimate follows a sample late:
     measured, it lowers the default cases' tracking error, chattering and velocity error on
-    UR5, Panda, Z1 and xArm7 at every delay, with T_max unchanged (readings item 35).
+    UR5, Panda, Z1 and xArm7 behind 0 to 2 samples, with T_max unchanged (readings item 35).
 
     The linearised loop is one joint's (module docstring); with filters that differ between the
     joints, every distinct filter's loop must be accepted over the whole lambda range, and the
@@ -823,7 +823,7 @@ def choose_loop(
         gain, s, slope, worst = min(accepted, key=lambda a: a[0]) if noisy else accepted[0]
         if tried == 1:
             why = "as designed"
-        elif noisy and len(accepted) > 1:
+        elif noisy and gain < accepted[0][0]:  # a smaller step than the first accepted
             gains = ", ".join(f"{a[1]:g}: {a[0]:.3g}" for a in accepted)
             why = (
                 f"the accepted reaching step with the smallest noise gain, rad/s of correction "
