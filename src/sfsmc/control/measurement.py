@@ -106,7 +106,7 @@ class MeasurementChain:
             raise GainError(f"measurement chain {self.estimator}: A - z^-d B has no zero at 1")
         return np.trim_zeros(np.asarray(quotient, float), "b")
 
-    @property
+    @functools.cached_property  # the polynomials' sums: read per sample by loops and tests
     def lag(self) -> float:
         """Q(1)/A(1): the chain's delay at zero frequency [samples] (d for G = 1)."""
         q = self.predictor_numerator
@@ -141,7 +141,7 @@ class MeasurementChain:
         an observer whose rates differ)."""
         return self._slope_weight + np.broadcast_to(np.asarray(self.ramp_bias, float), (n,))
 
-    @property
+    @functools.cached_property
     def _slope_weight(self) -> float:
         q = self.predictor_numerator
         if not q.size:
