@@ -157,7 +157,8 @@ def sample_run(
 
     work: header (std, resolution, alpha, dt, mode, delay, order), then measure_sample's
     state (2, n), the sample's q and v (n each), and, for the differentiator, its implicit
-    state (order + 3, n), its step constants and its estimates (order + 1, n).
+    state (order + 3, n), its estimates (order + 1, n) and, to the end, its step constants
+    (their layout is :func:`differentiator_step`'s own).
     """
     n = q_true.shape[0]
     mode, delay, order = int(work[4]), int(work[5]), int(work[6])
@@ -172,13 +173,10 @@ def sample_run(
     if mode == _EXACT:
         v[:] = v_true
     elif mode == _DIFFERENTIATOR:
-        size = (order + 3) * n
-        implicit = work[at : at + size].reshape((order + 3, n))
-        at += size
-        size = 2 * n + 2 * order + 2 + 2 * (order + 1) ** 2
-        constants = work[at : at + size]
-        estimates = work[at + size : at + size + (order + 1) * n].reshape((order + 1, n))
-        differentiator_step(q, implicit, constants, estimates)
+        implicit = work[at : at + (order + 3) * n].reshape((order + 3, n))
+        at += (order + 3) * n
+        estimates = work[at : at + (order + 1) * n].reshape((order + 1, n))
+        differentiator_step(q, implicit, work[at + (order + 1) * n :], estimates)
         v[:] = estimates[1]
     if k <= delay:
         seen[:, k] = seen[:, 0]
@@ -663,7 +661,7 @@ class Sensor:
         if self._mode == _DIFFERENTIATOR:
             implicit, constants = self._differentiator.step_arrays(self.dt)
             order = implicit.shape[0] - 3
-            parts += [implicit.ravel(), constants, np.zeros((order + 1) * self.n)]
+            parts += [implicit.ravel(), np.zeros((order + 1) * self.n), constants]
         work = np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
         work[6] = order
 
