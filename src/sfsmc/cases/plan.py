@@ -888,10 +888,19 @@ def disturbance_rate(
     (:meth:`sfsmc.simulation.sensing.SensingSettings.resolve_rate`)."""
     if disturbance is None or not isinstance(plant, Robot):
         return np.zeros(plant.nv)
-    step = 2.5e-4
-    times = np.arange(0.0, min(duration, 10.0) + step, step)
-    rate = np.abs(np.gradient(np.asarray(disturbance(times), dtype=float), step, axis=0))
+    rate = np.abs(_disturbance_derivative(disturbance, duration))
     return rate.max(axis=0) * np.diag(np.linalg.inv(plant.mass_matrix(plant.neutral())))
+
+
+#: Sampling step of the disturbance's derivatives [s]: 40 samples per period of 100 Hz.
+_DERIVATIVE_STEP = 2.5e-4
+
+
+def _disturbance_derivative(disturbance: Disturbance, duration: float) -> np.ndarray:
+    """d'(t) over the run (its first 10 s), central differences at :data:`_DERIVATIVE_STEP`,
+    shape (samples, nv)."""
+    times = np.arange(0.0, min(duration, 10.0) + _DERIVATIVE_STEP, _DERIVATIVE_STEP)
+    return np.gradient(np.asarray(disturbance(times), dtype=float), _DERIVATIVE_STEP, axis=0)
 
 
 def disturbance_frequency(
@@ -912,10 +921,8 @@ def disturbance_frequency(
     at 3.55 samples), behind 4 and 5 it raised it (1.1e-2 -> 2.6e-2, 1.4e-2 -> 3.0e-2)."""
     if disturbance is None or not isinstance(plant, Robot):
         return np.zeros(plant.nv)
-    step = 2.5e-4
-    times = np.arange(0.0, min(duration, 10.0) + step, step)
-    rate = np.gradient(np.asarray(disturbance(times), dtype=float), step, axis=0)
-    curvature = np.abs(np.gradient(rate, step, axis=0)).max(axis=0)
+    rate = _disturbance_derivative(disturbance, duration)
+    curvature = np.abs(np.gradient(rate, _DERIVATIVE_STEP, axis=0)).max(axis=0)
     slope = np.abs(rate).max(axis=0)
     return np.divide(curvature, slope, out=np.zeros_like(slope), where=slope > 0)
 
