@@ -73,13 +73,18 @@ HEADERS = (
 )
 
 
-def estimate_error_rms(v_measured: np.ndarray, v: np.ndarray, delay: int) -> float:
-    """RMS over the joints of each joint's RMS of v_measured_k - v_(k - delay): the estimator's
-    own error against the velocity at the sample it measured (the delay line hands the
-    first sample's values out before the start), the delay's transport left out; it is the
-    same for every estimator, and grows to dominate the error against today's v."""
+def per_joint_estimate_error(v_measured: np.ndarray, v: np.ndarray, delay: int) -> np.ndarray:
+    """Each joint's RMS of v_measured_k - v_(k - delay) [rad/s]: the estimator's own error
+    against the velocity at the sample it measured (the delay line hands the first sample's
+    values out before the start), the delay's transport left out; it is the same for every
+    estimator, and grows to dominate the error against today's v."""
     then = v[np.maximum(np.arange(len(v)) - delay, 0)]
-    per_joint = np.sqrt(np.mean(np.square(v_measured - then), axis=0))
+    return np.sqrt(np.mean(np.square(v_measured - then), axis=0))
+
+
+def estimate_error_rms(v_measured: np.ndarray, v: np.ndarray, delay: int) -> float:
+    """RMS over the joints of :func:`per_joint_estimate_error`."""
+    per_joint = per_joint_estimate_error(v_measured, v, delay)
     return math.sqrt(float(np.mean(np.square(per_joint))))
 
 

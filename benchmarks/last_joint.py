@@ -16,22 +16,15 @@ Run: ``python benchmarks/last_joint.py`` (about 4 minutes on 2 cores).
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import numpy as np
 from _common import table
-from envelope import NOISY
+from envelope import NOISY, estimate_error_rms, per_joint_estimate_error
 
 from sfsmc.cases.track import track
 
 ROBOTS = ("xarm7", "z1")
-
-
-def per_joint_error(v_measured: np.ndarray, v: np.ndarray, delay: int) -> np.ndarray:
-    """Each joint's RMS of v_measured_k - v_(k - delay) [rad/s]."""
-    then = v[np.maximum(np.arange(len(v)) - delay, 0)]
-    return np.sqrt(np.mean(np.square(v_measured - then), axis=0))
 
 
 def rows_of(robot: str) -> list[list[str]]:
@@ -49,11 +42,11 @@ def rows_of(robot: str) -> list[list[str]]:
                 warnings.simplefilter("ignore")
                 run = track(robot, sensing={**setting, "delay": delay, **NOISY}, duration=10.0)
             result = run.cases[0].result
-            joints = per_joint_error(result.v_measured, result.v, delay)
-            total = math.sqrt(float(np.mean(np.square(joints))))
+            joints = per_joint_estimate_error(result.v_measured, result.v, delay)
+            total = estimate_error_rms(result.v_measured, result.v, delay)
             base = total if base is None else base
             raw = np.vstack([result.v_measured[:1], np.diff(result.q_measured, axis=0) / result.dt])
-            same = math.sqrt(float(np.mean(np.square(per_joint_error(raw, result.v, delay)))))
+            same = estimate_error_rms(raw, result.v, delay)
             error = np.abs(result.e)
             tail = round(2.0 / result.dt)
             rows.append(
