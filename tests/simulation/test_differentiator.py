@@ -221,6 +221,36 @@ def test_stays_stable_and_chattering_free_at_1_khz_with_a_large_L():
     assert second < 5 * level and second < 2 * first
 
 
+def test_a_variable_gain_keeps_the_state_and_steps_as_a_differentiator_built_with_it():
+    """set_lipschitz (the tracking gain after the reaching bound): the next steps are those of
+    a differentiator built with the new L and handed the same implicit state, bit for bit, and
+    on a noisy sine the smaller L (still above |f''|) has the smaller error (Levant's
+    accuracy (L eps)^(1/2))."""
+    h, eps = 1e-3, 5e-5
+    t = np.arange(0, 6.0, h)
+    rng = np.random.default_rng(11)
+    signal = (np.sin(t) + eps * rng.standard_normal(len(t)))[:, None] * np.ones((1, 2))
+    switched = Differentiator(1, np.array([200.0, 200.0]), (2,))
+    switched.reset(signal[0], [np.ones(2)])
+    half = len(t) // 2
+    run(switched, signal[:half], h)
+    state = switched.step_arrays(h)[0]
+    switched.set_lipschitz([2.0, 200.0])  # joint 0 switches, joint 1 keeps its L
+    fresh = Differentiator(1, np.array([2.0, 200.0]), (2,))
+    fresh.update(signal[0], h)  # build its constants, then take over the state
+    fresh._state[...] = state
+    np.testing.assert_array_equal(switched.step_arrays(h)[1], fresh.step_arrays(h)[1])
+    after = np.array([switched.update(x, h) for x in signal[half:]])
+    again = np.array([fresh.update(x, h) for x in signal[half:]])
+    np.testing.assert_array_equal(after, again)
+    error = np.sqrt(
+        np.mean((after[half // 2 :, 1] - np.cos(t[half:][half // 2 :])[:, None]) ** 2, 0)
+    )
+    assert error[0] < 0.5 * error[1], error  # L = 2 against 200: (2 / 200)^(1/2) = 0.1
+    with pytest.raises(ScenarioError, match=r"lipschitz = .* must be finite and > 0"):
+        switched.set_lipschitz([1.0, -1.0])
+
+
 def test_deterministic():
     h = 1e-3
     rng = np.random.default_rng(3)

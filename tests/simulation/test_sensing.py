@@ -7,6 +7,7 @@ the differentiator's backward-difference accuracy.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -304,8 +305,29 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
         (
             {"noise": 1e-3},
             "sensing: unknown key 'noise' (accepted: position_resolution, position_noise, "
-            "velocity, filter_cutoff, differentiator_order, differentiator_gain, observer_rate, "
+            "velocity, filter_cutoff, differentiator_order, differentiator_gain, "
+            "differentiator_tracking_gain, differentiator_switch_time, observer_rate, "
             "delay, seed, stream)",
+        ),
+        (
+            {
+                "velocity": "differentiator",
+                "differentiator_gain": 40.0,
+                "differentiator_switch_time": 0.5,
+            },
+            "sensing.differentiator_switch_time = 0.5 needs a differentiator_tracking_gain",
+        ),
+        (
+            {"velocity": "differentiator", "differentiator_switch_time": -0.1},
+            "sensing.differentiator_switch_time = -0.1 must be 'auto' or a number >= 0 [s]",
+        ),
+        (
+            {"velocity": "differentiator", "differentiator_tracking_gain": [1.0, 0.0]},
+            "sensing.differentiator_tracking_gain = [1, 0] must be 'auto', a number > 0",
+        ),
+        (
+            {"velocity": "difference", "differentiator_tracking_gain": 3.0},
+            "differentiator_tracking_gain = 3 is only used by velocity = 'differentiator'",
         ),
     ],
 )
@@ -377,9 +399,17 @@ def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
     # a start inside the ball still asks the reaching law's K1 + K2 at |S| = 1 rad/s
     small = needed_acceleration(np.zeros(2), SFSMCGains(), 2, np.zeros(2))
     np.testing.assert_allclose(small, [10.0, 10.0])
+    # once the surface is reached, that floor replaces the start's reaching acceleration
+    tracking = 2 * np.abs(a_d).max(axis=0) + small + pushed
+    np.testing.assert_allclose(
+        plan.sensing.differentiator_tracking_gain, lipschitz_constant(tracking, 1, DT), rtol=1e-9
+    )
+    assert np.all(np.asarray(plan.sensing.differentiator_tracking_gain) < resolved)
+    assert plan.sensing.differentiator_switch_time == "auto"  # the design's bound, later
     assert SensingSettings().resolve_gain(1.0, DT) == SensingSettings()
-    sensor = make_sensor(plan.sensing, DT, 2)
+    sensor = make_sensor(plan.sensing.resolve_switch_time(0.25), DT, 2)
     np.testing.assert_allclose(sensor.lipschitz, resolved)
+    assert sensor.switch_sample == 250
 
 
 # --- in the loop -------------------------------------------------------------------------------
@@ -443,12 +473,18 @@ def test_a_bound_run_gives_the_numbers_of_measure(velocity, sensing, monkeypatch
     than one block of noise, and it is the bound path that ran."""
     import sfsmc
     from sfsmc.cases.case import design_case, simulate_case
+    from sfsmc.cases.plan import with_switch_time
 
     extra = ESTIMATOR_SETTINGS.get(velocity, {})
+    if velocity == "differentiator":  # a tracking gain, switched in at the reaching bound
+        extra = {**extra, "differentiator_tracking_gain": 50.0}  # off its sliding set
     plan = sfsmc.build_plan(
         "panda", duration=0.6, sensing={**sensing, **extra, "velocity": velocity}
     )
     case = plan.cases[0]
+    plan = with_switch_time(plan, design_case(plan, case))
+    if velocity == "differentiator":  # its gain changes within the run, on both paths
+        assert 0 < plan.sensing.differentiator_switch_time < 0.6
     runs, bound, bind_run = {}, [], Sensor.bind_run
     for on in (True, False):
         monkeypatch.setattr(
@@ -461,3 +497,86 @@ def test_a_bound_run_gives_the_numbers_of_measure(velocity, sensing, monkeypatch
     assert bound[0] is not None and bound[1] is None
     for field in ("q", "v", "tau", "q_measured", "v_measured"):
         assert np.array_equal(getattr(runs[True], field), getattr(runs[False], field)), field
+
+
+# --- the differentiator's two gains -------------------------------------------------------------
+
+
+def test_the_sensor_switches_the_differentiator_to_its_tracking_gain_at_the_switch_sample():
+    """From the first sample at or after differentiator_switch_time on, the differentiator runs
+    with the tracking L (one per joint), and before it with the reaching one; a switch at 0
+    starts with the tracking L; unresolved 'auto' values are refused before the run."""
+    settings = SensingSettings(
+        velocity="differentiator",
+        position_noise=1e-4,
+        differentiator_gain=(400.0, 300.0),
+        differentiator_tracking_gain=(4.0, 3.0),
+        differentiator_switch_time=0.0045,  # samples at 0, 1 ms, ...: the fifth, k = 5
+    )
+    sensor = make_sensor(settings, DT, 2)
+    assert sensor.switch_sample == 5
+    sensor.reset(np.zeros(2), np.zeros(2))
+    seen = []
+    for k in range(8):
+        sensor.measure(np.full(2, 1e-3 * k), np.full(2, 1.0))
+        seen.append(sensor._differentiator.lipschitz.copy())
+    np.testing.assert_array_equal(seen[4], [400.0, 300.0])
+    np.testing.assert_array_equal(seen[5], [4.0, 3.0])
+    np.testing.assert_array_equal(seen[7], [4.0, 3.0])
+    at_once = make_sensor(dataclasses.replace(settings, differentiator_switch_time=0.0), DT, 2)
+    at_once.reset(np.zeros(2), np.zeros(2))
+    np.testing.assert_array_equal(at_once._differentiator.lipschitz, [4.0, 3.0])
+    with pytest.raises(ScenarioError, match="switch_time = 'auto' must be resolved first"):
+        make_sensor(dataclasses.replace(settings, differentiator_switch_time="auto"), DT, 2)
+
+
+def test_the_switch_time_is_the_design_s_reaching_bound_and_the_explicit_law_keeps_one_gain():
+    """with_switch_time: the implicit law's sampled bound on the reaching phase T_r (valid from
+    any start), written into the plan's rebuild so that a campaign's workers and the worst
+    case's replay measure alike; the explicit law has no such bound and keeps one gain."""
+    import sfsmc
+    from sfsmc.cases.case import design_case
+    from sfsmc.cases.plan import rebuild_plan, with_switch_time
+
+    noisy = {"position_noise": 5e-5, "position_resolution": ENCODER, "velocity": "differentiator"}
+    plan = sfsmc.build_plan("ur5", duration=1.0, sensing=noisy)
+    design = design_case(plan, plan.cases[0])
+    resolved = with_switch_time(plan, design)
+    assert resolved.sensing.differentiator_switch_time == design.implicit.T_r_sampled > 0
+    rebuilt = resolved.rebuild["sensing"]
+    assert rebuilt["differentiator_switch_time"] == design.implicit.T_r_sampled
+    assert rebuilt["differentiator_tracking_gain"] == list(
+        resolved.sensing.differentiator_tracking_gain
+    )
+    assert rebuild_plan(resolved.rebuild).sensing == resolved.sensing
+    explicit = sfsmc.build_plan("ur5", duration=1.0, sensing=noisy, discretization="explicit")
+    one_gain = with_switch_time(explicit, design_case(explicit, explicit.cases[0]))
+    assert one_gain.sensing.differentiator_tracking_gain is None
+    assert one_gain.sensing.differentiator_gain == explicit.sensing.differentiator_gain
+    pinned = sfsmc.build_plan("ur5", duration=1.0, sensing={**noisy, "differentiator_gain": 50.0})
+    assert pinned.sensing.differentiator_tracking_gain is None  # a gain given: one gain
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_with_its_tracking_gain_the_differentiator_halves_the_difference_s_velocity_error(name):
+    """Issue 19's goal at the edge where it was missed (no delay, where the raw difference is
+    best): 2^20 counts and 5e-5 rad of noise, the default case over 10 s. The differentiator's
+    own velocity error is at most half the raw difference's, and holding the reaching gain
+    throughout (what the automatic gain did before) does not reach it."""
+    from sfsmc.cases.track import track
+
+    noisy = {"position_noise": 5e-5, "position_resolution": ENCODER}
+
+    def error(sensing: dict):
+        run = track(name, duration=10.0, sensing={**noisy, **sensing})
+        result = run.cases[0].result
+        return np.sqrt(np.mean(np.square(result.v_measured - result.v))), run
+
+    errors = {"difference": error({"velocity": "difference"})[0]}
+    errors["two gains"], run = error({"velocity": "differentiator"})
+    assert run.plan.sensing.differentiator_switch_time < 0.5
+    assert not run.cases[0].verdict.failures
+    reaching = list(run.plan.sensing.differentiator_gain)
+    errors["one gain"], _ = error({"velocity": "differentiator", "differentiator_gain": reaching})
+    assert errors["two gains"] <= 0.5 * errors["difference"], errors
+    assert errors["one gain"] > errors["two gains"], errors

@@ -178,7 +178,7 @@ def certify(
 
 def _certify(target, *, kind, handle, executor_label, **options) -> CertifyReport:
     from ..cases.case import design_case
-    from ..cases.plan import build_plan, campaign_sensing, reference_box
+    from ..cases.plan import build_plan, campaign_sensing, reference_box, with_switch_time
     from ..cases.rundir import check_writable, default_run_directory
     from ..settings import SimulationSettings
     from ..simulation.references import Quintic
@@ -252,7 +252,7 @@ def _certify(target, *, kind, handle, executor_label, **options) -> CertifyRepor
         if references is not None
         else None
     )
-    plan = campaign_sensing(plan, q0, v0, each)
+    plan = with_switch_time(campaign_sensing(plan, q0, v0, each), sfsmc_design)
     context = replace(context, plan=json.dumps(dict(plan.rebuild), sort_keys=True))
     mass_factors = sample_mass_factors(draws, options["seed"], options["mass_range"])
     plant_draws = sample_plant_draws(

@@ -28,7 +28,7 @@ from ..control.measurement import DEFAULT_OBSERVER_RATE
 from ..control.sampled_loop import GAIN_MARGIN, SEARCH, format_filters
 from ..model.robot import Robot
 from .case import design_case
-from .plan import Plan, RobotOptions, build_plan
+from .plan import Plan, RobotOptions, build_plan, with_switch_time
 from .scenario import Scenario
 
 #: Above this 1/(1 - sigma) the paper's constant-M0 law is impractical (readings item 14).
@@ -319,6 +319,7 @@ class BoundReport:
             ),
             *(_loop_lines(d) if d.loop is not None else []),
             *_observer_lines(self.plan.sensing),
+            *_differentiator_lines(self.plan.sensing),
             "",
             *self._t_max_lines(),
         ]
@@ -389,6 +390,27 @@ def _observer_lines(sensing) -> list[str]:
         f"  observer rate           {text}   (how fast the acceleration its model misses may "
         f'change; default "auto": each joint\'s max({DEFAULT_OBSERVER_RATE:g}, the '
         "disturbance's rate through its inertia))"
+    ]
+
+
+def _differentiator_lines(sensing) -> list[str]:
+    """Levant's differentiator's gain L per joint, and its tracking gain after the switch."""
+    if sensing.velocity != "differentiator" or sensing.differentiator_gain == "auto":
+        return []
+    order = sensing.differentiator_order
+
+    def text(gain) -> str:
+        values = np.atleast_1d(np.asarray(gain, dtype=float))
+        return "[" + ", ".join(f"{g:.3g}" for g in values) + f"] rad/s^{order + 1}"
+
+    line = f"  differentiator gain L   {text(sensing.differentiator_gain)}"
+    if sensing.differentiator_tracking_gain is None:
+        return [line + "   (one gain throughout)"]
+    return [
+        line + f"   until t = {sensing.differentiator_switch_time:.3g} s (the reaching bound "
+        "T_r: the reaching law's acceleration at the start)",
+        f"  then (tracking)         {text(sensing.differentiator_tracking_gain)}   (the "
+        "reaching law's at |S| = 1 rad/s; readings item 35)",
     ]
 
 
@@ -519,7 +541,7 @@ def bound(
             status(f"sfsmc bound: enclosing the model error (<= {certify_budget:g} s)")
         model_error = certify_model_error_bounds(plan.robot, budget=certify_budget)
     return BoundReport(
-        plan=plan,
+        plan=with_switch_time(plan, designs[0]),  # a differentiator's switch, printed
         designs=designs,
         gains_source=source,
         certified=certified,

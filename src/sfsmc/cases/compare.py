@@ -24,7 +24,7 @@ from ..simulation.results import SimulationResult
 from ..version import versions
 from .case import design_case, simulate_case, with_plant_warnings
 from .metrics import Metrics
-from .plan import ControllerEntry, Plan, build_plan, robot_source
+from .plan import ControllerEntry, Plan, build_plan, robot_source, with_switch_time
 from .serialize import NULL_MEANING
 from .track import Progress
 from .verdict import Verdict, assess
@@ -96,6 +96,8 @@ def compare(
         measurement=plan.sensing.setup(),
     )
     case = plan.cases[0]
+    if plan.sensing.differentiator_switch_time == "auto":  # every row measures the same way
+        plan = with_switch_time(plan, design_case(plan, case))
     outcomes = []
     for entry in plan.controllers:
         controller = build_controller(entry.kind, entry.gains, context)
@@ -167,6 +169,7 @@ def compare_plants(
         chosen.insert(0, plan.plant_settings)
     case = plan.cases[0]
     law_design = design_case(plan, case)
+    plan = with_switch_time(plan, law_design)
     sim, met = plan.simulation, plan.metrics
     delta = met.delta if met.delta is not None else case.gains.delta
     outcomes, labels = [], []

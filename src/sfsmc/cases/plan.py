@@ -135,6 +135,7 @@ class Plan:
             and the effects the nominal model leaves out (:mod:`sfsmc.plant_settings`).
         auto_differentiator_gain: The differentiator's gain was ``"auto"`` (resolved for the
             plan's case; :func:`campaign_sensing` resolves it for a campaign's runs).
+        auto_tracking_gain: So was its tracking gain (the default with an automatic gain).
     """
 
     name: str
@@ -157,6 +158,7 @@ class Plan:
     online: Mapping[str, Any] | None = None
     plant_settings: PlantSettings = field(default_factory=PlantSettings)
     auto_differentiator_gain: bool = False
+    auto_tracking_gain: bool = False
 
     def reference_from(self, q0: np.ndarray, v0: np.ndarray, stream: int = 0) -> Reference:
         """The reference of a run that starts at (q0, v0) and draws noise stream ``stream``:
@@ -493,6 +495,7 @@ def _plan_for_robot(
         sensing=sensing,
         plant_settings=plant_settings,
         auto_differentiator_gain=_auto_gain(sensing, {}, overrides["sensing"]),
+        auto_tracking_gain=_auto_gain(sensing, {}, overrides["sensing"], tracking=True),
     )
 
 
@@ -621,6 +624,9 @@ def _plan_from_scenario(
         online=online,
         plant_settings=plant_settings,
         auto_differentiator_gain=_auto_gain(sensing, scenario.sensing, overrides["sensing"]),
+        auto_tracking_gain=_auto_gain(
+            sensing, scenario.sensing, overrides["sensing"], tracking=True
+        ),
     )
 
 
@@ -764,26 +770,37 @@ def _sensing(
             frequency = disturbance_frequency(plant, disturbance, simulation.duration)
             return auto.resolve_rate(np.where(age * frequency < math.pi, rates, 0.0))
         return settings
-    if settings.velocity != "differentiator" or settings.differentiator_gain != "auto":
+    automatic = "auto" in (settings.differentiator_gain, settings.differentiator_tracking_gain)
+    if settings.velocity != "differentiator" or not automatic:
         return settings
     gains = gains or SFSMCGains()
     if reference is not None:
         runs = [(reference, *start)] if start is not None else [(reference, None, None)]
-        needed = run_accelerations(plant, gains, runs, simulation.duration, disturbance)
+        needed, tracking = (
+            run_accelerations(plant, gains, runs, simulation.duration, disturbance, reaching=r)
+            for r in (True, False)
+        )
     else:  # an online reference starts where the robot is: no reaching to follow
         peak = np.full(plant.nv, reference_acceleration or 0.0)
         needed = run_accelerations(plant, gains, [], simulation.duration, disturbance, peak)
-    return settings.resolve_gain(needed, simulation.dt)
+        tracking = needed
+    return settings.resolve_gain(needed, simulation.dt, tracking)
 
 
 def _auto_gain(
-    sensing: SensingSettings, table: Mapping[str, Any], override: Mapping[str, Any] | None
+    sensing: SensingSettings,
+    table: Mapping[str, Any],
+    override: Mapping[str, Any] | None,
+    *,
+    tracking: bool = False,
 ) -> bool:
-    """Whether a differentiator's gain was left ``"auto"`` by the scenario and ``--sensing``."""
+    """Whether a differentiator's gain (``tracking``: its tracking gain) was left ``"auto"``
+    by the scenario and ``--sensing``."""
     merged = {**table, **(override or {})}
-    return (
-        sensing.velocity == "differentiator" and merged.get("differentiator_gain", "auto") == "auto"
-    )
+    gain = merged.get("differentiator_gain", "auto")
+    if tracking:
+        gain = merged.get("differentiator_tracking_gain", "auto" if gain == "auto" else None)
+    return sensing.velocity == "differentiator" and gain == "auto"
 
 
 def campaign_sensing(
@@ -804,12 +821,66 @@ def campaign_sensing(
         return plan
     robot, gains = plan.robot, plan.cases[0].gains
     references = references if references is not None else [plan.reference] * len(q0)
-    runs = zip(references, q0, v0, strict=True)
-    needed = run_accelerations(robot, gains, runs, plan.simulation.duration, plan.disturbance)
-    auto_settings = dataclasses.replace(plan.sensing, differentiator_gain="auto")
-    sensing = auto_settings.resolve_gain(needed, plan.simulation.dt)
+    needed, tracking = (
+        run_accelerations(
+            robot,
+            gains,
+            zip(references, q0, v0, strict=True),
+            plan.simulation.duration,
+            plan.disturbance,
+            reaching=reaching,
+        )
+        for reaching in (True, False)
+    )
+    # the tracking gain is the campaign's too, unless it was given
+    unpinned = plan.auto_tracking_gain and plan.sensing.differentiator_tracking_gain is not None
+    auto_settings = dataclasses.replace(
+        plan.sensing,
+        differentiator_gain="auto",
+        differentiator_tracking_gain="auto"
+        if unpinned
+        else plan.sensing.differentiator_tracking_gain,
+    )
+    sensing = auto_settings.resolve_gain(needed, plan.simulation.dt, tracking)
+    if plan.sensing.differentiator_tracking_gain is None:  # one gain, as resolved before
+        sensing = dataclasses.replace(
+            sensing, differentiator_tracking_gain=None, differentiator_switch_time=None
+        )
     override = {**(plan.rebuild.get("sensing") or {})}
     override["differentiator_gain"] = list(sensing.differentiator_gain)
+    if unpinned:
+        override["differentiator_tracking_gain"] = list(sensing.differentiator_tracking_gain)
+    return dataclasses.replace(
+        plan,
+        sensing=sensing,
+        rebuild={**plan.rebuild, "sensing": override},
+        resolved={**plan.resolved, "sensing": dataclasses.asdict(sensing)},
+    )
+
+
+def with_switch_time(plan: Plan, design) -> Plan:
+    """``plan`` with a differentiator's ``differentiator_switch_time = "auto"`` set to the
+    design's sampled bound on the reaching phase, T_r of the implicit law
+    (:attr:`sfsmc.control.design.Design.implicit`, valid from any start, readings item 37):
+    after it the surface is reached and the reaching law's acceleration at the start is not
+    needed, so the differentiator takes its tracking gain (docs/measurements.md). A law
+    without that bound (the explicit one) keeps one gain. The values are written into
+    :attr:`Plan.rebuild`, so a campaign's workers and the worst case's replay measure with
+    them. Any other plan is returned as it is."""
+    if plan.sensing.differentiator_switch_time != "auto":
+        return plan
+    bound = None if design.implicit is None else float(design.implicit.T_r_sampled)
+    sensing = plan.sensing.resolve_switch_time(bound)
+    override = {**(plan.rebuild.get("sensing") or {})}
+    override["differentiator_gain"] = list(np.atleast_1d(sensing.differentiator_gain))
+    if sensing.differentiator_tracking_gain is None:
+        override.pop("differentiator_tracking_gain", None)
+        override.pop("differentiator_switch_time", None)
+    else:
+        override["differentiator_tracking_gain"] = list(
+            np.atleast_1d(sensing.differentiator_tracking_gain)
+        )
+        override["differentiator_switch_time"] = sensing.differentiator_switch_time
     return dataclasses.replace(
         plan,
         sensing=sensing,
@@ -825,18 +896,22 @@ def run_accelerations(
     duration: float,
     disturbance: Disturbance | None,
     peak: np.ndarray | None = None,
+    *,
+    reaching: bool = True,
 ) -> np.ndarray:
     """What a differentiator must follow over ``runs`` [rad/s^2] per joint:
     :func:`needed_acceleration` at the largest reference peak |a_d| over ``duration`` and the
     largest |S0| of the runs' starts (q0, v0; None: no reaching), plus the disturbance's
     :func:`disturbance_acceleration`. ``peak``: a reference peak to start from (an online
-    reference's declared acceleration)."""
+    reference's declared acceleration). ``reaching = False``: once the surface is reached,
+    the reaching law's part at the 1 rad/s floor of |S| (the tracking gain's; readings item
+    35)."""
     times = np.linspace(0.0, duration, 2001)
     peak = np.zeros(plant.nv) if peak is None else np.asarray(peak, dtype=float)
     speed = np.ones(plant.nv)
     for reference, q0, v0 in runs:
         peak = np.maximum(peak, np.abs(np.asarray(reference.evaluate(times)[2])).max(axis=0))
-        if q0 is not None:
+        if q0 is not None and reaching:
             speed = np.maximum(speed, reaching_speed(plant, gains, q0, v0, reference))
     needed = needed_acceleration(peak, gains, plant.nv, speed)
     return needed + disturbance_acceleration(plant, disturbance, duration)

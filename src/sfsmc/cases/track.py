@@ -29,7 +29,7 @@ from ..model.robot import Robot
 from ..simulation.sensing import describe_sensing
 from ..version import versions
 from .case import CaseResult, design_case, measure, simulate_case, with_plant_warnings
-from .plan import Plan, build_plan, robot_source
+from .plan import Plan, build_plan, robot_source, with_switch_time
 from .serialize import NULL_MEANING
 from .verdict import assess
 
@@ -204,9 +204,12 @@ def track(
         plan = target
     else:
         plan = build_plan(target, purpose="track", **overrides)
-    outcomes = []
+    outcomes, resolved = [], None
     for case in plan.cases:
         case_design = design_case(plan, case)
+        # a differentiator's automatic gain switches at this design's reaching bound
+        case_plan = with_switch_time(plan, case_design)
+        resolved = resolved or case_plan
         controller = case_design.controller()
         if wrap is not None:
             controller = wrap(controller)
@@ -215,7 +218,7 @@ def track(
         diverged = None
         try:
             result, metrics = simulate_case(
-                plan, controller, case.q0, case.v0, delta=delta, progress=callback
+                case_plan, controller, case.q0, case.v0, delta=delta, progress=callback
             )
         except SimulationError as error:  # did not track: measured and written, exit status 1
             if error.result is None or len(error.result.t) < 2:
@@ -238,7 +241,8 @@ def track(
         outcomes.append(
             CaseResult(case, result, metrics, case_design, verdict, run_bound, diverged)
         )
-    return TrackRun(plan, tuple(outcomes))
+    # summary.json shows the first case's switch time (cases of other gains may differ)
+    return TrackRun(resolved or plan, tuple(outcomes))
 
 
 def _published_key(label: str) -> str | None:

@@ -239,19 +239,7 @@ class Differentiator:
         self.gains = nonrecursive_gains(self.order, lambdas)
         self.gains.setflags(write=False)
         self.shape = (shape,) if isinstance(shape, int) else tuple(shape)
-        try:
-            bound = np.broadcast_to(np.asarray(lipschitz, dtype=float), self.shape)
-        except (TypeError, ValueError):
-            raise ScenarioError(
-                f"differentiator lipschitz = {fmt(lipschitz)} must be a number or an array that "
-                f"broadcasts to shape {self.shape}"
-            ) from None
-        if not np.all(np.isfinite(bound) & (bound > 0)):
-            raise ScenarioError(
-                f"differentiator lipschitz = {fmt(lipschitz)} must be finite and > 0"
-            )
-        self.lipschitz = np.array(bound)
-        self.lipschitz.setflags(write=False)
+        self.lipschitz = self._checked_lipschitz(lipschitz)
         self._size = int(np.prod(self.shape, dtype=int))
         self._lipschitz = self.lipschitz.reshape(self._size).copy()
         self._fresh = True
@@ -291,6 +279,36 @@ class Differentiator:
         if self._fresh:
             return np.zeros(self.shape, dtype=bool)
         return (self._state[self.order + 2] <= 0.0).reshape(self.shape)
+
+    def set_lipschitz(self, lipschitz: float | np.ndarray) -> None:
+        """Change L from the next step on, the state kept (a variable gain, Levant and Livne,
+        "Globally convergent differentiators with variable gains", IJC 91(9), 2018: the
+        differentiator stays exact while |f^(k+1)(t)| <= L(t)); the implicit step takes any
+        L, so a drop is one sample's change of the injection, not a transient of the state.
+        """
+        bound = self._checked_lipschitz(lipschitz)
+        self.lipschitz = bound
+        self._lipschitz = bound.reshape(self._size).copy()
+        if not self._fresh:  # only L and 1 / (L h^(k+1)) of the step constants depend on it
+            size, h = self._size, self._h
+            self._constants[:size] = self._lipschitz
+            self._constants[size : 2 * size] = 1.0 / (self._lipschitz * h ** (self.order + 1))
+
+    def _checked_lipschitz(self, lipschitz: float | np.ndarray) -> np.ndarray:
+        try:
+            bound = np.broadcast_to(np.asarray(lipschitz, dtype=float), self.shape)
+        except (TypeError, ValueError):
+            raise ScenarioError(
+                f"differentiator lipschitz = {fmt(lipschitz)} must be a number or an array that "
+                f"broadcasts to shape {self.shape}"
+            ) from None
+        if not np.all(np.isfinite(bound) & (bound > 0)):
+            raise ScenarioError(
+                f"differentiator lipschitz = {fmt(lipschitz)} must be finite and > 0"
+            )
+        bound = np.array(bound)
+        bound.setflags(write=False)
+        return bound
 
     # -- stepping -----------------------------------------------------------------------------
     def _set_step(self, h: float) -> None:

@@ -18,7 +18,9 @@ The velocity estimators (``velocity``):
 - ``differentiator``: Levant's robust exact differentiator of order k (default 1) on q_meas,
   implicitly discretized (:mod:`sfsmc.simulation.differentiator`); its gain L is a number or
   ``"auto"``, derived per joint from the accelerations the run needs
-  (:meth:`SensingSettings.resolve_gain`);
+  (:meth:`SensingSettings.resolve_gain`): those of the reaching phase until the design's
+  bound on it, ``differentiator_switch_time``, then those of tracking,
+  ``differentiator_tracking_gain`` (a variable gain, Levant and Livne 2018);
 - ``observer``: the commanded torque through the nominal model's forward dynamics, corrected
   by q_meas (a steady-state Kalman filter of position, velocity and the acceleration the model
   misses, :mod:`sfsmc.simulation.observer`); ``observer_rate`` [rad/s^3] tunes how fast it
@@ -44,6 +46,8 @@ TOML (a ``[sensing]`` table; every key optional)::
     velocity = "differentiator"     # exact | difference | filtered | differentiator | observer
     differentiator_order = 1        # differentiator only (1 to 5, default 1)
     differentiator_gain = "auto"    # differentiator only: "auto" or L [rad/s^(k+1)]
+    # differentiator_tracking_gain = "auto"  # L after the switch time ("auto" with an auto gain)
+    # differentiator_switch_time = "auto"    # [s]; "auto": the design's reaching bound T_r
     delay = 1                       # [samples], an integer >= 0
     seed = 0
     stream = 0                      # which of the seed's noise streams a single run draws
@@ -134,8 +138,9 @@ def measure_sample(
 #: The velocity modes of :class:`Sensor` besides the kernel's (exact, differentiator, observer).
 _EXACT, _DIFFERENTIATOR, _OBSERVER = -1, -2, -3
 
-#: Header of :func:`sample_run`'s work array: std, resolution, alpha, dt, mode, delay, order.
-_HEADER = 7
+#: Header of :func:`sample_run`'s work array: std, resolution, alpha, dt, mode, delay, order,
+#: and the sample at which the differentiator's tracking gain takes over (-1: none).
+_HEADER = 8
 
 
 @njit(cache=True)
@@ -155,10 +160,12 @@ def sample_run(
     calls, in the same order, as :meth:`Sensor.measure`; six arguments so that numba's
     dispatch stays cheap (about 0.13 us an array).
 
-    work: header (std, resolution, alpha, dt, mode, delay, order), then measure_sample's
-    state (2, n), the sample's q and v (n each), and, for the differentiator, its implicit
-    state (order + 3, n), its estimates (order + 1, n) and, to the end, its step constants
-    (their layout is :func:`differentiator_step`'s own).
+    work: header (std, resolution, alpha, dt, mode, delay, order, switch), then
+    measure_sample's state (2, n), the sample's q and v (n each), and, for the differentiator,
+    the tracking gain's L and 1 / (L h^(k+1)) (2, n), which replace the first 2n step
+    constants at sample ``switch``, its implicit state (order + 3, n), its estimates
+    (order + 1, n) and, to the end, its step constants (their layout is
+    :func:`differentiator_step`'s own).
     """
     n = q_true.shape[0]
     mode, delay, order = int(work[4]), int(work[5]), int(work[6])
@@ -173,6 +180,11 @@ def sample_run(
     if mode == _EXACT:
         v[:] = v_true
     elif mode == _DIFFERENTIATOR:
+        tracking = work[at : at + 2 * n]
+        at += 2 * n
+        if k == int(work[7]):  # the reaching phase is over: the tracking gain from here on
+            start = at + (order + 3) * n + (order + 1) * n
+            work[start : start + 2 * n] = tracking
         implicit = work[at : at + (order + 3) * n].reshape((order + 3, n))
         at += (order + 3) * n
         estimates = work[at : at + (order + 1) * n].reshape((order + 1, n))
@@ -202,6 +214,8 @@ _ESTIMATOR_KEYS = {
     "filter_cutoff": "filtered",
     "differentiator_order": "differentiator",
     "differentiator_gain": "differentiator",
+    "differentiator_tracking_gain": "differentiator",
+    "differentiator_switch_time": "differentiator",
     "observer_rate": "observer",
 }
 
@@ -236,6 +250,15 @@ class SensingSettings:
         differentiator_order: k of ``differentiator`` (1 to 5; default 1); refused otherwise.
         differentiator_gain: L of ``differentiator``: ``"auto"`` (default; resolved from the
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
+            With a tracking gain, the L of the reaching phase only.
+        differentiator_tracking_gain: L from ``differentiator_switch_time`` on: ``"auto"``
+            (the default with an automatic gain: the accelerations of tracking, the reaching
+            law's at |S| = 1 rad/s), a number > 0 or one per joint; None (the default with a
+            gain given): L stays ``differentiator_gain`` throughout.
+        differentiator_switch_time: When the tracking gain takes over [s]: ``"auto"`` (the
+            default with a tracking gain: the design's sampled bound on the reaching phase,
+            T_r, valid from any start; resolved by :func:`sfsmc.cases.plan.with_switch_time`)
+            or a number >= 0; refused without a tracking gain.
         observer_rate: ``observer``: the standard deviation of the change per second of the
             acceleration its model misses [rad/s^3]: None (default) or ``"auto"``, one per
             joint from the disturbance (:meth:`resolve_rate`, done by the plan; unresolved,
@@ -253,6 +276,8 @@ class SensingSettings:
     filter_cutoff: float | None = None
     differentiator_order: int | None = None
     differentiator_gain: float | str | tuple[float, ...] | None = None
+    differentiator_tracking_gain: float | str | tuple[float, ...] | None = None
+    differentiator_switch_time: float | str | None = None
     observer_rate: float | str | tuple[float, ...] | None = None
     delay: int = 0
     seed: int = 0
@@ -285,6 +310,19 @@ class SensingSettings:
             rule = f"an integer from 1 to {top}"
             self._put("differentiator_order", _integer("differentiator_order", order, rule, 1, top))
             self._put("differentiator_gain", _gain(self.differentiator_gain))
+            tracking, switch = self.differentiator_tracking_gain, self.differentiator_switch_time
+            if tracking is None and self.differentiator_gain == "auto":
+                tracking = "auto"  # an automatic gain follows the run's two phases
+            if tracking is not None:
+                key = "differentiator_tracking_gain"
+                self._put(key, _gain(tracking, key))
+                self._put("differentiator_switch_time", _switch_time(switch))
+            elif switch is not None:
+                raise FieldError(
+                    _OWNER,
+                    "differentiator_switch_time",
+                    f" = {fmt(switch)} needs a differentiator_tracking_gain (the L it switches to)",
+                )
         if self.observer_rate is not None:
             self._put("observer_rate", _rate(self.observer_rate))
         self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
@@ -324,10 +362,20 @@ class SensingSettings:
             differentiator_order=self.differentiator_order,
             position_std=self.position_std,
             observer_rate=self.observer_rate,
-            differentiator_gain=None
-            if self.differentiator_gain in (None, "auto")
-            else self.differentiator_gain,
+            differentiator_gain=self._smallest_gain(),
         )
+
+    def _smallest_gain(self) -> float | tuple[float, ...] | None:
+        """The differentiator's smallest L per joint over the run (None: not resolved): the
+        design keeps the estimate's acceleration noise within it on every joint, and the
+        tracking gain, where there is one, is the smaller."""
+        gains = [self.differentiator_gain, self.differentiator_tracking_gain]
+        if any(g == "auto" for g in gains) or gains[0] is None:
+            return None
+        if gains[1] is None:
+            return gains[0]
+        smallest = np.minimum(*(np.atleast_1d(np.asarray(g, dtype=float)) for g in gains))
+        return float(smallest[0]) if smallest.size == 1 else tuple(float(x) for x in smallest)
 
     @property
     def is_identity(self) -> bool:
@@ -360,20 +408,46 @@ class SensingSettings:
         rates = np.maximum(DEFAULT_OBSERVER_RATE, np.asarray(rate, dtype=float).reshape(-1))
         return dataclasses.replace(self, observer_rate=tuple(float(r) for r in rates))
 
-    def resolve_gain(self, acceleration: np.ndarray | float, dt: float) -> SensingSettings:
-        """These settings with ``differentiator_gain = "auto"`` replaced by one L per joint.
+    def resolve_gain(
+        self,
+        acceleration: np.ndarray | float,
+        dt: float,
+        tracking: np.ndarray | float | None = None,
+    ) -> SensingSettings:
+        """These settings with ``differentiator_gain = "auto"`` replaced by one L per joint,
+        and an ``"auto"`` tracking gain by the one of ``tracking``.
 
         L_i = :func:`sfsmc.simulation.differentiator.lipschitz_constant` of the acceleration
         the run needs of joint i [rad/s^2] (:func:`sfsmc.cases.plan.needed_acceleration`) for
-        the order and the sampling period ``dt`` [s]. Settings without an automatic gain are
-        returned unchanged.
+        the order and the sampling period ``dt`` [s]: ``acceleration`` while the surface is
+        reached, ``tracking`` once it is (None: the same). Settings without an automatic
+        gain are returned unchanged.
         """
-        if self.velocity != "differentiator" or self.differentiator_gain != "auto":
+        if self.velocity != "differentiator":
             return self
-        gain = lipschitz_constant(acceleration, self.differentiator_order, dt)
-        return dataclasses.replace(
-            self, differentiator_gain=tuple(float(x) for x in np.atleast_1d(gain))
-        )
+        tracking = acceleration if tracking is None else tracking
+        changes = {}
+        for key, needed in (
+            ("differentiator_gain", acceleration),
+            ("differentiator_tracking_gain", tracking),
+        ):
+            if getattr(self, key) == "auto":
+                gain = lipschitz_constant(needed, self.differentiator_order, dt)
+                changes[key] = tuple(float(x) for x in np.atleast_1d(gain))
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def resolve_switch_time(self, reaching_bound: float | None) -> SensingSettings:
+        """These settings with ``differentiator_switch_time = "auto"`` set to
+        ``reaching_bound`` [s], the design's bound on the reaching phase (T_r of the implicit
+        law, from any start); None (a law without that bound, the explicit one): no switch,
+        L stays ``differentiator_gain``. Other settings are returned unchanged."""
+        if self.differentiator_switch_time != "auto":
+            return self
+        if reaching_bound is None or not math.isfinite(reaching_bound):
+            return dataclasses.replace(
+                self, differentiator_tracking_gain=None, differentiator_switch_time=None
+            )
+        return dataclasses.replace(self, differentiator_switch_time=float(reaching_bound))
 
 
 def _rate(value: Any) -> float | str | tuple[float, ...]:
@@ -391,29 +465,50 @@ def _rate(value: Any) -> float | str | tuple[float, ...]:
     raise FieldError(_OWNER, "observer_rate", f" = {fmt(value)} {rule}")
 
 
-def _gain(value: Any) -> str | float | tuple[float, ...]:
+def _gain(value: Any, key: str = "differentiator_gain") -> str | float | tuple[float, ...]:
     if value is None or value == "auto":
         return "auto"
     rule = "must be 'auto', a number > 0 or one per joint (L [rad/s^(k+1)])"
     if isinstance(value, Sequence) and not isinstance(value, str):
         try:
-            gains = tuple(_number("differentiator_gain", v, "", positive=True) for v in value)
+            gains = tuple(_number(key, v, "", positive=True) for v in value)
         except FieldError:
             gains = ()
         if not gains:
-            raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(list(value))} {rule}")
+            raise FieldError(_OWNER, key, f" = {fmt(list(value))} {rule}")
         return gains
     if isinstance(value, str):
-        raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(value)} {rule}")
+        raise FieldError(_OWNER, key, f" = {fmt(value)} {rule}")
     try:
-        return _number("differentiator_gain", value, "", positive=True)
+        return _number(key, value, "", positive=True)
     except FieldError:
-        raise FieldError(_OWNER, "differentiator_gain", f" = {fmt(value)} {rule}") from None
+        raise FieldError(_OWNER, key, f" = {fmt(value)} {rule}") from None
+
+
+def _switch_time(value: Any) -> str | float:
+    """``differentiator_switch_time``: "auto" (None too) or a number >= 0 [s]."""
+    if value is None or value == "auto":
+        return "auto"
+    rule = "must be 'auto' or a number >= 0 [s]"
+    if isinstance(value, str):
+        raise FieldError(_OWNER, "differentiator_switch_time", f" = {fmt(value)} {rule}")
+    try:
+        return _number("differentiator_switch_time", value, "[s]")
+    except FieldError:
+        raise FieldError(_OWNER, "differentiator_switch_time", f" = {fmt(value)} {rule}") from None
 
 
 def _count(name: str, value: Any, low: int, note: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise ScenarioError(f"sensing: {name} = {value!r} must be an integer >= {low} {note}")
+
+
+def _per_joint(key: str, value: float | tuple[float, ...], n: int) -> np.ndarray:
+    """One value, or one per joint, as an array (n,); other lengths refused in one line."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    if values.size not in (1, n):
+        raise ScenarioError(f"sensing.{key} has {values.size} values, expected 1 or n = {n}")
+    return np.broadcast_to(values, (n,)).copy()
 
 
 def noise_generator(seed: int, run: int) -> np.random.Generator:
@@ -466,6 +561,8 @@ class Sensor:
         first_run += settings.stream
         self.runs = tuple(range(first_run, first_run + (1 if runs is None else runs)))
         self.lipschitz: np.ndarray | None = None
+        self.tracking_lipschitz: np.ndarray | None = None  # the differentiator's, after:
+        self.switch_sample = -1
         self._alpha = 0.0
         if settings.velocity == "filtered":
             nyquist = 0.5 / self.dt
@@ -482,12 +579,8 @@ class Sensor:
                     "sensing.differentiator_gain = 'auto' must be resolved from the robot first "
                     "(SensingSettings.resolve_gain)"
                 )
-            gain = np.atleast_1d(np.asarray(gain, dtype=float))
-            if gain.size not in (1, n):
-                raise ScenarioError(
-                    f"sensing.differentiator_gain has {gain.size} values, expected 1 or n = {n}"
-                )
-            self.lipschitz = np.broadcast_to(gain, (n,)).copy()
+            self.lipschitz = _per_joint("differentiator_gain", gain, n)
+            self.tracking_lipschitz, self.switch_sample = self._tracking(settings, n)
         self._observer = None
         # One run's noise rows, refilled in place
         self._block = np.empty((NOISE_BLOCK, n)) if runs is None else None
@@ -518,6 +611,20 @@ class Sensor:
         self._kernel_settings = np.array([self._std, self._resolution, alpha, dt])
         self._started = False
 
+    def _tracking(self, settings: SensingSettings, n: int) -> tuple[np.ndarray | None, int]:
+        """The differentiator's tracking L per joint and the sample it takes over at (the
+        first at or after ``differentiator_switch_time``); (None, -1) without one."""
+        gain, switch = settings.differentiator_tracking_gain, settings.differentiator_switch_time
+        if gain is None:
+            return None, -1
+        if gain == "auto" or switch == "auto":
+            raise ScenarioError(
+                "sensing.differentiator_tracking_gain and differentiator_switch_time = 'auto' "
+                "must be resolved first (SensingSettings.resolve_gain, resolve_switch_time)"
+            )
+        gain = _per_joint("differentiator_tracking_gain", gain, n)
+        return gain, math.ceil(switch / self.dt - 1e-9)
+
     # -- state --------------------------------------------------------------------------------
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
         """Start over from the initial state (q0, v0) [rad, rad/s], shape (n,) or (B, n).
@@ -538,11 +645,14 @@ class Sensor:
         self._first = True
         self._state = np.zeros((2, int(np.prod(self.shape))))  # last q_meas, filter output
         self._delay_line: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=settings.delay + 1)
-        self._differentiator = (
-            Differentiator(settings.differentiator_order, self.lipschitz, self.shape)
-            if settings.velocity == "differentiator"
-            else None
-        )
+        self._differentiator = None
+        if settings.velocity == "differentiator":
+            tracking_now = self.tracking_lipschitz is not None and self.switch_sample <= 0
+            start = self.tracking_lipschitz if tracking_now else self.lipschitz
+            self._differentiator = Differentiator(
+                settings.differentiator_order, np.broadcast_to(start, self.shape), self.shape
+            )
+        self._sample = 0  # the index of the next measure()
         self._started = True
 
     # -- measuring ----------------------------------------------------------------------------
@@ -605,6 +715,10 @@ class Sensor:
                 self._observer.reset(q, self._v0)
             v = np.array(v_true, dtype=float) if self._mode == _EXACT else self._v0.copy()
         elif self._mode == _DIFFERENTIATOR:
+            if self._sample == self.switch_sample:  # the reaching phase is over
+                self._differentiator.set_lipschitz(
+                    np.broadcast_to(self.tracking_lipschitz, self.shape)
+                )
             v = self._differentiator.update(q, self.dt)[1]
         elif self._mode == _OBSERVER:
             if tau is None:
@@ -612,6 +726,7 @@ class Sensor:
             v = self._observer.update(q, tau)
         elif self._mode == _EXACT:  # a copy when delayed, so that a held value cannot change
             v = np.array(v_true, dtype=float) if self._delay else v_true
+        self._sample += 1
         return self._delayed(q, v)
 
     def bind_run(
@@ -655,15 +770,20 @@ class Sensor:
 
     def _bind_kernel(self, q_true, v_true, noise, seen) -> Callable[[int], None]:
         """:func:`sample_run` on this sensor's state, copied into its work array."""
-        order = 0
-        parts = [self._kernel_settings, [self._mode, self._delay, 0], self._state.ravel()]
+        order, switch = 0, -1
+        parts = [self._kernel_settings, [self._mode, self._delay, 0, -1], self._state.ravel()]
         parts.append(np.zeros(2 * self.n))  # the sample's q and v
         if self._mode == _DIFFERENTIATOR:
             implicit, constants = self._differentiator.step_arrays(self.dt)
             order = implicit.shape[0] - 3
-            parts += [implicit.ravel(), np.zeros((order + 1) * self.n), constants]
+            tracking = np.zeros(2 * self.n)
+            if self.tracking_lipschitz is not None and self.switch_sample >= self._sample:
+                L = self.tracking_lipschitz
+                tracking = np.concatenate([L, 1.0 / (L * self.dt ** (order + 1))])
+                switch = self.switch_sample
+            parts += [tracking, implicit.ravel(), np.zeros((order + 1) * self.n), constants]
         work = np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
-        work[6] = order
+        work[6], work[7] = order, switch
 
         def sample(k: int) -> None:  # one Python frame around the numba call: the hot path
             sample_run(k, q_true, v_true, noise, seen, work)
