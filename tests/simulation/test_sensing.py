@@ -318,7 +318,11 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
             "sensing.differentiator_switch_time = 0.5 needs a differentiator_tracking_gain",
         ),
         (
-            {"velocity": "differentiator", "differentiator_switch_time": -0.1},
+            {
+                "velocity": "differentiator",
+                "position_noise": 5e-5,
+                "differentiator_switch_time": -0.1,
+            },
             "sensing.differentiator_switch_time = -0.1 must be 'auto' or a number >= 0 [s]",
         ),
         (
@@ -399,7 +403,12 @@ def test_auto_gain_is_resolved_per_joint_from_the_accelerations_the_run_needs():
     # a start inside the ball still asks the reaching law's K1 + K2 at |S| = 1 rad/s
     small = needed_acceleration(np.zeros(2), SFSMCGains(), 2, np.zeros(2))
     np.testing.assert_allclose(small, [10.0, 10.0])
-    # once the surface is reached, that floor replaces the start's reaching acceleration
+    # without noise one gain throughout: on its sliding set L changes nothing
+    assert plan.sensing.differentiator_tracking_gain is None
+    # under noise, once the surface is reached, that floor replaces the start's reaching part
+    noisy = {"velocity": "differentiator", "position_noise": 5e-5}
+    plan = build_plan("paper_2dof", sensing=noisy, duration=2.0)
+    np.testing.assert_allclose(plan.sensing.differentiator_gain, resolved, rtol=1e-12)
     tracking = 2 * np.abs(a_d).max(axis=0) + small + pushed
     np.testing.assert_allclose(
         plan.sensing.differentiator_tracking_gain, lipschitz_constant(tracking, 1, DT), rtol=1e-9

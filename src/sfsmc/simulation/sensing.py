@@ -252,9 +252,10 @@ class SensingSettings:
             robot by :meth:`resolve_gain`), a number > 0, or one per joint; refused otherwise.
             With a tracking gain, the L of the reaching phase only.
         differentiator_tracking_gain: L from ``differentiator_switch_time`` on: ``"auto"``
-            (the default with an automatic gain: the accelerations of tracking, the reaching
-            law's at |S| = 1 rad/s), a number > 0 or one per joint; None (the default with a
-            gain given): L stays ``differentiator_gain`` throughout.
+            (the default with an automatic gain under position noise or quantization: the
+            accelerations of tracking, the reaching law's at |S| = 1 rad/s), a number > 0 or
+            one per joint; None (the default with a gain given, or without noise): L stays
+            ``differentiator_gain`` throughout.
         differentiator_switch_time: When the tracking gain takes over [s]: ``"auto"`` (the
             default with a tracking gain: the design's sampled bound on the reaching phase,
             T_r, valid from any start; resolved by :func:`sfsmc.cases.plan.with_switch_time`)
@@ -311,8 +312,12 @@ class SensingSettings:
             self._put("differentiator_order", _integer("differentiator_order", order, rule, 1, top))
             self._put("differentiator_gain", _gain(self.differentiator_gain))
             tracking, switch = self.differentiator_tracking_gain, self.differentiator_switch_time
-            if tracking is None and self.differentiator_gain == "auto":
-                tracking = "auto"  # an automatic gain follows the run's two phases
+            if tracking is None and self.differentiator_gain == "auto" and self.position_std > 0:
+                # an automatic gain follows the run's two phases where it pays: under noise.
+                # Without it the differentiator is on its sliding set, the backward difference
+                # whatever L, so a smaller L could only lose that set (clean certify of UR5
+                # from anywhere: 4 to 35 of 50 runs diverged when it did)
+                tracking = "auto"
             if tracking is not None:
                 key = "differentiator_tracking_gain"
                 self._put(key, _gain(tracking, key))
