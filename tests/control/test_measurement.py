@@ -120,3 +120,27 @@ def test_bad_chains_are_refused():
         measurement_chain("psychic", 0)
     with pytest.raises(GainError, match="filter_cutoff"):
         measurement_chain("filtered", 0)
+
+
+def test_a_resonant_mode_is_an_exact_internal_model_of_its_tone():
+    """observer_transition with a mode at omega: its rows are the exact integrals of
+    r1(t) = r1 cos(omega t) + r2 sin(omega t) over a sample (against the matrix exponential of
+    q' = v, v' = d + r1, r1' = omega r2, r2' = -omega r1), the observer with it stays stable,
+    and without one the gains are the three of before."""
+    from scipy.linalg import expm
+
+    from sfsmc.control.measurement import observer_transition
+
+    h, omega = DT, 2 * np.pi * 100.0
+    continuous = np.zeros((5, 5))
+    continuous[0, 1] = continuous[1, 2] = continuous[1, 3] = 1.0
+    continuous[3, 4], continuous[4, 3] = omega, -omega
+    F = observer_transition(h, omega)
+    np.testing.assert_allclose(F, expm(continuous * h), rtol=1e-12, atol=1e-15)
+    gains = observer_gains(h, 5e-5, 1e4, omega, 2e3)
+    assert len(gains) == 5
+    K = np.array([gains[0], gains[1] / h, *(g / h**2 for g in gains[2:])])[:, None]
+    H = np.eye(5)[:1]
+    assert max(abs(np.linalg.eigvals((np.eye(5) - K @ H) @ F))) < 1.0
+    assert observer_gains(h, 5e-5, 1e4, 0.0, 0.0) == observer_gains(h, 5e-5, 1e4)
+    assert len(observer_gains(h, 5e-5, 1e4)) == 3

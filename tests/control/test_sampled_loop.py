@@ -386,3 +386,30 @@ def test_under_noise_the_step_with_the_smallest_noise_gain_is_taken():
     assert len(gains) == 3 and gains[0] > gains[1] > gains[2]
     assert chosen["exact", True].step == chosen["exact", False].step
     assert "smallest noise gain" not in chosen["exact", True].reason
+
+
+@pytest.mark.parametrize("tone", [None, 100.0])
+def test_the_loop_holds_the_observer_s_error_dynamics_with_or_without_a_resonant_mode(tone):
+    """On the nominal model (lambda = 1) the plant moves as the observer predicts, so the
+    observer's estimation error evolves alone, e+ = (I - K H) F e: every eigenvalue of that
+    matrix (3 states, or 5 with a mode at 100 Hz) is one of the loop's."""
+    from sfsmc.control.measurement import MeasurementSetup, observer_transition
+    from sfsmc.control.sampled_loop import law_model, loop_matrix
+
+    h = 1e-3
+    setup = MeasurementSetup(
+        "observer", 1, position_std=5e-5, observer_resonance=tone, observer_resonance_rate=2e3
+    )
+    estimator = setup.estimator(h)
+    m = 5 if tone else 3
+    assert len(estimator.gains) == m
+    F = observer_transition(h, estimator.resonance)
+    K = np.array(
+        [estimator.gains[0], estimator.gains[1] / h, *(g / h**2 for g in estimator.gains[2:])]
+    )
+    error = (np.eye(m) - np.outer(K, np.eye(m)[0])) @ F
+    loop = np.linalg.eigvals(
+        loop_matrix(setup.chain(h), estimator, law_model(1, 0.0, 1.0, h), 1.0, 0.5, h)
+    )
+    for pole in np.linalg.eigvals(error):
+        assert np.min(np.abs(loop - pole)) < 1e-6, pole

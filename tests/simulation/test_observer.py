@@ -9,7 +9,19 @@ import sfsmc
 from sfsmc.cases.case import design_case, simulate_case
 from sfsmc.control.measurement import observer_gains
 from sfsmc.exceptions import ScenarioError, SensingError, SimulationError
+from sfsmc.simulation.disturbances import SinusoidDisturbance
 from sfsmc.simulation.observer import JointObserver
+
+
+class _Sum:
+    """Two disturbances added (d(t) of each, summed)."""
+
+    def __init__(self, *parts):
+        self.parts = parts
+
+    def __call__(self, t):
+        return sum(np.asarray(p(t)) for p in self.parts)
+
 
 ENCODER = 2 * np.pi / 2**20
 NOISY = {"position_resolution": ENCODER, "position_noise": 5e-5, "delay": 1}
@@ -59,10 +71,12 @@ def test_a_light_wrist_gets_a_faster_observer_and_its_velocity_error_drops():
     """``observer_rate = "auto"`` (the default) follows the disturbance through each joint's
     inertia: xArm7's last joint (1e-4 kg m^2, eq 72's 100 Hz term) gets a rate far above 1e4,
     the heavy joints keep about it, and that wrist's velocity error is a fraction of the one
-    1e4 on every joint gives (1.1 rad/s RMS at 1e4 when measured)."""
+    1e4 on every joint gives (1.1 rad/s RMS at 1e4 when measured). Without the tone's mode,
+    whose effect is the next test's."""
     from sfsmc.control.measurement import DEFAULT_OBSERVER_RATE
 
     noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    noisy["observer_resonance"] = "none"
     default = sfsmc.build_plan("xarm7", duration=1.0, sensing={**noisy, "velocity": "observer"})
     auto = {**noisy, "velocity": "observer", "observer_rate": "auto"}
     assert (
@@ -93,7 +107,8 @@ def test_per_joint_gains_reach_the_observer_and_wrong_lengths_are_refused():
     settings = SensingSettings(velocity="observer", position_noise=5e-5, observer_rate=rates)
     sensor = Sensor(settings, 1e-3, 6, runs=2, acceleration=nominal_acceleration(robot))
     gains = sensor._observer.gains
-    assert gains.shape == (3, 12)
+    assert gains.shape == (5, 12)  # l_q, l_v, l_d, and a mode's l_1, l_2 (none here: 0)
+    assert not gains[3:].any()
     assert np.array_equal(gains[:, :6], gains[:, 6:])  # every run, the same joints' gains
     assert len({tuple(column) for column in gains[:, :6].T}) == 3
     with pytest.raises(SensingError, match=r"observer_rate has 6 values, expected 1 or n = 7"):
@@ -158,9 +173,11 @@ def test_a_compiled_observer_refuses_buffers_of_the_wrong_shape():
     robot = sfsmc.load_robot("paper_2dof")
     plant = native_plant(robot.nominal_model, robot.configuration)
     with pytest.raises(ValueError, match="observer state must be a C-contiguous float64"):
-        plant.bind_observer(np.zeros((3, 3)), np.zeros(2), np.zeros(2), (0.5, 0.3, 0.1), 1e-3)
-    state, measured, applied = np.zeros((3, 2)), np.zeros(2), np.zeros(2)
-    gains = np.tile([[0.5], [0.3], [0.1]], (1, 2))
+        plant.bind_observer(np.zeros((3, 2)), np.zeros(2), np.zeros(2), np.zeros((5, 2)), 1e-3)
+    state, measured, applied = np.zeros((5, 2)), np.zeros(2), np.zeros(2)
+    gains = np.tile([[0.5], [0.3], [0.1], [0.0], [0.0]], (1, 2))
+    with pytest.raises(ValueError, match="modes must be a C-contiguous float64 array of shape"):
+        plant.bind_observer(state, measured, applied, gains, 1e-3, np.zeros((2, 2)))
     true, torques = np.zeros(2), np.zeros((4, 2))
     seen = (np.zeros((4, 2)), np.zeros((4, 2)))
     with pytest.raises(SimulationError, match="bind_run before bind_observer"):
@@ -201,3 +218,88 @@ def test_the_auto_rate_leaves_a_term_that_would_act_in_antiphase_alone():
     }
     assert rates[3][-1] > 30 * DEFAULT_OBSERVER_RATE
     assert set(rates[4]) == {DEFAULT_OBSERVER_RATE}
+
+
+# --- a disturbance's tone, modelled --------------------------------------------------------------
+
+
+def test_with_a_resonant_mode_the_observer_follows_a_tone_exactly():
+    """The internal model principle: a missed acceleration A sin(omega t) the observer's mode
+    models is followed with no steady error, where the three-state observer at the same rate
+    lags it (exact positions, the model's acceleration 0)."""
+    from sfsmc.control.measurement import resonance_coefficients
+
+    h, omega, amplitude = 1e-3, 2 * np.pi * 100.0, 700.0
+    t = np.arange(4000) * h
+    q = -amplitude / omega**2 * np.sin(omega * t)
+    v = -amplitude / omega * np.cos(omega * t)
+    errors = {}
+    for label, gains, modes in (
+        ("three", observer_gains(h, 0.0, 1e4), None),
+        ("mode", observer_gains(h, 0.0, 1e4, omega, 1e3), resonance_coefficients(omega, h)),
+    ):
+        observer = JointObserver(gains, h, lambda q, v, tau: 0 * tau, (1,), resonance=modes)
+        observer.reset(q[:1], v[:1])
+        estimates = np.array(
+            [observer.update(q[k : k + 1], np.zeros(1))[0] for k in range(1, 4000)]
+        )
+        errors[label] = np.abs(estimates[-1000:] - v[1:][-1000:]).max()
+    assert errors["mode"] < 1e-6 * amplitude / omega
+    assert errors["three"] > 1e-3 * amplitude / omega
+
+
+def test_the_plan_models_eq_72_s_tone_on_the_light_joints_and_only_while_it_acts_in_time():
+    """observer_resonance = "auto": eq 72's 100 Hz term, on the joints whose default rate would
+    not follow it (xArm7's wrist among them, UR5 none), not behind five samples (its torque
+    would land half a period late), none for a disturbance without a dominant tone; a tone
+    given is used at the frequency given, and one at or above Nyquist is refused."""
+    from sfsmc.cases.plan import disturbance_tone
+
+    noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    xarm = sfsmc.build_plan("xarm7", duration=1.0, sensing={**noisy, "velocity": "observer"})
+    assert xarm.sensing.observer_resonance == pytest.approx(100.0, rel=1e-6)
+    drift = np.asarray(xarm.sensing.observer_resonance_rate)
+    assert drift[-1] > 10 * drift[:-1].max() and np.count_nonzero(drift) < len(drift)
+    tone, amplitude = disturbance_tone(xarm.robot, xarm.disturbance, 1.0, 1e-3)
+    assert tone == pytest.approx(100.0, rel=1e-6) and amplitude[-1] > 500  # rad/s^2, 1e-4 kg m^2
+    ur5 = sfsmc.build_plan("ur5", duration=1.0, sensing={**noisy, "velocity": "observer"})
+    assert ur5.sensing.observer_resonance == "none"
+    late = sfsmc.build_plan(
+        "xarm7", duration=1.0, sensing={**noisy, "velocity": "observer", "delay": 5}
+    )
+    assert late.sensing.observer_resonance == "none"
+    calm = {**noisy, "velocity": "observer"}
+    assert disturbance_tone(xarm.robot, None, 1.0, 1e-3) is None
+    # a 37 Hz tone alone is found; three of equal weight in d' are no dominant tone
+    n = xarm.robot.nv
+    one = SinusoidDisturbance(np.zeros(n), 0.1, 37.0, 0.0)
+    assert disturbance_tone(xarm.robot, one, 2.0, 1e-3)[0] == pytest.approx(37.0, rel=1e-6)
+    tones = [SinusoidDisturbance(np.zeros(n), 0.1 * 37 / f, f, 0.0) for f in (37, 61, 83)]
+    assert disturbance_tone(xarm.robot, _Sum(*tones), 2.0, 1e-3) is None
+    given = sfsmc.build_plan(
+        "xarm7", duration=1.0, sensing={**calm, "observer_resonance": 60.0, "delay": 5}
+    )
+    assert given.sensing.observer_resonance == 60.0
+    with pytest.raises(SensingError, match="observer_resonance = 500 Hz must be below the Nyquist"):
+        sfsmc.build_plan("xarm7", duration=1.0, sensing={**calm, "observer_resonance": 500.0})
+
+
+def test_with_the_tone_modelled_the_observer_halves_the_difference_on_z1():
+    """Issue 19's velocity goal where the three-state observer missed it (Z1 behind none:
+    0.60 of the raw difference's own error): with eq 72's tone modelled it is at most half,
+    and the default case tracks within the goal's 5e-3 rad."""
+    from sfsmc.cases.track import track
+
+    noisy = {k: v for k, v in NOISY.items() if k != "delay"}
+    errors, finals = {}, {}
+    for label, sensing in (
+        ("difference", {"velocity": "difference"}),
+        ("tone", {"velocity": "observer"}),
+        ("none", {"velocity": "observer", "observer_resonance": "none"}),
+    ):
+        run = track("z1", duration=10.0, sensing={**noisy, **sensing})
+        result = run.cases[0].result
+        errors[label] = np.sqrt(np.mean(np.square(result.v_measured - result.v)))
+        finals[label] = max(run.cases[0].metrics.final_abs_error)
+    assert errors["tone"] <= 0.5 * errors["difference"] < errors["none"], errors
+    assert finals["tone"] <= 5e-3

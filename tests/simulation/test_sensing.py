@@ -307,7 +307,7 @@ def test_from_mapping_builds_the_settings_and_fills_the_defaults():
             "sensing: unknown key 'noise' (accepted: position_resolution, position_noise, "
             "velocity, filter_cutoff, differentiator_order, differentiator_gain, "
             "differentiator_tracking_gain, differentiator_switch_time, observer_rate, "
-            "delay, seed, stream)",
+            "observer_resonance, observer_resonance_rate, delay, seed, stream)",
         ),
         (
             {

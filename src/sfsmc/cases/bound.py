@@ -386,11 +386,20 @@ def _observer_lines(sensing) -> list[str]:
         value = rate[0] if isinstance(rate, tuple) else rate
         value = DEFAULT_OBSERVER_RATE if value in (None, "auto") else value
         text = f"{value:.3g} rad/s^3 on every joint"
-    return [
+    lines = [
         f"  observer rate           {text}   (how fast the acceleration its model misses may "
         f'change; default "auto": each joint\'s max({DEFAULT_OBSERVER_RATE:g}, the '
         "disturbance's rate through its inertia))"
     ]
+    tone, drift = sensing.observer_resonance, sensing.observer_resonance_rate
+    if isinstance(tone, float):
+        drifts = ", ".join(f"{d:.3g}" for d in np.atleast_1d(np.asarray(drift, dtype=float)))
+        lines.append(
+            f"  observer resonance      {tone:.4g} Hz, drift [{drifts}] rad/s^3 per joint   (an "
+            'internal model of the disturbance\'s tone; default "auto": its dominant one, on '
+            "the joints whose default rate would not follow it)"
+        )
+    return lines
 
 
 def _differentiator_lines(sensing) -> list[str]:

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..control.design import SPEED_HORIZON, default_velocity_cap, reference_peak_speed
 from ..control.gains import SFSMCGains
+from ..control.measurement import DEFAULT_OBSERVER_RATE
 from ..control.switching import f, sig, switching_constants
 from ..exceptions import ArgumentError, ScenarioError, SensingError
 from ..model.plant import PLANTS, Plant
@@ -754,6 +755,7 @@ def _sensing(
             f"{plant.name} has none (use difference, filtered or differentiator)"
         )
     if settings.velocity == "observer":
+        settings = tone_settings(settings, plant, disturbance, simulation, where)
         rate = settings.observer_rate
         if isinstance(rate, tuple) and len(rate) != plant.nv:
             raise SensingError(
@@ -976,6 +978,112 @@ def _disturbance_derivative(disturbance: Disturbance, duration: float) -> np.nda
     shape (samples, nv)."""
     times = np.arange(0.0, min(duration, 10.0) + _DERIVATIVE_STEP, _DERIVATIVE_STEP)
     return np.gradient(np.asarray(disturbance(times), dtype=float), _DERIVATIVE_STEP, axis=0)
+
+
+#: How much of its amplitude a disturbance's tone may change by in one sample, as the
+#: observer's resonant mode models it (its ``observer_resonance_rate``, :func:`tone_settings`):
+#: measured on Z1 and xArm7 behind 0 and 5 samples, the velocity error moved by under 10 %
+#: between 1e-3 and 1e-2.
+TONE_DRIFT = 3e-3
+
+#: Share of the disturbance's derivative's power its dominant tone must hold to be modelled.
+TONE_SHARE = 0.5
+
+
+def disturbance_tone(
+    plant: Robot | Plant, disturbance: Disturbance | None, duration: float, dt: float
+) -> tuple[float, np.ndarray] | None:
+    """The disturbance's dominant tone: its frequency [Hz] and each joint's amplitude of it
+    through that joint's inertia [rad/s^2] ((M^-1)_ii at the neutral pose, as
+    :func:`disturbance_acceleration`), or None when it has none.
+
+    The tone is the largest peak of d'(t)'s power spectrum summed over the joints (the run's
+    first 10 s at 4 kHz, the frequency refined between bins by a parabola through the peak's
+    magnitudes), kept if it holds at least :data:`TONE_SHARE` of that power and lies below the
+    control rate's Nyquist frequency: eq 72's 0.5 sin(200 pi t), 100 Hz, holds 99.99 % of it.
+    A disturbance of many comparable tones, a state-dependent one (a closed-form plant's) or
+    none has no tone.
+    """
+    if disturbance is None or not isinstance(plant, Robot):
+        return None
+    span = min(duration, 10.0)
+    times = np.arange(0.0, span, _DERIVATIVE_STEP)
+    values = np.asarray(disturbance(times), dtype=float)
+    spectrum = np.fft.rfft(values - values.mean(axis=0), axis=0)
+    frequency = np.fft.rfftfreq(len(times), _DERIVATIVE_STEP)
+    power = (np.abs(spectrum) ** 2).sum(axis=1) * frequency**2  # of d': (omega |D|)^2
+    if len(power) < 4 or power[1:].sum() <= 0:
+        return None
+    k = int(np.argmax(power[1:-1])) + 1
+    band = slice(k - 1, k + 2)
+    if power[band].sum() < TONE_SHARE * power[1:].sum():
+        return None
+    magnitude = np.sqrt(power[band])
+    curve = magnitude[0] - 2 * magnitude[1] + magnitude[2]
+    shift = 0.5 * (magnitude[0] - magnitude[2]) / curve if curve < 0 else 0.0
+    tone = float((k + shift) * (frequency[1] - frequency[0]))
+    if not 0 < tone < 0.5 / dt:
+        return None
+    amplitude = 2 * np.sqrt((np.abs(spectrum[band]) ** 2).sum(axis=0)) / len(times)  # [N m]
+    inertia = np.diag(np.linalg.inv(plant.mass_matrix(plant.neutral())))
+    return tone, amplitude * inertia
+
+
+def tone_settings(
+    settings: SensingSettings,
+    plant: Robot | Plant,
+    disturbance: Disturbance | None,
+    simulation: SimulationSettings,
+    where: str,
+) -> SensingSettings:
+    """An observer's ``observer_resonance`` and ``observer_resonance_rate`` resolved: "auto"
+    takes the disturbance's dominant tone (:func:`disturbance_tone`; "none" without one), and
+    the rate per joint :data:`TONE_DRIFT` times that joint's amplitude of it, per sample.
+
+    The automatic rate models the tone only on the joints where the observer's random walk at
+    its default rate would not follow it (amplitude times omega above
+    :data:`~sfsmc.control.measurement.DEFAULT_OBSERVER_RATE`: the light wrists), and only while
+    (delay + 3/2) h omega < pi, as the automatic observer rate follows a term
+    (:func:`disturbance_frequency`): behind five samples the analysis found the loop with
+    xArm7's modelled tone unstable (radius 1.0118 for the default settings) and the
+    filters it then needed left the default case 2.5e-2 rad off. Elsewhere a joint gets rate 0
+    (no mode there; a nearly undriven mode would only be a pole at 1). "none" if no joint
+    keeps one. A frequency given is checked against the Nyquist frequency before the work."""
+    tone, drift = settings.observer_resonance, settings.observer_resonance_rate
+    if settings.velocity != "observer" or tone == "none":
+        return settings
+    found = disturbance_tone(plant, disturbance, simulation.duration, simulation.dt)
+    none = dataclasses.replace(settings, observer_resonance="none", observer_resonance_rate=None)
+    if tone == "auto":
+        if found is None:
+            return none
+        tone = found[0]
+    nyquist = 0.5 / simulation.dt
+    if tone >= nyquist:
+        raise SensingError(
+            f"{where}: sensing.observer_resonance = {tone:g} Hz must be below the Nyquist "
+            f"frequency {nyquist:g} Hz of dt = {simulation.dt:g} s"
+        )
+    if drift == "auto":
+        if found is not None and abs(found[0] - tone) <= 1.0 / min(simulation.duration, 10.0):
+            amplitude = found[1]
+        else:  # a tone given that d(t) does not show: its peak through the inertia, at most
+            amplitude = disturbance_acceleration(plant, disturbance, simulation.duration)
+        omega = 2 * math.pi * tone
+        age = (settings.delay + 1.5) * simulation.dt
+        followed = (amplitude * omega > DEFAULT_OBSERVER_RATE) & (age * omega < math.pi)
+        if not np.any(followed):
+            return none
+        drift = tuple(
+            float(x) for x in np.where(followed, TONE_DRIFT * amplitude, 0.0) / simulation.dt
+        )
+    elif isinstance(drift, tuple) and len(drift) != plant.nv:
+        raise SensingError(
+            f"{where}: sensing.observer_resonance_rate has {len(drift)} values, expected 1 or "
+            f"n = {plant.nv} (one per joint of {plant.name})"
+        )
+    tone = float(tone)
+    return dataclasses.replace(settings, observer_resonance=tone, observer_resonance_rate=drift)
 
 
 def disturbance_frequency(

@@ -199,25 +199,63 @@ class EstimatorModel:
         alpha: ``filtered``: the filter's y += alpha (x - y).
         order: ``differentiator``: k, its output on the sliding set being the derivative of the
             backward polynomial through k + 1 positions.
-        gains: ``observer``: (l_q, l_v, l_d) of its correction (:func:`observer_gains`).
+        gains: ``observer``: (l_q, l_v, l_d) of its correction, and (l_1, l_2) of its
+            resonant mode's when it has one (:func:`observer_gains`).
+        resonance: ``observer``: the resonant mode's frequency omega [rad/s]; 0 = none.
     """
 
     kind: str = "exact"
     alpha: float = 0.0
     order: int = 2
-    gains: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gains: tuple[float, ...] = (0.0, 0.0, 0.0)
+    resonance: float = 0.0
 
 
 #: The observer's tracking index rate h^3 / std beyond which its poles move out again.
 TRACKING_INDEX_MAX = 10.0
 
 
+def resonance_coefficients(omega: float, dt: float) -> tuple[float, ...]:
+    """(c, s, k_q1, k_q2, k_v1, k_v2) of a resonant mode at ``omega`` [rad/s] over a sample
+    ``dt`` [s]: with r1' = omega r2, r2' = -omega r1 the mode rotates, r1+ = c r1 + s r2,
+    r2+ = -s r1 + c r2 (c = cos omega h, s = sin omega h), and as an acceleration of the joint
+    it moves v by k_v1 r1 + k_v2 r2 = (s r1 + (1 - c) r2) / omega and q by k_q1 r1 + k_q2 r2 =
+    ((1 - c) r1 + (omega h - s) r2) / omega^2 over the sample (the exact integrals). All zero
+    for omega = 0 (no mode)."""
+    if omega <= 0:
+        return (0.0,) * 6
+    h = float(dt)
+    c, s = math.cos(omega * h), math.sin(omega * h)
+    return (c, s, (1 - c) / omega**2, (omega * h - s) / omega**2, s / omega, (1 - c) / omega)
+
+
+def observer_transition(dt: float, resonance: float = 0.0) -> np.ndarray:
+    """The joint observer's state transition F over one sample (3 x 3, or 5 x 5 with a
+    resonant mode at ``resonance`` [rad/s]): states q, v, d (, r1, r2), the commanded
+    acceleration entering as B = (h^2/2, h, 0, ...) (:func:`observer_gains`)."""
+    h = float(dt)
+    F = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+    if resonance <= 0:
+        return F
+    c, s, k_q1, k_q2, k_v1, k_v2 = resonance_coefficients(resonance, h)
+    full = np.zeros((5, 5))
+    full[:3, :3] = F
+    full[0, 3:], full[1, 3:] = (k_q1, k_q2), (k_v1, k_v2)
+    full[3:, 3:] = [[c, s], [-s, c]]
+    return full
+
+
 @functools.lru_cache(maxsize=256)  # a Riccati solve, asked again per joint and per analysis
 def observer_gains(
-    dt: float, measurement_std: float, acceleration_rate: float
+    dt: float,
+    measurement_std: float,
+    acceleration_rate: float,
+    resonance: float = 0.0,
+    resonance_rate: float = 0.0,
 ) -> tuple[float, ...]:
     """Steady-state Kalman gains (l_q, l_v, l_d) of the joint observer of
-    :class:`sfsmc.simulation.sensing.JointObserver`.
+    :class:`sfsmc.simulation.sensing.JointObserver`, and (l_1, l_2) of its resonant mode when
+    ``resonance`` > 0.
 
     The observer's model of one joint is q+ = q + h v + h^2/2 (a + d), v+ = v + h (a + d),
     d+ = d + w, with a the commanded acceleration (known), d the acceleration the nominal model
@@ -225,6 +263,11 @@ def observer_gains(
     [rad/s^2 per sample]; it measures q with white noise of ``measurement_std`` [rad] (the
     encoder's noise and its quantization step / sqrt(12)). The gains scale the innovation
     r = q_meas - q_predicted as q += l_q r, v += (l_v / h) r, d += (l_d / h^2) r.
+
+    With a resonant mode (an internal model of a disturbance's tone at ``resonance`` [rad/s],
+    :func:`resonance_coefficients`) the missed acceleration is d + r1, the mode's two states
+    (r1, r2) rotating at omega and drifting by white noise of ``resonance_rate`` h [rad/s^2 per
+    sample] each, corrected by (l_1 / h^2) r and (l_2 / h^2) r.
 
     The filter depends on the tracking index rate h^3 / std alone; up to
     :data:`TRACKING_INDEX_MAX` its poles move inwards (0.79 at 0.1, 0.35 at 10), beyond it one
@@ -235,14 +278,16 @@ def observer_gains(
     from scipy.linalg import solve_discrete_are
 
     h = float(dt)
-    F = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-    H = np.array([[1.0, 0.0, 0.0]])
-    Q = np.diag([0.0, 0.0, (acceleration_rate * h) ** 2])
+    F = observer_transition(h, resonance)
+    m = F.shape[0]
+    H = np.zeros((1, m))
+    H[0, 0] = 1.0
+    Q = np.diag([0.0, 0.0, (acceleration_rate * h) ** 2, *[(resonance_rate * h) ** 2] * (m - 3)])
     std = max(measurement_std, acceleration_rate * h**3 / TRACKING_INDEX_MAX)
     R = np.array([[std**2]])
-    P = solve_discrete_are(F.T, H.T, Q + 1e-30 * np.eye(3), R)
+    P = solve_discrete_are(F.T, H.T, Q + 1e-30 * np.eye(m), R)
     K = (P @ H.T / (H @ P @ H.T + R)).ravel()
-    return float(K[0]), float(K[1] * h), float(K[2] * h * h)
+    return float(K[0]), float(K[1] * h), *(float(k * h * h) for k in K[2:])
 
 
 def _bias(value) -> float | tuple[float, ...]:
@@ -251,7 +296,7 @@ def _bias(value) -> float | tuple[float, ...]:
     return float(value)
 
 
-def observer_ramp_bias(gains: Sequence[float], dt: float) -> float:
+def observer_ramp_bias(gains: Sequence[float], dt: float, resonance: float = 0.0) -> float:
     """The observer's velocity error under a ramp of the acceleration its model misses, in
     samples of the time-delay estimate's slope (:attr:`MeasurementChain.ramp_bias`).
 
@@ -261,18 +306,21 @@ def observer_ramp_bias(gains: Sequence[float], dt: float) -> float:
     cancels it, so the observer misses what the estimate removes) and changes by h^2 J per
     sample: the velocity lags by -c_v / h^2 of that change. The steady error of the filter
     under a constant J: eps = (I - K H) (F eps + b J), b the true state's increment the model
-    lacks over a sample (q: h^3/6, v: h^2/2, d: h).
+    lacks over a sample (q: h^3/6, v: h^2/2, d: h; a resonant mode, ``resonance`` [rad/s],
+    none).
     """
     h = float(dt)
-    l_q, l_v, l_d = (float(g) for g in gains)
-    K = np.array([l_q, l_v / h, l_d / (h * h)])
-    F = np.array([[1.0, h, h * h / 2], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-    H = np.array([[1.0, 0.0, 0.0]])
-    correct = np.eye(3) - np.outer(K, H)
+    F = observer_transition(h, resonance)
+    m = F.shape[0]
+    gains = [float(g) for g in gains]
+    K = np.array([gains[0], gains[1] / h, *(g / (h * h) for g in gains[2:m])])
+    H = np.zeros(m)
+    H[0] = 1.0
+    correct = np.eye(m) - np.outer(K, H)
     # estimate error eps = estimate - truth; the truth moves by F x + b J, the model by F x
-    b = -np.array([h**3 / 6, h * h / 2, h])
+    b = -np.array([h**3 / 6, h * h / 2, h, *[0.0] * (m - 3)])
     try:
-        eps = np.linalg.solve(np.eye(3) - correct @ F, correct @ b)
+        eps = np.linalg.solve(np.eye(m) - correct @ F, correct @ b)
     except np.linalg.LinAlgError:
         return 0.0
     return float(-eps[1] / (h * h))
@@ -293,6 +341,10 @@ class MeasurementSetup:
         observer_rate: ``observer``: the standard deviation of the change per second of the
             acceleration its model misses [rad/s^3] (:func:`observer_gains`), one for every
             joint or one per joint.
+        observer_resonance: ``observer``: the frequency of its resonant mode [Hz] (an internal
+            model of a disturbance's tone), None: none.
+        observer_resonance_rate: ``observer``: how fast that mode may drift [rad/s^3], one
+            for every joint or one per joint.
         differentiator_gain: ``differentiator``: its gain L, one or per joint [rad/s^2 for
             order 1], once resolved (None: not known to the design).
     """
@@ -304,6 +356,8 @@ class MeasurementSetup:
     position_std: float = 0.0
     observer_rate: float | str | tuple[float, ...] | None = None
     differentiator_gain: float | tuple[float, ...] | None = None
+    observer_resonance: float | None = None
+    observer_resonance_rate: float | tuple[float, ...] | None = None
 
     @property
     def is_exact(self) -> bool:
@@ -318,29 +372,33 @@ class MeasurementSetup:
             differentiator_order=self.differentiator_order,
         )
         if self.velocity == "observer":
-            if isinstance(self.observer_rate, tuple):  # each joint's observer, its own bias
-                estimators = self.estimators(dt, len(self.observer_rate))
-                bias = tuple(observer_ramp_bias(e.gains, dt) for e in estimators)
-                bias = bias[0] if len(set(bias)) == 1 else bias
-            else:
-                bias = observer_ramp_bias(self.estimator(dt).gains, dt)
+            estimators = self.joint_estimators(dt)
+            bias = tuple(observer_ramp_bias(e.gains, dt, e.resonance) for e in estimators)
+            bias = bias[0] if len(set(bias)) == 1 else bias
             chain = dataclasses.replace(chain, ramp_bias=bias)
         return chain
+
+    def _per_joint(self) -> int | None:
+        """How many joints an observer's per-joint rates give (None: one for every joint)."""
+        for name in ("observer_rate", "observer_resonance_rate"):
+            value = getattr(self, name)
+            if isinstance(value, tuple):
+                return len(value)
+        return None
 
     def joint_estimators(self, dt: float) -> tuple[EstimatorModel, ...]:
         """One estimator for every joint, or one per joint where an observer's rates are
         given per joint."""
-        if isinstance(self.observer_rate, tuple):
-            return self.estimators(dt, len(self.observer_rate))
-        return (self.estimator(dt),)
+        n = self._per_joint()
+        return (self.estimator(dt),) if n is None else self.estimators(dt, n)
 
     def estimators(self, dt: float, n: int) -> tuple[EstimatorModel, ...]:
         """The estimator of each of ``n`` joints (they differ only in an observer's per-joint
         rates)."""
-        if isinstance(self.observer_rate, tuple) and len(self.observer_rate) != n:
-            raise GainError(
-                f"sensing.observer_rate has {len(self.observer_rate)} values, expected 1 or n = {n}"
-            )
+        for name in ("observer_rate", "observer_resonance_rate"):
+            value = getattr(self, name)
+            if isinstance(value, tuple) and len(value) != n:
+                raise GainError(f"sensing.{name} has {len(value)} values, expected 1 or n = {n}")
         return tuple(self.estimator(dt, joint) for joint in range(n))
 
     def estimator(self, dt: float, joint: int = 0) -> EstimatorModel:
@@ -358,7 +416,13 @@ class MeasurementSetup:
                 rate = DEFAULT_OBSERVER_RATE
             elif isinstance(rate, tuple):
                 rate = rate[joint]
-            return EstimatorModel("observer", gains=observer_gains(dt, self.position_std, rate))
+            omega = 2 * math.pi * (self.observer_resonance or 0.0)
+            drift = self.observer_resonance_rate or 0.0
+            drift = drift[joint] if isinstance(drift, tuple) else drift
+            if omega <= 0 or drift <= 0:
+                omega, drift = 0.0, 0.0
+            gains = observer_gains(dt, self.position_std, rate, omega, drift)
+            return EstimatorModel("observer", gains=gains, resonance=omega)
         return EstimatorModel(self.velocity)
 
     def describe(self) -> str:

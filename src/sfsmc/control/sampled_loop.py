@@ -56,6 +56,7 @@ from .measurement import (
     MeasurementChain,
     MeasurementSetup,
     backward_derivative_weights,
+    observer_transition,
 )
 
 #: |S| below which a limit cycle is accepted as chattering, not instability [rad/s] (the K2
@@ -158,12 +159,18 @@ def _system_at(
     na = a.size
     order = estimator.order if estimator.kind == "differentiator" else 1
     weights = backward_derivative_weights(order) if estimator.kind == "differentiator" else None
+    if estimator.kind == "observer":
+        transition = observer_transition(h, estimator.resonance)[: len(estimator.gains)]
+        transition = transition[:, : len(estimator.gains)]
+        scale = np.r_[1.0, 1.0 / h, np.full(len(estimator.gains) - 2, 1.0 / (h * h))]
+        correction_gains = np.asarray(estimator.gains, dtype=float) * scale
     layout = _Layout(
         [
             ("plant", 2),  # q, v
             ("positions", max(order, 1)),  # past measured positions, newest first
             ("filter", 1 if estimator.kind == "filtered" else 0),  # its output
-            ("observer", 3 if estimator.kind == "observer" else 0),  # q_hat, v_hat, d_hat
+            # q_hat, v_hat, d_hat (and a resonant mode's r1, r2)
+            ("observer", len(estimator.gains) if estimator.kind == "observer" else 0),
             ("applied", 1),  # x of the last sample (the observer's known input)
             ("actuator", 1 if lag > 0 else 0),  # the correction the lagged actuator applies now
             ("line", chain.delay),  # the delay line of measured velocities, newest first
@@ -192,19 +199,13 @@ def _system_at(
             window = np.concatenate([[read], past[:order]])
             measured = float(weights @ window) / h
         elif estimator.kind == "observer":
-            l_q, l_v, l_d = estimator.gains
-            q_hat, v_hat, d_hat = s["observer"]
-            acceleration = s["applied"][0] / h + d_hat
-            q_pred = q_hat + h * v_hat + 0.5 * h * h * acceleration
-            v_pred = v_hat + h * acceleration
-            innovation = read - q_pred
-            s["observer"] = np.array(
-                [
-                    q_pred + l_q * innovation,
-                    v_pred + l_v / h * innovation,
-                    d_hat + l_d / (h * h) * innovation,
-                ]
+            # observer_step's equations (sfsmc.simulation.observer), the mode's too
+            x = s["observer"]
+            predicted = transition @ x + np.r_[0.5 * h * h, h, np.zeros(x.size - 2)] * (
+                s["applied"][0] / h
             )
+            innovation = read - predicted[0]
+            s["observer"] = predicted + correction_gains * innovation
             measured = s["observer"][1]
         else:
             raise GainError(f"estimator {estimator.kind!r} has no loop model")

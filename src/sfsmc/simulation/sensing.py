@@ -53,6 +53,8 @@ TOML (a ``[sensing]`` table; every key optional)::
     stream = 0                      # which of the seed's noise streams a single run draws
     # filter_cutoff = 50.0          # [Hz], required by (and only by) velocity = "filtered"
     # observer_rate = "auto"        # default; or [rad/s^3], one or per joint (observer only)
+    # observer_resonance = "auto"   # default: the disturbance's dominant tone [Hz]; or "none"
+    # observer_resonance_rate = "auto"  # how fast that tone may drift [rad/s^3], or per joint
 """
 
 from __future__ import annotations
@@ -72,6 +74,7 @@ from ..control.measurement import (
     DEFAULT_ORDER,
     ESTIMATORS,
     MeasurementSetup,
+    resonance_coefficients,
 )
 from ..exceptions import ScenarioError, SimulationError
 from ..specs import FieldError, fmt, under
@@ -217,6 +220,8 @@ _ESTIMATOR_KEYS = {
     "differentiator_tracking_gain": "differentiator",
     "differentiator_switch_time": "differentiator",
     "observer_rate": "observer",
+    "observer_resonance": "observer",
+    "observer_resonance_rate": "observer",
 }
 
 
@@ -280,6 +285,8 @@ class SensingSettings:
     differentiator_tracking_gain: float | str | tuple[float, ...] | None = None
     differentiator_switch_time: float | str | None = None
     observer_rate: float | str | tuple[float, ...] | None = None
+    observer_resonance: float | str | None = None
+    observer_resonance_rate: float | str | tuple[float, ...] | None = None
     delay: int = 0
     seed: int = 0
     stream: int = 0
@@ -330,6 +337,20 @@ class SensingSettings:
                 )
         if self.observer_rate is not None:
             self._put("observer_rate", _rate(self.observer_rate))
+        if self.velocity == "observer":
+            tone = _resonance(self.observer_resonance)
+            self._put("observer_resonance", tone)
+            drift = self.observer_resonance_rate
+            if tone == "none":
+                if drift is not None:
+                    raise FieldError(
+                        _OWNER,
+                        "observer_resonance_rate",
+                        f" = {fmt(drift)} needs an observer_resonance (it is 'none')",
+                    )
+            else:
+                key = "observer_resonance_rate"  # 0 on a joint: no mode there
+                self._put(key, "auto" if drift is None else _rate(drift, key, positive=False))
         self._put("delay", _integer("delay", self.delay, "an integer number of samples >= 0", 0))
         self._put("seed", _integer("seed", self.seed, "an integer >= 0", 0))
         self._put("stream", _integer("stream", self.stream, "an integer >= 0", 0))
@@ -368,6 +389,12 @@ class SensingSettings:
             position_std=self.position_std,
             observer_rate=self.observer_rate,
             differentiator_gain=self._smallest_gain(),
+            observer_resonance=self.observer_resonance
+            if isinstance(self.observer_resonance, float)
+            else None,
+            observer_resonance_rate=None
+            if self.observer_resonance_rate in (None, "auto")
+            else self.observer_resonance_rate,
         )
 
     def _smallest_gain(self) -> float | tuple[float, ...] | None:
@@ -455,19 +482,37 @@ class SensingSettings:
         return dataclasses.replace(self, differentiator_switch_time=float(reaching_bound))
 
 
-def _rate(value: Any) -> float | str | tuple[float, ...]:
-    """``observer_rate``: "auto", a number > 0 or one per joint [rad/s^3]."""
+def _rate(
+    value: Any, key: str = "observer_rate", positive: bool = True
+) -> float | str | tuple[float, ...]:
+    """``observer_rate`` (or ``key``): "auto", a number > 0 (>= 0 where not ``positive``)
+    or one per joint [rad/s^3]."""
     if value == "auto":
         return "auto"
-    rule = "must be 'auto', a number > 0 or one per joint [rad/s^3]"
+    rule = f"must be 'auto', a number {'>' if positive else '>='} 0 or one per joint [rad/s^3]"
     try:
         if isinstance(value, Sequence) and not isinstance(value, str) and len(value) > 0:
-            return tuple(_number("observer_rate", v, "", positive=True) for v in value)
+            return tuple(_number(key, v, "", positive=positive) for v in value)
         if not isinstance(value, str):
-            return _number("observer_rate", value, "", positive=True)
+            return _number(key, value, "", positive=positive)
     except FieldError:
         pass
-    raise FieldError(_OWNER, "observer_rate", f" = {fmt(value)} {rule}")
+    raise FieldError(_OWNER, key, f" = {fmt(value)} {rule}")
+
+
+def _resonance(value: Any) -> float | str:
+    """``observer_resonance``: "auto" (None too), "none" or a frequency > 0 [Hz]."""
+    if value is None or value == "auto":
+        return "auto"
+    if value == "none":
+        return "none"
+    rule = "must be 'auto', 'none' or a frequency > 0 [Hz]"
+    if isinstance(value, str):
+        raise FieldError(_OWNER, "observer_resonance", f" = {fmt(value)} {rule}")
+    try:
+        return _number("observer_resonance", value, "[Hz]", positive=True)
+    except FieldError:
+        raise FieldError(_OWNER, "observer_resonance", f" = {fmt(value)} {rule}") from None
 
 
 def _gain(value: Any, key: str = "differentiator_gain") -> str | float | tuple[float, ...]:
@@ -596,10 +641,13 @@ class Sensor:
                     "(a URDF robot)"
                 )
             estimators = settings.setup().estimators(self.dt, n)  # per joint (their rates)
-            gains = np.array([e.gains for e in estimators]).T  # (3, n)
+            # (5, n): l_q, l_v, l_d, then a mode's l_1, l_2 (0 on a joint without one)
+            gains = np.array([[*e.gains, 0.0, 0.0][:5] for e in estimators]).T
             gains = gains if runs is None else np.tile(gains, (1, runs))
+            modes = np.array([resonance_coefficients(e.resonance, self.dt) for e in estimators]).T
+            modes = modes if runs is None else np.tile(modes, (1, runs))
             self._observer = JointObserver(
-                gains, self.dt, acceleration, self.shape, compiled=observer_plant
+                gains, self.dt, acceleration, self.shape, compiled=observer_plant, resonance=modes
             )
         self._identity, self._delay = settings.is_identity, settings.delay
         self._std, self._resolution = settings.position_noise, settings.position_resolution

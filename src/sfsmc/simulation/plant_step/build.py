@@ -337,7 +337,7 @@ def _declare(library: ctypes.CDLL) -> ctypes.CDLL:
     library.sfsmc_plant_effects.restype = None
     library.sfsmc_plant_effects.argtypes = [pointer] * 5
     library.sfsmc_observer_bind.restype = None
-    library.sfsmc_observer_bind.argtypes = [pointer] * 5 + [ctypes.c_double]
+    library.sfsmc_observer_bind.argtypes = [pointer] * 6 + [ctypes.c_double]
     library.sfsmc_observer_bind_run.restype = None
     library.sfsmc_observer_bind_run.argtypes = (
         [pointer] * 3 + [ctypes.c_double] * 2 + [pointer] * 3 + [ctypes.c_long] * 2

@@ -136,26 +136,30 @@ class NativePlant:
         applied: np.ndarray,
         gains,
         h: float,
+        modes=None,
     ):
         """Bind the velocity observer's buffers (:class:`sfsmc.simulation.observer.
-        JointObserver`, this plant being the nominal model): its state (3, nv), the measured
-        positions and the applied torques (nv, written before each call), its gains (3, nv:
-        rows l_q, l_v, l_d of each joint) and period h [s]; returns the step ``observe()``, one
-        C call per sample.
+        JointObserver`, this plant being the nominal model): its state (5, nv), the measured
+        positions and the applied torques (nv, written before each call), its gains (5, nv:
+        rows l_q, l_v, l_d, l_1, l_2 of each joint), each joint's resonant mode (6, nv; None:
+        none) and period h [s]; returns the step ``observe()``, one C call per sample.
         """
-        _check_buffer("observer state", state, (3, self.nv))
+        _check_buffer("observer state", state, (5, self.nv))
         _check_buffer("measured", measured, (self.nv,))
         _check_buffer("applied", applied, (self.nv,))
         gains = np.ascontiguousarray(gains, dtype=float)
-        _check_buffer("gains", gains, (3, self.nv))
+        _check_buffer("gains", gains, (5, self.nv))
+        modes = np.zeros((6, self.nv)) if modes is None else np.ascontiguousarray(modes, float)
+        _check_buffer("modes", modes, (6, self.nv))
         library, handle = self._library, self._handle
-        self._observer = (state, measured, applied, gains)  # kept alive while bound
+        self._observer = (state, measured, applied, gains, modes)  # kept alive while bound
         library.sfsmc_observer_bind(
             handle,
             state.ctypes.data,
             measured.ctypes.data,
             applied.ctypes.data,
             gains.ctypes.data,
+            modes.ctypes.data,
             h,
         )
         function, failed = library.sfsmc_observer_step, self._failed

@@ -65,10 +65,11 @@ struct Plant {
   Vector torque_s;                  // a stage's joint torque
   // The velocity observer's buffers (sfsmc_observer_bind, owned by the Python caller), when
   // this model is the law's nominal one (sfsmc.simulation.observer).
-  double* observer = nullptr;        // (3, nv): q_hat, v_hat, d_hat
+  double* observer = nullptr;        // (5, nv): q_hat, v_hat, d_hat, r1, r2
   double* measured = nullptr;        // y, the measured positions (nv)
   const double* applied = nullptr;   // the torque applied over the last sample (nv)
-  std::vector<double> observer_gains;  // (3, nv): rows l_q, l_v, l_d of each joint
+  std::vector<double> observer_gains;  // (5, nv): rows l_q, l_v, l_d, l_1, l_2 of each joint
+  std::vector<double> observer_modes;  // (6, nv): c, s, k_q1, k_q2, k_v1, k_v2 (0: no mode)
   double observer_h = 0.0;
   // One run's loop arrays (sfsmc_observer_bind_run), or none: y and the applied torque are
   // then written by the caller before each sfsmc_observer_step. true_position (nv, the plant's
@@ -465,17 +466,20 @@ void sfsmc_plant_effects(void* plant, const double* coulomb, const double* visco
               (p.lag.array() != 0).any();
 }
 
-// Bind the observer's buffers: its (3, nv) state (q_hat, v_hat, d_hat), the measured positions
-// and the applied torques (nv each, rewritten by the caller before every step), its gains
-// ((3, nv): l_q, l_v, l_d of each joint, copied) and the sampling period h. The caller keeps
-// them alive, unmoved.
+// Bind the observer's buffers: its (5, nv) state (q_hat, v_hat, d_hat, r1, r2), the measured
+// positions and the applied torques (nv each, rewritten by the caller before every step), its
+// gains ((5, nv): l_q, l_v, l_d, l_1, l_2 of each joint, copied), each joint's resonant mode
+// ((6, nv): c, s, k_q1, k_q2, k_v1, k_v2, copied; all 0 where it has none) and the sampling
+// period h. The caller keeps them alive, unmoved.
 void sfsmc_observer_bind(void* plant, double* state, double* measured,
-                         const double* applied, const double* gains, double h) {
+                         const double* applied, const double* gains, const double* modes,
+                         double h) {
   Plant& p = *static_cast<Plant*>(plant);
   p.observer = state;
   p.measured = measured;
   p.applied = applied;
-  p.observer_gains.assign(gains, gains + 3 * p.model.nv);
+  p.observer_gains.assign(gains, gains + 5 * p.model.nv);
+  p.observer_modes.assign(modes, modes + 6 * p.model.nv);
   p.observer_h = h;
   p.no_disturbance = Vector::Zero(p.model.nv);
 }
@@ -515,15 +519,30 @@ int observe(Plant& p, const double* applied) {
     acceleration(p, p.q1, p.v1, applied, p.no_disturbance.data(), p.a1);
     const double h = p.observer_h;
     const double* g = p.observer_gains.data();
+    const double* z = p.observer_modes.data();
     for (int i = 0; i < nv; ++i) {
       const double l_q = g[i], l_v = g[nv + i], l_d = g[2 * nv + i];
       const double a = p.a1[i] + s[2 * nv + i];
-      const double q_pred = s[i] + h * s[nv + i] + 0.5 * h * h * a;
-      const double v_pred = s[nv + i] + h * a;
+      double q_pred = s[i] + h * s[nv + i] + 0.5 * h * h * a;
+      double v_pred = s[nv + i] + h * a;
+      const double c = z[i], sn = z[nv + i];
+      const bool moving = c != 0.0 || sn != 0.0;
+      double r1_pred = 0.0, r2_pred = 0.0;
+      if (moving) {  // the tone's mode: its integrals over the sample, then its rotation
+        const double r1 = s[3 * nv + i], r2 = s[4 * nv + i];
+        q_pred += z[2 * nv + i] * r1 + z[3 * nv + i] * r2;
+        v_pred += z[4 * nv + i] * r1 + z[5 * nv + i] * r2;
+        r1_pred = c * r1 + sn * r2;
+        r2_pred = c * r2 - sn * r1;
+      }
       const double r = p.measured[i] - q_pred;
       s[i] = q_pred + l_q * r;
       s[nv + i] = v_pred + l_v / h * r;
       s[2 * nv + i] = s[2 * nv + i] + l_d / (h * h) * r;
+      if (moving) {
+        s[3 * nv + i] = r1_pred + g[3 * nv + i] / (h * h) * r;
+        s[4 * nv + i] = r2_pred + g[4 * nv + i] / (h * h) * r;
+      }
     }
     return 0;
   } catch (const std::exception& error) {
