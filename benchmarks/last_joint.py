@@ -4,7 +4,9 @@ under the noisy encoder, the last (lightest) joint apart (docs/measurements.md).
 For Z1 and xArm7, behind 0, 1 and 2 samples: the default case (``sfsmc track ROBOT --sensing
 ...``, 10 s) with the raw difference, Levant's differentiator, the observer as shipped
 (``observer_rate = "auto"``: a rate per joint from the disturbance, on the light last joints 30
-to 50 times 1e4) and the observer at 1e4 rad/s^3 on every joint (the default before). Per row:
+to 50 times 1e4; ``observer_resonance = "auto"``: a mode at eq 72's 100 Hz tone on the light
+joints), the observer without that mode, and the observer at 1e4 rad/s^3 on every joint
+without it (the default two rounds before). Per row:
 the RMS over the joints of each joint's own error (:func:`envelope.estimate_error_rms`), its
 ratio to the difference run's (the envelope's measure), and to the raw difference of the same
 run's own measured positions (the same record of noise), the last joint's error and the largest
@@ -32,7 +34,12 @@ def rows_of(robot: str) -> list[list[str]]:
         "difference": {"velocity": "difference"},
         "differentiator": {"velocity": "differentiator"},
         "observer": {"velocity": "observer"},
-        "observer, rate 1e4": {"velocity": "observer", "observer_rate": 1e4},
+        "observer, no tone": {"velocity": "observer", "observer_resonance": "none"},
+        "observer, 1e4, no tone": {
+            "velocity": "observer",
+            "observer_rate": 1e4,
+            "observer_resonance": "none",
+        },
     }
     rows = []
     for delay in (0, 1, 2):
