@@ -277,9 +277,17 @@ def test_the_plan_models_eq_72_s_tone_on_the_light_joints_and_only_while_it_acts
     tones = [SinusoidDisturbance(np.zeros(n), 0.1 * 37 / f, f, 0.0) for f in (37, 61, 83)]
     assert disturbance_tone(xarm.robot, _Sum(*tones), 2.0, 1e-3) is None
     given = sfsmc.build_plan(
-        "xarm7", duration=1.0, sensing={**calm, "observer_resonance": 60.0, "delay": 5}
+        "xarm7", duration=1.0, sensing={**calm, "observer_resonance": 100.0, "delay": 5}
     )
-    assert given.sensing.observer_resonance == 60.0
+    assert given.sensing.observer_resonance == 100.0  # asked for: kept behind five samples too
+    assert all(rate > 0 for rate in given.sensing.observer_resonance_rate)
+    from sfsmc.cases.plan import tone_settings
+    from sfsmc.settings import SimulationSettings
+    from sfsmc.simulation.sensing import SensingSettings
+
+    asked = SensingSettings(velocity="observer", observer_resonance=50.0)
+    with pytest.raises(SensingError, match="50 Hz: the disturbance gives it no amplitude"):
+        tone_settings(asked, xarm.robot, None, SimulationSettings(duration=1.0), "xarm7")
     with pytest.raises(SensingError, match="observer_resonance = 500 Hz must be below the Nyquist"):
         sfsmc.build_plan("xarm7", duration=1.0, sensing={**calm, "observer_resonance": 500.0})
 

@@ -142,11 +142,24 @@ def test_runs_are_deterministic_by_seed_and_reset_replays_them():
     assert not np.array_equal(first[0], other[0])
 
 
-@pytest.mark.parametrize("velocity", VELOCITY_ESTIMATORS)
-def test_a_batch_equals_its_runs_one_by_one(velocity):
-    settings = SensingSettings(
-        position_noise=2e-4, velocity=velocity, seed=5, **ESTIMATOR_SETTINGS[velocity]
-    )
+#: Settings whose estimator changes within a run or carries more state: the differentiator's
+#: switch to its tracking gain at sample 200, the observer's resonant mode at 100 Hz.
+SCHEDULED = {
+    "differentiator": {
+        "differentiator_gain": 1e5,
+        "differentiator_tracking_gain": 5.0,
+        "differentiator_switch_time": 0.2,
+    },
+    "observer": {"observer_resonance": 100.0, "observer_resonance_rate": 1e3},
+}
+
+
+@pytest.mark.parametrize(
+    ("velocity", "extra"),
+    [(v, ESTIMATOR_SETTINGS[v]) for v in VELOCITY_ESTIMATORS] + list(SCHEDULED.items()),
+)
+def test_a_batch_equals_its_runs_one_by_one(velocity, extra):
+    settings = SensingSettings(position_noise=2e-4, velocity=velocity, seed=5, **extra)
     _, q, v = sine(0.5, 4.0, 600)
     offsets = np.array([0.0, 0.1, -0.2, 0.3])[:, None, None]
     q_batch, v_batch = q[None] + offsets, np.repeat(v[None], 4, axis=0)  # (B, K, n)

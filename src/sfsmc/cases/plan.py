@@ -1048,13 +1048,15 @@ def tone_settings(
     xArm7's modelled tone unstable (radius 1.0118 for the default settings) and the
     filters it then needed left the default case 2.5e-2 rad off. Elsewhere a joint gets rate 0
     (no mode there; a nearly undriven mode would only be a pole at 1). "none" if no joint
-    keeps one. A frequency given is checked against the Nyquist frequency before the work."""
+    keeps one. A frequency given is the user's: it is modelled on every joint the disturbance
+    reaches, whatever the delay, and checked against the Nyquist frequency before the work."""
     tone, drift = settings.observer_resonance, settings.observer_resonance_rate
     if settings.velocity != "observer" or tone == "none":
         return settings
     found = disturbance_tone(plant, disturbance, simulation.duration, simulation.dt)
     none = dataclasses.replace(settings, observer_resonance="none", observer_resonance_rate=None)
-    if tone == "auto":
+    automatic = tone == "auto"
+    if automatic:
         if found is None:
             return none
         tone = found[0]
@@ -1072,6 +1074,13 @@ def tone_settings(
         omega = 2 * math.pi * tone
         age = (settings.delay + 1.5) * simulation.dt
         followed = (amplitude * omega > DEFAULT_OBSERVER_RATE) & (age * omega < math.pi)
+        if not automatic:  # a tone the user asked for: on every joint that feels it
+            followed = amplitude > 0
+            if not np.any(followed):
+                raise SensingError(
+                    f"{where}: sensing.observer_resonance = {tone:g} Hz: the disturbance gives "
+                    "it no amplitude to model (give observer_resonance_rate, or 'none')"
+                )
         if not np.any(followed):
             return none
         drift = tuple(
