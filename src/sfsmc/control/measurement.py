@@ -290,6 +290,14 @@ def observer_gains(
     return float(K[0]), float(K[1] * h), *(float(k * h * h) for k in K[2:])
 
 
+def observer_correction(gains: Sequence[float], dt: float) -> np.ndarray:
+    """The observer's correction per unit innovation, state by state, from its scaled gains
+    (:func:`observer_gains`): (l_q, l_v / h, l_d / h^2) and a mode's (l_1 / h^2, l_2 / h^2)."""
+    h = float(dt)
+    gains = [float(g) for g in gains]
+    return np.array([gains[0], gains[1] / h, *(g / (h * h) for g in gains[2:])])
+
+
 def _bias(value) -> float | tuple[float, ...]:
     if isinstance(value, list | tuple):
         return tuple(float(x) for x in value)
@@ -312,8 +320,7 @@ def observer_ramp_bias(gains: Sequence[float], dt: float, resonance: float = 0.0
     h = float(dt)
     F = observer_transition(h, resonance)
     m = F.shape[0]
-    gains = [float(g) for g in gains]
-    K = np.array([gains[0], gains[1] / h, *(g / (h * h) for g in gains[2:m])])
+    K = observer_correction(list(gains)[:m], h)
     H = np.zeros(m)
     H[0] = 1.0
     correct = np.eye(m) - np.outer(K, H)

@@ -56,6 +56,7 @@ from .measurement import (
     MeasurementChain,
     MeasurementSetup,
     backward_derivative_weights,
+    observer_correction,
     observer_transition,
 )
 
@@ -160,10 +161,8 @@ def _system_at(
     order = estimator.order if estimator.kind == "differentiator" else 1
     weights = backward_derivative_weights(order) if estimator.kind == "differentiator" else None
     if estimator.kind == "observer":
-        transition = observer_transition(h, estimator.resonance)[: len(estimator.gains)]
-        transition = transition[:, : len(estimator.gains)]
-        scale = np.r_[1.0, 1.0 / h, np.full(len(estimator.gains) - 2, 1.0 / (h * h))]
-        correction_gains = np.asarray(estimator.gains, dtype=float) * scale
+        transition = observer_transition(h, estimator.resonance)  # 3 or 5 states, as its gains
+        correction_gains = observer_correction(estimator.gains, h)
     layout = _Layout(
         [
             ("plant", 2),  # q, v

@@ -289,10 +289,15 @@ class Differentiator:
         bound = self._checked_lipschitz(lipschitz)
         self.lipschitz = bound
         self._lipschitz = bound.reshape(self._size).copy()
-        if not self._fresh:  # only L and 1 / (L h^(k+1)) of the step constants depend on it
-            size, h = self._size, self._h
-            self._constants[:size] = self._lipschitz
-            self._constants[size : 2 * size] = 1.0 / (self._lipschitz * h ** (self.order + 1))
+        if not self._fresh:  # only the first 2N step constants depend on L
+            self._constants[: 2 * self._size] = self.lipschitz_constants(self._lipschitz, self._h)
+
+    def lipschitz_constants(self, lipschitz: np.ndarray, h: float) -> np.ndarray:
+        """The part of :func:`differentiator_step`'s constants that L sets, for a step ``h``:
+        L and 1 / (L h^(k+1)) of each element, (2N,) (the rest of the layout is
+        :meth:`_set_step`'s)."""
+        lipschitz = np.asarray(lipschitz, dtype=float).reshape(self._size)
+        return np.concatenate([lipschitz, 1.0 / (lipschitz * h ** (self.order + 1))])
 
     def _checked_lipschitz(self, lipschitz: float | np.ndarray) -> np.ndarray:
         try:
@@ -322,11 +327,9 @@ class Differentiator:
         psi = np.triu(np.outer(1.0 / powers, powers))  # (I - h N)^-1: h^(j-i), j >= i
         self._output = output_map(k, h)
         matrices = np.stack([psi, self._output @ psi])
-        scale = 1.0 / (self._lipschitz * h ** (k + 1))  # 1 / (L h^(k+1))
         row_gains = self.gains[:k] * h ** (k + 1 - np.arange(k))  # lt_i h^(k+1-i)
-        self._constants = np.concatenate(
-            [self._lipschitz, scale, self.gains, row_gains, [h], matrices.ravel()]
-        )
+        by_element = self.lipschitz_constants(self._lipschitz, h)
+        self._constants = np.concatenate([by_element, self.gains, row_gains, [h], matrices.ravel()])
         z = np.linalg.solve(self._output, self._estimates)
         self._state = np.concatenate([z, (powers @ z)[None], np.ones((1, self._size))])
         self._h = h

@@ -831,8 +831,9 @@ class Sensor:
             order = implicit.shape[0] - 3
             tracking = np.zeros(2 * self.n)
             if self.tracking_lipschitz is not None and self.switch_sample >= self._sample:
-                L = self.tracking_lipschitz
-                tracking = np.concatenate([L, 1.0 / (L * self.dt ** (order + 1))])
+                tracking = self._differentiator.lipschitz_constants(
+                    self.tracking_lipschitz, self.dt
+                )
                 switch = self.switch_sample
             parts += [tracking, implicit.ravel(), np.zeros((order + 1) * self.n), constants]
         work = np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
