@@ -611,7 +611,11 @@ def test_ctrl_c_while_the_figures_are_drawn_stops_every_process_and_leaves_nothi
     )
     child = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
-    while len(list(marks.iterdir())) < 2 and time.monotonic() < deadline:  # both drawing
+
+    def written() -> list:  # a mark is created before its group id is written in it
+        return [p for p in marks.iterdir() if p.read_text()]
+
+    while len(written()) < 2 and time.monotonic() < deadline:  # both drawing
         time.sleep(0.1)
     drawers = {int(p.name): int(p.read_text()) for p in marks.iterdir()}
     assert len(drawers) == 2 and child.pid not in drawers
